@@ -1,0 +1,6 @@
+//! manipulens: robust manipulability assessment of human arms from RGB-D captures.
+//!
+//! The modules follow the data: sources → pose → lift (3D) → kinematics → assessment → sinks.
+//! `manipulability` is the pure math of the paper (Shahriari et al., IROS 2024): ellipsoid
+//! radius r, pseudo-ellipsoid radius l, their sensitivities and surface meshes.
+
