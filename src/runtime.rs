@@ -1,0 +1,100 @@
+//! Run-time services shared by the stages: the ONNX Runtime environment (loaded dynamically
+//! from `ORT_DYLIB_PATH`) and model sessions.
+//!
+//! `ort` is built with `load-dynamic`: the library is found at run time, so the binary works
+//! with the ONNX Runtime that `scripts/bootstrap.sh` installs. `ort` itself panics when the
+//! library is missing; [`environment`] checks first and turns that into a clear error.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use ort::environment::Environment;
+use ort::session::builder::GraphOptimizationLevel;
+use ort::session::Session;
+use thiserror::Error;
+
+/// Where `scripts/bootstrap.sh` puts the library, used when `ORT_DYLIB_PATH` is unset.
+const BOOTSTRAP_ORT_PATH: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/.cache/onnxruntime/libonnxruntime.so"
+);
+
+/// Failures to set up the inference runtime or to load a model.
+#[derive(Debug, Error)]
+pub enum RuntimeError {
+    /// The ONNX Runtime shared library is not where it should be.
+    #[error(
+        "ONNX Runtime library not found at {0}: run scripts/bootstrap.sh or set ORT_DYLIB_PATH"
+    )]
+    OnnxRuntimeMissing(PathBuf),
+    /// The library exists but could not be loaded or initialised.
+    #[error("ONNX Runtime at {path} could not be initialised: {message}")]
+    OnnxRuntimeInit {
+        /// Library path.
+        path: PathBuf,
+        /// What ONNX Runtime said.
+        message: String,
+    },
+    /// A model file is missing.
+    #[error("model file {0} not found")]
+    ModelMissing(PathBuf),
+    /// ONNX Runtime rejected a model file.
+    #[error("model {path} could not be loaded: {message}")]
+    ModelInvalid {
+        /// Model path.
+        path: PathBuf,
+        /// What ONNX Runtime said.
+        message: String,
+    },
+}
+
+/// The ONNX Runtime library path in effect: `ORT_DYLIB_PATH`, else the bootstrap location.
+pub fn onnxruntime_path() -> PathBuf {
+    match std::env::var_os("ORT_DYLIB_PATH") {
+        Some(p) if !p.is_empty() => PathBuf::from(p),
+        _ => PathBuf::from(BOOTSTRAP_ORT_PATH),
+    }
+}
+
+/// The process-wide ONNX Runtime environment, created on first use.
+pub fn environment() -> Result<&'static Environment, RuntimeError> {
+    static ENV: OnceLock<Result<Environment, String>> = OnceLock::new();
+    let path = onnxruntime_path();
+    if ENV.get().is_none() && !path.is_file() {
+        return Err(RuntimeError::OnnxRuntimeMissing(path));
+    }
+    let result = ENV.get_or_init(|| {
+        ort::init_from(&path)
+            .map_err(|e| e.to_string())?
+            .with_name("manipulens")
+            .build()
+            .map_err(|e| e.to_string())
+    });
+    result
+        .as_ref()
+        .map_err(|message| RuntimeError::OnnxRuntimeInit {
+            path,
+            message: message.clone(),
+        })
+}
+
+/// Opens an ONNX model for CPU inference with `threads` intra-op threads and full graph
+/// optimisation.
+pub fn load_session(model: &Path, threads: usize) -> Result<Session, RuntimeError> {
+    if !model.is_file() {
+        return Err(RuntimeError::ModelMissing(model.to_path_buf()));
+    }
+    let env = environment()?;
+    let invalid = |message: String| RuntimeError::ModelInvalid {
+        path: model.to_path_buf(),
+        message,
+    };
+    Session::builder(env)
+        .map_err(|e| invalid(e.to_string()))?
+        .with_optimization_level(GraphOptimizationLevel::All)
+        .map_err(|e| invalid(e.to_string()))?
+        .with_intra_threads(threads.max(1))
+        .map_err(|e| invalid(e.to_string()))?
+        .commit_from_file(model)
+        .map_err(|e| invalid(e.to_string()))
+}

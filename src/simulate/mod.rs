@@ -1,0 +1,7 @@
+//! Simulation studies from the paper, built on [`crate::manipulability`].
+//!
+//! * [`planar`]: the 2-DoF planar arm study (paper Fig. "threeArms" / "maxDeviation"): how far
+//!   `r` and `l` move when the configuration estimate is off by a few degrees.
+
+pub mod heatmap;
+pub mod planar;
