@@ -1,8 +1,9 @@
 //! [`Ellipsoid`]: principal radii and axes of a core matrix, and the radii `r` and `l` along a
 //! direction.
 
-use nalgebra::{Const, DMatrix, DefaultAllocator, DimDiff, DimSub, Matrix3, SMatrix, U1};
+use nalgebra::{DMatrix, Matrix3, SMatrix};
 
+use super::jacobi::{symmetric_eigen, Square};
 use super::{ManipulabilityError, Result};
 
 /// Largest supported task-space dimension (a full spatial twist).
@@ -129,16 +130,7 @@ impl Ellipsoid {
                 (core, j_scale * u_scale.sqrt())
             }
         };
-        let core = (&core + core.transpose()) * 0.5;
-        let eig = core.symmetric_eigen();
-        Self::from_eigen(
-            m,
-            eig.eigenvalues.as_slice(),
-            |row, col| eig.eigenvectors[(row, col)],
-            radius_scale,
-            false,
-            tolerance,
-        )
+        Self::from_scaled_core(m, &core, radius_scale, false, tolerance)
     }
 
     /// Ellipsoid of a given symmetric positive semi-definite core matrix `Λ`.
@@ -170,16 +162,7 @@ impl Ellipsoid {
         if (&cs - cs.transpose()).amax() > 1e-10 {
             return Err(ManipulabilityError::NotSymmetric("core matrix"));
         }
-        let cs = (&cs + cs.transpose()) * 0.5;
-        let eig = cs.symmetric_eigen();
-        Self::from_eigen(
-            m,
-            eig.eigenvalues.as_slice(),
-            |row, col| eig.eigenvectors[(row, col)],
-            scale.sqrt(),
-            true,
-            tolerance,
-        )
+        Self::from_scaled_core(m, &cs, scale.sqrt(), true, tolerance)
     }
 
     /// Fast path for the arm models: velocity ellipsoid of a 3×3 Jacobian, without allocation.
@@ -191,11 +174,7 @@ impl Ellipsoid {
     pub fn from_static_jacobian<const M: usize, const N: usize>(
         jacobian: &SMatrix<f64, M, N>,
         tolerance: Tolerance,
-    ) -> Result<Self>
-    where
-        Const<M>: DimSub<U1>,
-        DefaultAllocator: nalgebra::allocator::Allocator<DimDiff<Const<M>, U1>>,
-    {
+    ) -> Result<Self> {
         check_dim(M)?;
         if N == 0 {
             return Err(ManipulabilityError::Empty { what: "Jacobian" });
@@ -208,15 +187,46 @@ impl Ellipsoid {
             return Ok(Self::zero(M, tolerance));
         }
         let js = jacobian / scale;
-        let core = js * js.transpose();
-        let core = (core + core.transpose()) * 0.5;
-        let eig = core.symmetric_eigen();
+        let mut core: Square = [[0.0; MAX_DIM]; MAX_DIM];
+        for a in 0..M {
+            for b in a..M {
+                let v = js.row(a).dot(&js.row(b));
+                core[a][b] = v;
+                core[b][a] = v;
+            }
+        }
+        let (values, vectors) = symmetric_eigen(&mut core, M);
         Self::from_eigen(
             M,
-            eig.eigenvalues.as_slice(),
-            |row, col| eig.eigenvectors[(row, col)],
+            &values,
+            |row, col| vectors[row][col],
             scale,
             false,
+            tolerance,
+        )
+    }
+
+    /// Decomposes a scaled core matrix given as a dynamic matrix (symmetrised on the way).
+    fn from_scaled_core(
+        dim: usize,
+        core: &DMatrix<f64>,
+        radius_scale: f64,
+        user_core: bool,
+        tolerance: Tolerance,
+    ) -> Result<Self> {
+        let mut a: Square = [[0.0; MAX_DIM]; MAX_DIM];
+        for (i, row) in a.iter_mut().enumerate().take(dim) {
+            for (j, x) in row.iter_mut().enumerate().take(dim) {
+                *x = 0.5 * (core[(i, j)] + core[(j, i)]);
+            }
+        }
+        let (values, vectors) = symmetric_eigen(&mut a, dim);
+        Self::from_eigen(
+            dim,
+            &values,
+            |row, col| vectors[row][col],
+            radius_scale,
+            user_core,
             tolerance,
         )
     }
@@ -446,19 +456,28 @@ impl Ellipsoid {
         if (norm - 1.0).abs() > UNIT_NORM_TOLERANCE {
             return Err(ManipulabilityError::NotUnit(norm));
         }
+        Ok(match self.dim {
+            1 => self.unit_cosines::<1>(nu),
+            2 => self.unit_cosines::<2>(nu),
+            3 => self.unit_cosines::<3>(nu),
+            4 => self.unit_cosines::<4>(nu),
+            5 => self.unit_cosines::<5>(nu),
+            _ => self.unit_cosines::<6>(nu),
+        })
+    }
+
+    /// `νᵢᵀν` for all axes, scaled to unit sum of squares; size-specialised so the common
+    /// 3-D case unrolls.
+    fn unit_cosines<const N: usize>(&self, nu: &[f64]) -> [f64; MAX_DIM] {
         let mut c = [0.0; MAX_DIM];
         let mut sum2 = 0.0;
-        for (i, ci) in c.iter_mut().enumerate().take(self.dim) {
-            *ci = self.axes[i][..self.dim]
-                .iter()
-                .zip(nu)
-                .map(|(a, b)| a * b)
-                .sum();
+        for (ci, axis) in c.iter_mut().zip(&self.axes).take(N) {
+            *ci = axis[..N].iter().zip(&nu[..N]).map(|(a, b)| a * b).sum();
             sum2 += *ci * *ci;
         }
         let inv = 1.0 / sum2.sqrt();
-        c.iter_mut().for_each(|ci| *ci *= inv);
-        Ok(c)
+        c.iter_mut().take(N).for_each(|ci| *ci *= inv);
+        c
     }
 
     /// Ellipsoid radius `r` along unit `ν` (eq. R), with the zero-radius rule: `r = 0` unless

@@ -16,8 +16,9 @@
 //!   computed in a scaled form that cannot overflow, underflow to 0/0, or return NaN/∞.
 //! * Every input is validated; bad input is a [`ManipulabilityError`], never a panic.
 
-mod ellipsoid;
+pub(crate) mod ellipsoid;
 mod error;
+mod jacobi;
 mod mesh;
 mod sensitivity;
 mod weighting;
