@@ -4,6 +4,8 @@
 //! `manipulability` is the pure math of the paper (Shahriari et al., IROS 2024): ellipsoid
 //! radius r, pseudo-ellipsoid radius l, their sensitivities and surface meshes.
 
+pub mod assess;
+pub mod kinematics;
 pub mod manipulability;
 pub mod runtime;
 pub mod simulate;

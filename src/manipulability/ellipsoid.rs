@@ -171,6 +171,7 @@ impl Ellipsoid {
     }
 
     /// Velocity ellipsoid of a fixed-size m×n Jacobian, without allocation.
+    #[allow(clippy::needless_range_loop)] // (a, b) index the symmetric core
     pub fn from_static_jacobian<const M: usize, const N: usize>(
         jacobian: &SMatrix<f64, M, N>,
         tolerance: Tolerance,

@@ -29,6 +29,8 @@ pub(crate) fn symmetric_eigen(a: &mut Square, n: usize) -> ([f64; MAX_DIM], Squa
     }
 }
 
+// Index loops mirror the (p, q) notation of the rotation formulas.
+#[allow(clippy::needless_range_loop)]
 fn kernel<const N: usize>(a: &mut Square) -> ([f64; MAX_DIM], Square) {
     let n = N;
     let mut v = [[0.0; MAX_DIM]; MAX_DIM];

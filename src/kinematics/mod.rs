@@ -1,0 +1,30 @@
+//! Kinematics of the arm model of CONVENTIONS.md (after Lenarčič & Umek 1994, as in the paper).
+//!
+//! * [`frames`]: the torso frame B and the gravity-aligned assessment frame A built from 3-D
+//!   keypoints in the camera frame C;
+//! * [`arm`]: joint angles q1…q4 from shoulder/elbow/wrist, forward kinematics and the analytic
+//!   Jacobians of the reduced (q1, q2, q4; 3×3) and full (q1…q4; 3×4) models.
+//!
+//! Everything is in metres and radians; vectors are expressed in the frame their name says.
+
+pub mod arm;
+pub mod frames;
+
+pub use arm::{ArmAngles, ArmModel, ArmModelKind, Side};
+pub use frames::{AssessmentFrame, BodyPoints, TorsoFrame};
+
+use thiserror::Error;
+
+/// Why a frame or an arm state could not be built.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum KinematicsError {
+    /// A keypoint the computation needs is missing.
+    #[error("missing keypoint: {0}")]
+    MissingKeypoint(&'static str),
+    /// Two keypoints coincide, or are parallel to the up direction, so no frame exists.
+    #[error("degenerate geometry: {0}")]
+    Degenerate(&'static str),
+    /// A keypoint or direction holds NaN or ±∞.
+    #[error("non-finite input: {0}")]
+    NonFinite(&'static str),
+}
