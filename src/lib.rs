@@ -9,3 +9,4 @@ pub mod kinematics;
 pub mod manipulability;
 pub mod runtime;
 pub mod simulate;
+pub mod sink;
