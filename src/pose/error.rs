@@ -1,0 +1,51 @@
+//! Errors of the pose module.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong in a pose backend. No backend panics on bad input or a bad
+/// model file; it returns one of these.
+#[derive(Debug, thiserror::Error)]
+pub enum PoseError {
+    /// The model file does not exist (or cannot be read).
+    #[error("pose model not found at {path}")]
+    ModelNotFound {
+        /// Where it was looked for.
+        path: PathBuf,
+    },
+    /// The ONNX Runtime shared library could not be loaded or initialised.
+    #[error("ONNX Runtime unavailable: {0}")]
+    Runtime(String),
+    /// ONNX Runtime refused the model file (not an ONNX model, corrupt, unsupported ops).
+    #[error("cannot load pose model {path}: {source}")]
+    ModelLoad {
+        /// The model file.
+        path: PathBuf,
+        /// ONNX Runtime's error.
+        #[source]
+        source: ort::Error,
+    },
+    /// The model loaded but its inputs/outputs are not the ones this backend needs.
+    #[error("pose model {path} has the wrong interface: {detail}")]
+    ModelInterface {
+        /// The model file.
+        path: PathBuf,
+        /// What was expected and found.
+        detail: String,
+    },
+    /// The frame's size does not match its pixel buffer.
+    #[error("invalid RGB8 image: {width}x{height} with {len} bytes")]
+    InvalidImage {
+        /// Claimed width.
+        width: u32,
+        /// Claimed height.
+        height: u32,
+        /// Length of the pixel buffer.
+        len: usize,
+    },
+    /// Inference failed at run time.
+    #[error("pose inference failed: {0}")]
+    Inference(#[from] ort::Error),
+    /// Cropping (OpenCV) failed.
+    #[error("crop failed: {0}")]
+    Crop(#[from] opencv::Error),
+}

@@ -1,0 +1,38 @@
+//! Pose estimation: RGB frames in, BODY-25 keypoints of the subject out.
+//!
+//! - [`body25`]: the output types ([`Body25`], [`Keypoint`], [`Person`]) in OpenPose BODY-25
+//!   order (`CONVENTIONS.md`); a missing keypoint has confidence 0.
+//! - [`PoseModel`]: the backend trait — one RGB8 frame in, persons out. Backends may keep
+//!   state across frames (tracking); [`PoseModel::reset`] forgets it.
+//! - [`select`]: which person is the subject, and keeping their identity across frames.
+//! - [`blazepose`]: the default backend, MediaPipe BlazePose GHUM full (bundled ONNX model,
+//!   `models/blazepose_landmark_full.onnx`), a single-subject tracker.
+//! - [`roi`]: rotated square crops and their affine maps; [`runtime`]: ONNX Runtime set-up.
+
+pub mod blazepose;
+pub mod body25;
+mod error;
+mod image;
+pub mod roi;
+pub mod runtime;
+pub mod select;
+
+pub use blazepose::{BlazePose, BlazePoseConfig};
+pub use body25::{Body25, Joint, Keypoint, Person, BODY25_LEN, BODY25_NAMES};
+pub use error::PoseError;
+pub use image::RgbImage;
+pub use select::{SelectionPolicy, SubjectSelector};
+
+/// A pose backend: one RGB8 frame in, the persons found in it out (pixel coordinates of that
+/// frame, BODY-25 order). Backends may track across frames, so frames of one capture must be
+/// given in order; call [`PoseModel::reset`] between captures.
+pub trait PoseModel {
+    /// Short name of the backend, for logs and outputs.
+    fn name(&self) -> &str;
+
+    /// Estimates the persons in `frame`. An empty vector means nobody was found.
+    fn estimate(&mut self, frame: RgbImage<'_>) -> Result<Vec<Person>, PoseError>;
+
+    /// Forgets all state carried between frames (tracks, identities).
+    fn reset(&mut self) {}
+}
