@@ -158,6 +158,21 @@ impl Estimate {
     }
 }
 
+/// One run of the landmark model on one crop ([`BlazePose::estimate_in_roi`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RoiEstimate {
+    /// Pose presence in [0, 1].
+    pub presence: f32,
+    /// The 33 BlazePose landmarks, image pixels (centre convention).
+    pub landmarks: Vec<[f32; 2]>,
+    /// sigmoid(visibility) of the 33 landmarks.
+    pub visibility: Vec<f32>,
+    /// The landmarks mapped to BODY-25.
+    pub body: Body25,
+    /// The crop the tracker would use on the next frame.
+    pub next_roi: Option<Roi>,
+}
+
 /// The BlazePose backend: crop, infer, decode, track. See the module docs.
 pub struct BlazePose {
     session: Session,
@@ -220,6 +235,31 @@ impl BlazePose {
     /// Whether a subject is currently tracked.
     pub fn is_tracking(&self) -> bool {
         self.track.is_some()
+    }
+
+    /// Runs the landmark model once on a given crop, without tracking or acquisition (for an
+    /// externally supplied ROI, e.g. from a detector, and for parity tests). Coordinates are
+    /// in the public pixel convention. Unlike [`PoseModel::estimate`], this reports the
+    /// landmarks whatever the presence; the caller decides.
+    pub fn estimate_in_roi(
+        &mut self,
+        frame: RgbImage<'_>,
+        roi: &Roi,
+    ) -> Result<RoiEstimate, PoseError> {
+        let size = (frame.width(), frame.height());
+        let mat =
+            Mat::new_rows_cols_with_bytes::<Vec3b>(size.1 as i32, size.0 as i32, frame.data())?;
+        let est = self.run_roi(&mat, size, roi)?;
+        Ok(RoiEstimate {
+            presence: est.presence,
+            landmarks: est.points[..33]
+                .iter()
+                .map(|p| [p[0] - 0.5, p[1] - 0.5])
+                .collect(),
+            visibility: est.visibility[..33].to_vec(),
+            body: to_body25(&est.points, &est.visibility),
+            next_roi: est.next_roi(self.config.roi_scale),
+        })
     }
 
     /// Crops `roi` from `frame`, runs the model, decodes to image coordinates.
