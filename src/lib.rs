@@ -7,6 +7,7 @@
 pub mod assess;
 pub mod kinematics;
 pub mod manipulability;
+pub mod pose;
 pub mod runtime;
 pub mod simulate;
 pub mod sink;

@@ -79,7 +79,7 @@ pub fn environment() -> Result<&'static Environment, RuntimeError> {
 }
 
 /// Opens an ONNX model for CPU inference with `threads` intra-op threads and full graph
-/// optimisation.
+/// optimisation (level 3, which includes the layout transformations).
 pub fn load_session(model: &Path, threads: usize) -> Result<Session, RuntimeError> {
     if !model.is_file() {
         return Err(RuntimeError::ModelMissing(model.to_path_buf()));
@@ -91,7 +91,7 @@ pub fn load_session(model: &Path, threads: usize) -> Result<Session, RuntimeErro
     };
     Session::builder(env)
         .map_err(|e| invalid(e.to_string()))?
-        .with_optimization_level(GraphOptimizationLevel::All)
+        .with_optimization_level(GraphOptimizationLevel::Level3)
         .map_err(|e| invalid(e.to_string()))?
         .with_intra_threads(threads.max(1))
         .map_err(|e| invalid(e.to_string()))?
