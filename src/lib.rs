@@ -11,3 +11,4 @@ pub mod pose;
 pub mod runtime;
 pub mod simulate;
 pub mod sink;
+pub mod lift;

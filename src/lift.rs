@@ -1,0 +1,279 @@
+//! Lift: 2-D keypoints + depth aligned to colour → 3-D keypoints in the colour camera frame.
+//!
+//! Two effects dominate the error of naive per-pixel lifting and are handled here:
+//!
+//! 1. **Holes, edges and thin limbs.** The depth at a keypoint is taken from a small window
+//!    around it, clustered by depth gaps, so that background seen past a thin limb is not
+//!    averaged in: the cluster holding the keypoint's own pixel wins, else the front-most
+//!    populated cluster. A keypoint without valid depth is *missing*, never a point at the
+//!    camera centre.
+//! 2. **Surface vs joint centre, and self-occlusion.** The camera sees skin or clothing a few
+//!    centimetres in front of the joint centre, so each measured point is pushed back along its
+//!    viewing ray by a typical half-thickness of that joint. When a limb points at the camera,
+//!    the elbow's pixel shows the hand in front of it: the elbow is then *constrained* — placed
+//!    on its viewing ray at upper-arm length from the shoulder and forearm length from the
+//!    wrist, with the lengths calibrated over the session — instead of measured.
+//!
+//! Each keypoint records how its 3-D position was obtained ([`DepthSource`]) so a reviewer can
+//! see it in the log.
+
+use nalgebra::Vector3;
+use serde::Serialize;
+
+/// How a 3-D keypoint was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DepthSource {
+    /// Depth measured around the keypoint's pixel.
+    Measured,
+    /// Placed on its viewing ray from segment-length constraints (occluded or inconsistent).
+    Constrained,
+    /// Given directly in 3-D (e.g. ground-truth or OpenPose 3-D keypoints).
+    Given,
+    /// No usable depth: the keypoint is missing.
+    Missing,
+}
+
+/// A lifted keypoint.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Keypoint3d {
+    /// Position in the colour camera frame (m); `None` when missing.
+    pub position: Option<[f64; 3]>,
+    /// How it was obtained.
+    pub source: DepthSource,
+    /// Valid depth samples in the window (0 when not measured).
+    pub samples: u16,
+}
+
+impl Keypoint3d {
+    /// A missing keypoint.
+    pub const MISSING: Keypoint3d = Keypoint3d {
+        position: None,
+        source: DepthSource::Missing,
+        samples: 0,
+    };
+
+    /// The position as a vector.
+    pub fn vector(&self) -> Option<Vector3<f64>> {
+        self.position.map(Vector3::from)
+    }
+}
+
+/// A depth image aligned to the colour image (same size), raw units and their scale.
+#[derive(Debug, Clone, Copy)]
+pub struct AlignedDepth<'a> {
+    /// Width (= colour width).
+    pub width: u32,
+    /// Height (= colour height).
+    pub height: u32,
+    /// Row-major raw depth, 0 = invalid.
+    pub data: &'a [u16],
+    /// Metres per unit (float32 as the SDK computes depth: `raw * scale` in f32).
+    pub scale: f32,
+}
+
+/// Parameters of the depth lookup.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LiftOptions {
+    /// Window half-size in pixels (window is (2r+1)²).
+    pub window_radius: i32,
+    /// A jump larger than this (m) between sorted window depths separates two surfaces.
+    pub cluster_gap_m: f64,
+    /// Minimum share of the window's valid samples for the front-most cluster to be used when
+    /// the keypoint's own pixel has no depth.
+    pub min_cluster_share: f64,
+    /// Valid depth range (m).
+    pub min_depth_m: f64,
+    /// Valid depth range (m).
+    pub max_depth_m: f64,
+}
+
+impl Default for LiftOptions {
+    fn default() -> Self {
+        LiftOptions {
+            window_radius: 3,
+            cluster_gap_m: 0.04,
+            min_cluster_share: 0.2,
+            min_depth_m: 0.2,
+            max_depth_m: 10.0,
+        }
+    }
+}
+
+/// Typical distance (m) from the visible surface to the joint centre, along the viewing ray,
+/// for BODY-25 keypoints (0 for face points, which are on the surface).
+pub fn surface_offset_m(body25_index: usize) -> f64 {
+    match body25_index {
+        1 => 0.05,            // neck
+        2 | 5 => 0.045,       // shoulders
+        3 | 6 => 0.035,       // elbows
+        4 | 7 => 0.025,       // wrists
+        8 | 9 | 12 => 0.08,   // hips
+        10 | 13 => 0.045,     // knees
+        11 | 14 => 0.035,     // ankles
+        _ => 0.0,
+    }
+}
+
+/// The robust depth (m) seen at colour pixel `(u, v)`: `(depth, valid samples)`, or `None`.
+pub fn depth_at(depth: &AlignedDepth, u: f64, v: f64, opts: &LiftOptions) -> Option<(f64, u16)> {
+    if !(u.is_finite() && v.is_finite()) {
+        return None;
+    }
+    // Pixel centres at integers (librealsense convention).
+    let (cu, cv) = (u.round() as i64, v.round() as i64);
+    let (w, h) = (depth.width as i64, depth.height as i64);
+    if cu < 0 || cv < 0 || cu >= w || cv >= h {
+        return None;
+    }
+    let at = |x: i64, y: i64| -> Option<f64> {
+        if x < 0 || y < 0 || x >= w || y >= h {
+            return None;
+        }
+        let raw = *depth.data.get((y * w + x) as usize)?;
+        let m = (raw as f32 * depth.scale) as f64;
+        (raw != 0 && m >= opts.min_depth_m && m <= opts.max_depth_m).then_some(m)
+    };
+    let r = opts.window_radius as i64;
+    let mut samples: Vec<f64> = Vec::with_capacity(((2 * r + 1) * (2 * r + 1)) as usize);
+    for y in cv - r..=cv + r {
+        for x in cu - r..=cu + r {
+            if let Some(m) = at(x, y) {
+                samples.push(m);
+            }
+        }
+    }
+    if samples.is_empty() {
+        return None;
+    }
+    samples.sort_by(f64::total_cmp);
+    // Split into surfaces at gaps.
+    let mut clusters: Vec<&[f64]> = Vec::new();
+    let mut start = 0;
+    for i in 1..=samples.len() {
+        if i == samples.len() || samples[i] - samples[i - 1] > opts.cluster_gap_m {
+            clusters.push(&samples[start..i]);
+            start = i;
+        }
+    }
+    let centre = at(cu, cv);
+    let chosen = match centre {
+        Some(c) => clusters.iter().find(|cl| cl[0] <= c && c <= cl[cl.len() - 1]).copied(),
+        None => {
+            let min = ((samples.len() as f64) * opts.min_cluster_share).ceil() as usize;
+            clusters.iter().find(|cl| cl.len() >= min.max(1)).copied()
+        }
+    }?;
+    Some((chosen[chosen.len() / 2], chosen.len() as u16))
+}
+
+/// Lifts one keypoint: robust depth, deprojection through `deproject(pixel, depth) → point`
+/// (the colour camera's model), then the surface-to-centre offset along the viewing ray.
+pub fn lift_keypoint(
+    index: usize,
+    pixel: Option<[f64; 2]>,
+    depth: &AlignedDepth,
+    deproject: &dyn Fn([f64; 2], f64) -> [f64; 3],
+    opts: &LiftOptions,
+) -> Keypoint3d {
+    let Some(px) = pixel else {
+        return Keypoint3d::MISSING;
+    };
+    let Some((d, samples)) = depth_at(depth, px[0], px[1], opts) else {
+        return Keypoint3d::MISSING;
+    };
+    let p = Vector3::from(deproject(px, d));
+    let n = p.norm();
+    if !(n.is_finite() && n > 0.0) {
+        return Keypoint3d::MISSING;
+    }
+    let p = p * ((n + surface_offset_m(index)) / n);
+    Keypoint3d {
+        position: Some([p.x, p.y, p.z]),
+        source: DepthSource::Measured,
+        samples,
+    }
+}
+
+/// The point on the ray `t·ray` (t > 0) that best satisfies `|E − S| = upper` and
+/// `|E − W| = fore`; `prefer_t` (e.g. the measured or previous depth along the ray) breaks the
+/// two-fold ambiguity. Returns `(t, residual)` with the RMS length error (m).
+pub fn place_on_ray(
+    ray: &Vector3<f64>,
+    shoulder: &Vector3<f64>,
+    wrist: &Vector3<f64>,
+    upper: f64,
+    fore: f64,
+    prefer_t: Option<f64>,
+) -> Option<(f64, f64)> {
+    let ray = ray.try_normalize(1e-12)?;
+    let cost = |t: f64| {
+        let e = ray * t;
+        let a = (e - shoulder).norm() - upper;
+        let b = (e - wrist).norm() - fore;
+        a * a + b * b
+    };
+    // Local minima of a 1-D cost on a fine grid, refined by golden-section search.
+    let (lo, hi) = (0.1, 8.0);
+    let steps = 800;
+    let dt = (hi - lo) / steps as f64;
+    let values: Vec<f64> = (0..=steps).map(|k| cost(lo + k as f64 * dt)).collect();
+    let mut minima = Vec::new();
+    for k in 1..steps {
+        if values[k] <= values[k - 1] && values[k] <= values[k + 1] {
+            let (mut a, mut b) = (lo + (k - 1) as f64 * dt, lo + (k + 1) as f64 * dt);
+            let g = 0.5 * (5f64.sqrt() - 1.0);
+            for _ in 0..40 {
+                let (c, d) = (b - g * (b - a), a + g * (b - a));
+                if cost(c) < cost(d) {
+                    b = d;
+                } else {
+                    a = c;
+                }
+            }
+            let t = 0.5 * (a + b);
+            minima.push((t, (cost(t) / 2.0).sqrt()));
+        }
+    }
+    if minima.is_empty() {
+        return None;
+    }
+    let best_residual = minima.iter().map(|m| m.1).fold(f64::INFINITY, f64::min);
+    // Among near-equally good solutions, take the one nearest the preferred depth.
+    let good: Vec<_> = minima.into_iter().filter(|m| m.1 <= best_residual + 0.01).collect();
+    let pick = match prefer_t {
+        Some(p) => good.iter().min_by(|a, b| (a.0 - p).abs().total_cmp(&(b.0 - p).abs())),
+        None => good.iter().min_by(|a, b| a.1.total_cmp(&b.1)),
+    }?;
+    Some(*pick)
+}
+
+/// Running per-session estimate of one segment length (median of accepted samples).
+#[derive(Debug, Clone, Default)]
+pub struct SegmentLength {
+    samples: Vec<f64>,
+}
+
+impl SegmentLength {
+    /// Adds a measured length if it is anthropometrically plausible (`[lo, hi]` m).
+    pub fn add(&mut self, length: f64, lo: f64, hi: f64) {
+        if length.is_finite() && (lo..=hi).contains(&length) && self.samples.len() < 100_000 {
+            self.samples.push(length);
+        }
+    }
+
+    /// The median so far, if at least `min_samples` were accepted.
+    pub fn median(&self, min_samples: usize) -> Option<f64> {
+        if self.samples.len() < min_samples.max(1) {
+            return None;
+        }
+        let mut s = self.samples.clone();
+        s.sort_by(f64::total_cmp);
+        Some(s[s.len() / 2])
+    }
+
+    /// Number of accepted samples.
+    pub fn count(&self) -> usize {
+        self.samples.len()
+    }
+}
