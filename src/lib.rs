@@ -4,3 +4,5 @@
 //! `manipulability` is the pure math of the paper (Shahriari et al., IROS 2024): ellipsoid
 //! radius r, pseudo-ellipsoid radius l, their sensitivities and surface meshes.
 
+pub mod camera;
+pub mod source;

@@ -1,0 +1,471 @@
+//! Depth → colour alignment (what `rs2::align(RS2_STREAM_COLOR)` produces) and a per-pixel
+//! lookup of the same result.
+//!
+//! Every non-zero depth pixel is mapped to a rectangle ("footprint") of colour pixels by
+//! projecting its top-left (`x − 0.5, y − 0.5`) and bottom-right (`x + 0.5, y + 0.5`) corners
+//! into the colour image; every colour pixel in the rectangle receives the depth value, keeping
+//! the minimum (nearest surface) where footprints overlap. Pixels no footprint reaches stay 0.
+//!
+//! The SDK has three implementations that give slightly different images (about 2.4 % of
+//! pixels differ between them), so [`AlignMethod`] selects which one to reproduce:
+//!
+//! * [`AlignMethod::Generic`]: the portable `align.cpp` path. Full distortion models on both
+//!   sides; corners rounded with `(int)(u + 0.5)`; a footprint that leaves the colour image is
+//!   dropped whole.
+//! * [`AlignMethod::SdkX86Rounding`] (SDK ≤ 2.57, the x86 wheels' SSE path) and
+//!   [`AlignMethod::SdkX86Truncating`] (SDK ≥ 2.58.1): depth is deprojected as pinhole (inverse
+//!   Brown-Conrady depth distortion is applied forward, as the SDK's precomputed maps do),
+//!   colour distortion is ignored unless it is modified Brown-Conrady, the transform sums in the
+//!   SSE order `r0·x + (r3·y + (r6·z + t0))`, the bottom-right corner is only projected when the
+//!   depth camera has fewer pixels per degree than the colour camera (otherwise the footprint is
+//!   one pixel), footprints are clipped at the border rather than dropped, and `u + 0.5` is
+//!   converted to an integer by round-half-even (≤ 2.57) or truncation (≥ 2.58).
+//!
+//! The SSE modified-Brown-Conrady distortion uses the x-tangential term for y as well; we
+//! reproduce that quirk in the SDK modes because the goal is "what the SDK gives", and keep the
+//! correct formula in [`AlignMethod::Generic`].
+//!
+//! [`AlignContext::depth_at_color_pixel`] answers "which depth does the aligned frame hold at
+//! colour pixel (u, v)" by evaluating only the depth pixels near the epipolar segment of (u, v)
+//! for the given depth range (a few hundred instead of the whole frame); it calls the same
+//! footprint function as the whole-frame alignment, so both agree exactly.
+
+use super::intrinsics::{DistortionModel, Extrinsics, Intrinsics};
+use super::projection::{
+    deproject_pixel_to_point, project_point_to_pixel, transform_point_to_point,
+};
+use super::CameraError;
+
+/// Which SDK implementation of depth → colour alignment to reproduce.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum AlignMethod {
+    /// The portable reference implementation (`align.cpp`), exact camera models.
+    Generic,
+    /// The x86 SSE path of SDK ≤ 2.57 (round-half-even of `u + 0.5`).
+    SdkX86Rounding,
+    /// The x86 SSE path of SDK ≥ 2.58.1 (truncation of `u + 0.5`); the default, since it is
+    /// what current pyrealsense2 wheels compute.
+    #[default]
+    SdkX86Truncating,
+}
+
+/// Precomputed state for aligning depth frames of one stream pair.
+#[derive(Debug, Clone)]
+pub struct AlignContext {
+    depth: Intrinsics,
+    color: Intrinsics,
+    depth_to_color: Extrinsics,
+    color_to_depth: Extrinsics,
+    depth_scale: f32,
+    method: AlignMethod,
+    /// SSE paths: whether the bottom-right corner is projected (else footprint = 1 pixel).
+    two_corners: bool,
+}
+
+/// Inclusive rectangle of colour pixels covered by one depth pixel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Footprint {
+    x0: i32,
+    y0: i32,
+    x1: i32,
+    y1: i32,
+}
+
+/// `f32 → i32` as `cvtps_epi32`/`cvttps_epi32` do: NaN and out-of-range give `i32::MIN`.
+fn sse_to_int(v: f32, truncate: bool) -> i32 {
+    let r = if truncate {
+        v.trunc()
+    } else {
+        v.round_ties_even()
+    };
+    if r.is_finite() && r >= i32::MIN as f32 && r < i32::MAX as f32 {
+        r as i32
+    } else {
+        i32::MIN
+    }
+}
+
+impl AlignContext {
+    /// Prepares alignment of depth (raw units × `depth_scale` metres) into the colour camera.
+    pub fn new(
+        depth: Intrinsics,
+        color: Intrinsics,
+        depth_to_color: Extrinsics,
+        depth_scale: f32,
+        method: AlignMethod,
+    ) -> Self {
+        let two_corners = match method {
+            AlignMethod::Generic => true,
+            _ => {
+                let fd = depth.fov_deg();
+                let fc = color.fov_deg();
+                let ppa_d = [depth.width as f32 / fd[0], depth.height as f32 / fd[1]];
+                let ppa_c = [color.width as f32 / fc[0], color.height as f32 / fc[1]];
+                let special = (depth.width, depth.height, color.width, color.height)
+                    == (640, 240, 320, 180)
+                    || (depth.width, depth.height, color.width, color.height)
+                        == (640, 480, 640, 360);
+                ppa_d[0] < ppa_c[0] || ppa_d[1] < ppa_c[1] || special
+            }
+        };
+        Self {
+            depth,
+            color,
+            color_to_depth: depth_to_color.inverse(),
+            depth_to_color,
+            depth_scale,
+            method,
+            two_corners,
+        }
+    }
+
+    /// The method this context reproduces.
+    pub fn method(&self) -> AlignMethod {
+        self.method
+    }
+
+    /// Intrinsics of the aligned image (the colour camera's).
+    pub fn aligned_intrinsics(&self) -> Intrinsics {
+        self.color
+    }
+
+    /// Generic path: footprint of depth pixel (x, y), or `None` if it leaves the image.
+    fn footprint_generic(&self, x: i32, y: i32, depth_m: f32) -> Option<Footprint> {
+        let corner = |off: f32| {
+            let p =
+                deproject_pixel_to_point(&self.depth, [x as f32 + off, y as f32 + off], depth_m);
+            let q = transform_point_to_point(&self.depth_to_color, p);
+            let px = project_point_to_pixel(&self.color, q);
+            // C's (int) cast truncates toward zero; NaN/overflow are undefined there: treat as
+            // outside the image.
+            let conv = |v: f32| {
+                let w = v + 0.5;
+                if w.is_finite() && w > i32::MIN as f32 && w < i32::MAX as f32 {
+                    Some(w as i32)
+                } else {
+                    None
+                }
+            };
+            Some((conv(px[0])?, conv(px[1])?))
+        };
+        let (x0, y0) = corner(-0.5)?;
+        let (x1, y1) = corner(0.5)?;
+        if x0 < 0 || y0 < 0 || x1 >= self.color.width as i32 || y1 >= self.color.height as i32 {
+            return None;
+        }
+        Some(Footprint { x0, y0, x1, y1 })
+    }
+
+    /// SSE paths: one corner of depth pixel (x, y) mapped to a colour pixel index pair.
+    fn sse_corner(&self, x: i32, y: i32, off: f32, raw: u16) -> (i32, i32) {
+        let d = &self.depth;
+        let mut mx = (x as f32 + off - d.ppx) / d.fx;
+        let mut my = (y as f32 + off - d.ppy) / d.fy;
+        if d.model == DistortionModel::InverseBrownConrady {
+            let c = &d.coeffs;
+            let r2 = mx * mx + my * my;
+            let f = 1.0 + c[0] * r2 + c[1] * r2 * r2 + c[4] * r2 * r2 * r2;
+            let ux = mx * f + 2.0 * c[2] * mx * my + c[3] * (r2 + 2.0 * mx * mx);
+            let uy = my * f + 2.0 * c[3] * mx * my + c[2] * (r2 + 2.0 * my * my);
+            mx = ux;
+            my = uy;
+        }
+        let depth = raw as f32 * self.depth_scale;
+        let (px, py) = (depth * mx, depth * my);
+        let r = &self.depth_to_color.rotation;
+        let t = &self.depth_to_color.translation;
+        let ox = r[0] * px + (r[3] * py + (r[6] * depth + t[0]));
+        let oy = r[1] * px + (r[4] * py + (r[7] * depth + t[1]));
+        let oz = r[2] * px + (r[5] * py + (r[8] * depth + t[2]));
+        let mut u = ox / oz;
+        let mut v = oy / oz;
+        let k = &self.color;
+        if k.model == DistortionModel::ModifiedBrownConrady {
+            let c = &k.coeffs;
+            let r2 = u * u + v * v;
+            let r3 = c[1] * (r2 * r2) + c[4] * (r2 * (r2 * r2));
+            let f = 1.0 + (c[0] * r2 + r3);
+            let xf = u * f;
+            let yf = v * f;
+            let r4 = c[3] * (r2 + 2.0 * (xf * xf));
+            let dx = xf + (2.0 * (c[2] * (xf * yf)) + r4);
+            // The SDK's SSE code adds the x-tangential term r4 to y as well.
+            let dy = yf + (2.0 * (c[3] * (xf * yf)) + r4);
+            u = dx;
+            v = dy;
+        }
+        let pu = u * k.fx + k.ppx;
+        let pv = v * k.fy + k.ppy;
+        let truncate = self.method == AlignMethod::SdkX86Truncating;
+        (
+            sse_to_int(pu + 0.5, truncate),
+            sse_to_int(pv + 0.5, truncate),
+        )
+    }
+
+    /// Footprint of depth pixel (x, y) with raw value `raw` (non-zero), clipped to the colour
+    /// image for the SSE paths; `None` if it covers no colour pixel.
+    fn footprint(&self, x: i32, y: i32, raw: u16) -> Option<Footprint> {
+        if raw == 0 {
+            return None;
+        }
+        let fp = match self.method {
+            AlignMethod::Generic => {
+                return self.footprint_generic(x, y, self.depth_scale * raw as f32);
+            }
+            _ => {
+                let (x0, y0) = self.sse_corner(x, y, -0.5, raw);
+                let (x1, y1) = if self.two_corners {
+                    self.sse_corner(x, y, 0.5, raw)
+                } else {
+                    (x0, y0)
+                };
+                Footprint {
+                    x0: x0.max(0),
+                    y0: y0.max(0),
+                    x1: x1.min(self.color.width as i32 - 1),
+                    y1: y1.min(self.color.height as i32 - 1),
+                }
+            }
+        };
+        (fp.x0 <= fp.x1 && fp.y0 <= fp.y1).then_some(fp)
+    }
+
+    fn check_depth(&self, depth: &[u16]) -> Result<(), CameraError> {
+        if depth.len() != self.depth.pixel_count() {
+            return Err(CameraError::BufferSize {
+                width: self.depth.width,
+                height: self.depth.height,
+                expected: self.depth.pixel_count(),
+                actual: depth.len(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Aligns a whole depth frame (raw units, row-major) to the colour camera; the result has
+    /// the colour image's size and holds raw depth units (0 = no depth).
+    pub fn align(&self, depth: &[u16]) -> Result<Vec<u16>, CameraError> {
+        self.check_depth(depth)?;
+        let cw = self.color.width as usize;
+        let mut out = vec![0u16; self.color.pixel_count()];
+        let dw = self.depth.width as usize;
+        for (i, &raw) in depth.iter().enumerate() {
+            let Some(fp) = self.footprint((i % dw) as i32, (i / dw) as i32, raw) else {
+                continue;
+            };
+            for y in fp.y0..=fp.y1 {
+                let row = y as usize * cw;
+                for x in fp.x0..=fp.x1 {
+                    let o = &mut out[row + x as usize];
+                    if *o == 0 || raw < *o {
+                        *o = raw;
+                    }
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// The raw depth that [`AlignContext::align`] would put at colour pixel `(u, v)`
+    /// (integers, pixel centres), considering depth values between `min_m` and `max_m` metres.
+    /// Returns `Ok(None)` where the aligned frame would hold 0 (or `(u, v)` is outside).
+    ///
+    /// Only depth pixels within a band around the epipolar segment of `(u, v)` are evaluated;
+    /// the band is wide enough (footprint size plus two pixels) that no covering pixel is missed
+    /// for depths inside `[min_m, max_m]`.
+    pub fn depth_at_color_pixel(
+        &self,
+        depth: &[u16],
+        u: i32,
+        v: i32,
+        min_m: f32,
+        max_m: f32,
+    ) -> Result<Option<u16>, CameraError> {
+        self.check_depth(depth)?;
+        if u < 0 || v < 0 || u >= self.color.width as i32 || v >= self.color.height as i32 {
+            return Ok(None);
+        }
+        // The SSE paths project without colour distortion: search with the same model.
+        let mut color = self.color;
+        if self.method != AlignMethod::Generic
+            && color.model != DistortionModel::ModifiedBrownConrady
+        {
+            color.model = DistortionModel::None;
+        }
+        let end = |z: f32| {
+            let p = deproject_pixel_to_point(&color, [u as f32, v as f32], z);
+            let q = transform_point_to_point(&self.color_to_depth, p);
+            project_point_to_pixel(&self.depth, q)
+        };
+        let a = end(min_m.max(1e-3));
+        let b = end(max_m.max(min_m.max(1e-3)));
+        if !(a.iter().chain(b.iter()).all(|v| v.is_finite())) {
+            return Ok(None);
+        }
+        // Depth pixels per colour pixel, plus slack for rounding and distortion.
+        let ratio = (self.depth.fx / self.color.fx)
+            .max(self.depth.fy / self.color.fy)
+            .max(1.0);
+        let margin = 2.0 + 2.0 * ratio;
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let len2 = dx * dx + dy * dy;
+        let dw = self.depth.width as i32;
+        let dh = self.depth.height as i32;
+        let xmin = ((a[0].min(b[0]) - margin).floor() as i32).max(0);
+        let xmax = ((a[0].max(b[0]) + margin).ceil() as i32).min(dw - 1);
+        let ymin = ((a[1].min(b[1]) - margin).floor() as i32).max(0);
+        let ymax = ((a[1].max(b[1]) + margin).ceil() as i32).min(dh - 1);
+        let mut best: Option<u16> = None;
+        for y in ymin..=ymax {
+            for x in xmin..=xmax {
+                // Distance from (x, y) to the segment a-b.
+                let (px, py) = (x as f32 - a[0], y as f32 - a[1]);
+                let s = if len2 > 0.0 {
+                    ((px * dx + py * dy) / len2).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let (ex, ey) = (px - s * dx, py - s * dy);
+                if ex * ex + ey * ey > margin * margin {
+                    continue;
+                }
+                let raw = depth[(y * dw + x) as usize];
+                let Some(fp) = self.footprint(x, y, raw) else {
+                    continue;
+                };
+                if fp.x0 <= u && u <= fp.x1 && fp.y0 <= v && v <= fp.y1 {
+                    best = Some(best.map_or(raw, |b| b.min(raw)));
+                }
+            }
+        }
+        Ok(best)
+    }
+}
+
+/// Aligns one depth frame to the colour camera (convenience wrapper around [`AlignContext`]).
+pub fn align_depth_to_color(
+    depth: &[u16],
+    depth_intrinsics: &Intrinsics,
+    depth_scale: f32,
+    depth_to_color: &Extrinsics,
+    color_intrinsics: &Intrinsics,
+    method: AlignMethod,
+) -> Result<Vec<u16>, CameraError> {
+    AlignContext::new(
+        *depth_intrinsics,
+        *color_intrinsics,
+        *depth_to_color,
+        depth_scale,
+        method,
+    )
+    .align(depth)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cam(w: u32, h: u32, f: f32) -> Intrinsics {
+        Intrinsics {
+            width: w,
+            height: h,
+            fx: f,
+            fy: f,
+            ppx: (w as f32 - 1.0) / 2.0,
+            ppy: (h as f32 - 1.0) / 2.0,
+            model: DistortionModel::None,
+            coeffs: [0.0; 5],
+        }
+    }
+
+    #[test]
+    fn footprint_of_one_pixel_closed_form() {
+        // Colour has twice the focal length: corner u = 2 (x ± 0.5 − 3.5) + 7.25.
+        // Top-left of x = 4: u + 0.5 = 7.75, bottom-right: 9.75 (same for y with 2.5 / 5.25:
+        // 5.75 and 7.75). Truncation gives 7..=9 × 5..=7, round-half-even 8..=10 × 6..=8.
+        let mut d = cam(8, 6, 10.0);
+        d.ppx = 3.5;
+        d.ppy = 2.5;
+        let mut c = cam(16, 12, 20.0);
+        c.ppx = 7.25;
+        c.ppy = 5.25;
+        let mut depth = vec![0u16; 48];
+        depth[3 * 8 + 4] = 1234;
+        for (m, xs, ys) in [
+            (AlignMethod::Generic, 7..=9, 5..=7),
+            (AlignMethod::SdkX86Truncating, 7..=9, 5..=7),
+            (AlignMethod::SdkX86Rounding, 8..=10, 6..=8),
+        ] {
+            let ctx = AlignContext::new(d, c, Extrinsics::identity(), 0.001, m);
+            let out = ctx.align(&depth).expect("sizes match");
+            for y in 0..12 {
+                for x in 0..16 {
+                    let inside = xs.contains(&x) && ys.contains(&y);
+                    let expect = if inside { 1234 } else { 0 };
+                    assert_eq!(out[(y * 16 + x) as usize], expect, "{m:?} ({x},{y})");
+                    let got = ctx.depth_at_color_pixel(&depth, x, y, 0.1, 10.0);
+                    assert_eq!(got, Ok(inside.then_some(1234)), "{m:?} lookup ({x},{y})");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn pure_baseline_shifts_by_disparity() {
+        // Colour camera 0.1 m to the left of depth: p_c = p_d + (0.1, 0, 0);
+        // at 1 m with f = 100 px the image shifts by 10 px.
+        let k = cam(64, 8, 100.0);
+        let mut depth = vec![0u16; 64 * 8];
+        depth[4 * 64 + 20] = 1000;
+        let e = Extrinsics {
+            translation: [0.1, 0.0, 0.0],
+            ..Extrinsics::identity()
+        };
+        for m in [AlignMethod::Generic, AlignMethod::SdkX86Truncating] {
+            let ctx = AlignContext::new(k, k, e, 0.001, m);
+            let out = ctx.align(&depth).expect("sizes match");
+            let hits: Vec<usize> = (0..out.len()).filter(|&i| out[i] != 0).collect();
+            assert!(hits.contains(&(4 * 64 + 30)), "{m:?}: {hits:?}");
+            for &h in &hits {
+                assert!((h % 64).abs_diff(30) <= 1 && (h / 64).abs_diff(4) <= 1);
+                assert_eq!(
+                    ctx.depth_at_color_pixel(&depth, (h % 64) as i32, (h / 64) as i32, 0.2, 10.0),
+                    Ok(Some(1000))
+                );
+            }
+            assert_eq!(ctx.depth_at_color_pixel(&depth, 5, 4, 0.2, 10.0), Ok(None));
+        }
+    }
+
+    #[test]
+    fn wrong_buffer_size_is_an_error() {
+        let k = cam(4, 4, 10.0);
+        let r = align_depth_to_color(
+            &[0; 3],
+            &k,
+            0.001,
+            &Extrinsics::identity(),
+            &k,
+            AlignMethod::Generic,
+        );
+        assert!(matches!(
+            r,
+            Err(CameraError::BufferSize {
+                expected: 16,
+                actual: 3,
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn sse_int_conversion_matches_intrinsics() {
+        assert_eq!(sse_to_int(2.5, false), 2);
+        assert_eq!(sse_to_int(3.5, false), 4);
+        assert_eq!(sse_to_int(2.7, true), 2);
+        assert_eq!(sse_to_int(-0.7, true), 0);
+        assert_eq!(sse_to_int(f32::NAN, true), i32::MIN);
+        assert_eq!(sse_to_int(3e9, false), i32::MIN);
+    }
+}

@@ -1,0 +1,1 @@
+//! Capture sources (placeholder while the camera module lands).
