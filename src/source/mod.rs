@@ -1,1 +1,174 @@
-//! Capture sources (placeholder while the camera module lands).
+//! Capture sources: RealSense recordings and other RGB-D captures as a stream of paired frames.
+//!
+//! Design:
+//! * [`Source`] yields time-ordered [`RgbdFrame`]s one at a time. Sources stream: a ROS1 bag is
+//!   read chunk by chunk (one decompressed chunk in memory), so memory stays bounded whatever
+//!   the file size.
+//! * Colour and depth are paired by timestamp ([`pairing`]): nearest neighbours within half a
+//!   frame period; unpaired and dropped frames are counted in [`PairingStats`], never reused.
+//! * Errors are values ([`SourceError`]) that name the file and what is wrong. A damaged file
+//!   yields every frame before the damage and then the error, then `None`.
+//! * [`open`] picks the reader by content (magic bytes), never by file name.
+//!
+//! Modules: [`rosbag1`] (container), [`rosmsg`] (ROS1 message decoding), [`realsense_bag`]
+//! (RealSense topic layout → frames), [`pixels`] (encodings → RGB8 / raw depth), [`pairing`],
+//! [`frame`] (output types), [`inspect`] (capture summary for `manipulens inspect`).
+
+pub mod frame;
+pub mod inspect;
+pub mod pairing;
+pub mod pixels;
+pub mod realsense_bag;
+pub mod rosbag1;
+pub mod rosmsg;
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+pub use frame::{Calibration, DepthImage, ImuSample, RgbImage, RgbdFrame};
+pub use pairing::{PairingStats, StreamCounts};
+pub use realsense_bag::RealSenseBag;
+pub use rosbag1::BagError;
+
+/// Errors of the sources; every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum SourceError {
+    /// The file could not be opened or read.
+    #[error("{path}: {source}")]
+    Io {
+        /// File.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// Container-level damage (truncation, corrupt chunk …).
+    #[error(transparent)]
+    Bag(#[from] BagError),
+    /// The content is not a capture format this crate reads.
+    #[error("{path}: unknown capture format: {what}")]
+    UnknownFormat {
+        /// File.
+        path: PathBuf,
+        /// What was found.
+        what: String,
+    },
+    /// A required stream is absent.
+    #[error("{path}: no {stream} stream in the capture (streams found: {found})")]
+    MissingStream {
+        /// File.
+        path: PathBuf,
+        /// "depth" or "colour".
+        stream: &'static str,
+        /// The streams that are there.
+        found: String,
+    },
+    /// A stream uses a pixel encoding this crate does not convert.
+    #[error("{path}: {stream} stream has unsupported encoding {encoding:?}")]
+    UnknownEncoding {
+        /// File.
+        path: PathBuf,
+        /// Which stream.
+        stream: String,
+        /// The encoding name.
+        encoding: String,
+    },
+    /// A message could not be decoded.
+    #[error("{path}: bad message on {topic}: {reason}")]
+    Message {
+        /// File.
+        path: PathBuf,
+        /// Topic of the message.
+        topic: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Calibration is missing or inconsistent.
+    #[error("{path}: calibration: {what}")]
+    Calibration {
+        /// File.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+}
+
+/// A capture as a stream of paired colour + depth frames in time order.
+pub trait Source: Send {
+    /// The next pair; `Ok(None)` at the end. After an error that ends the capture (truncation,
+    /// corrupt chunk) the following calls return `Ok(None)`.
+    fn next_frame(&mut self) -> Result<Option<RgbdFrame>, SourceError>;
+    /// Calibration shared by all frames.
+    fn calibration(&self) -> &Arc<Calibration>;
+    /// Pairing counters so far (final once `next_frame` returned `None`).
+    fn stats(&self) -> PairingStats;
+    /// The capture's path.
+    fn path(&self) -> &Path;
+    /// Human-readable format name.
+    fn format_name(&self) -> &'static str;
+}
+
+/// Capture formats recognised by [`sniff`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum CaptureFormat {
+    /// ROS1 bag v2.0 (RealSense SDK ≤ 2.57).
+    RosBag1,
+    /// SQLite database (rosbag2 `.db3`, RealSense SDK ≥ 2.58.1 or realsense-ros).
+    Sqlite,
+    /// MCAP file (rosbag2 with MCAP storage).
+    Mcap,
+    /// A directory (image folder).
+    Directory,
+}
+
+/// Identifies a capture by its content.
+pub fn sniff(path: &Path) -> Result<CaptureFormat, SourceError> {
+    let io = |source| SourceError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    if path.is_dir() {
+        return Ok(CaptureFormat::Directory);
+    }
+    let mut head = [0u8; 16];
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    let mut n = 0;
+    while n < head.len() {
+        match f.read(&mut head[n..]).map_err(io)? {
+            0 => break,
+            k => n += k,
+        }
+    }
+    let head = &head[..n];
+    if head.starts_with(b"#ROSBAG V2.0") {
+        Ok(CaptureFormat::RosBag1)
+    } else if head.starts_with(b"SQLite format 3\0") {
+        Ok(CaptureFormat::Sqlite)
+    } else if head.starts_with(b"\x89MCAP") {
+        Ok(CaptureFormat::Mcap)
+    } else if head.starts_with(b"#ROSBAG") {
+        Err(SourceError::UnknownFormat {
+            path: path.to_path_buf(),
+            what: format!(
+                "ROS bag version {:?} (only 2.0 is supported)",
+                String::from_utf8_lossy(head).trim()
+            ),
+        })
+    } else {
+        Err(SourceError::UnknownFormat {
+            path: path.to_path_buf(),
+            what: format!("unrecognised leading bytes {head:02x?}"),
+        })
+    }
+}
+
+/// Opens any supported capture, choosing the reader by content.
+pub fn open(path: &Path) -> Result<Box<dyn Source>, SourceError> {
+    match sniff(path)? {
+        CaptureFormat::RosBag1 => Ok(Box::new(RealSenseBag::open(path)?)),
+        other => Err(SourceError::UnknownFormat {
+            path: path.to_path_buf(),
+            what: format!("{other:?} captures are recognised but not readable yet"),
+        }),
+    }
+}

@@ -1,0 +1,289 @@
+//! Pairing colour and depth frames by timestamp.
+//!
+//! A colour frame and a depth frame are paired when each is the other's nearest neighbour in
+//! time and they are within half a frame period (of the slower stream). The pairer keeps one
+//! frame of look-ahead per stream, so it can decide without buffering the capture; a frame that
+//! cannot pair is counted as unpaired and dropped — never reused for a second pair. Gaps in a
+//! stream's frame numbers are counted as dropped frames. Input must be in time order per stream;
+//! a frame whose timestamp does not increase is counted and discarded.
+
+use std::collections::VecDeque;
+
+use serde::Serialize;
+
+/// Per-stream counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct StreamCounts {
+    /// Frames received.
+    pub received: u64,
+    /// Frames used in a pair.
+    pub paired: u64,
+    /// Frames that found no partner within the tolerance.
+    pub unpaired: u64,
+    /// Frames missing according to gaps in the frame numbers.
+    pub dropped: u64,
+    /// Frames discarded because their timestamp did not increase.
+    pub out_of_order: u64,
+}
+
+/// Pairing statistics for a capture.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct PairingStats {
+    /// Colour stream counters.
+    pub color: StreamCounts,
+    /// Depth stream counters.
+    pub depth: StreamCounts,
+    /// Pairing tolerance in ms (half the slower stream's frame period).
+    pub tolerance_ms: f64,
+}
+
+/// A frame waiting to be paired.
+#[derive(Debug)]
+pub struct Pending<T> {
+    /// Timestamp in ms.
+    pub t: f64,
+    /// Frame number.
+    pub frame_number: u64,
+    /// Payload.
+    pub item: T,
+}
+
+/// Most frames held per stream before the oldest is given up as unpaired (a stream that stops
+/// must not make the other one accumulate).
+const MAX_PENDING: usize = 16;
+
+/// Incremental colour/depth pairer (see the module docs).
+#[derive(Debug)]
+pub struct Pairer<C, D> {
+    color: VecDeque<Pending<C>>,
+    depth: VecDeque<Pending<D>>,
+    last_color: Option<(f64, u64)>,
+    last_depth: Option<(f64, u64)>,
+    finished: bool,
+    stats: PairingStats,
+}
+
+fn push_checked<T>(
+    q: &mut VecDeque<Pending<T>>,
+    last: &mut Option<(f64, u64)>,
+    counts: &mut StreamCounts,
+    p: Pending<T>,
+) {
+    counts.received += 1;
+    if let Some((t, n)) = *last {
+        if p.t <= t {
+            counts.out_of_order += 1;
+            return;
+        }
+        if p.frame_number > n + 1 {
+            counts.dropped += p.frame_number - n - 1;
+        }
+    }
+    *last = Some((p.t, p.frame_number));
+    q.push_back(p);
+}
+
+impl<C, D> Pairer<C, D> {
+    /// A pairer with the given tolerance (ms).
+    pub fn new(tolerance_ms: f64) -> Self {
+        Self {
+            color: VecDeque::new(),
+            depth: VecDeque::new(),
+            last_color: None,
+            last_depth: None,
+            finished: false,
+            stats: PairingStats {
+                tolerance_ms,
+                ..PairingStats::default()
+            },
+        }
+    }
+
+    /// Tolerance for two streams of the given nominal rates: half the longer period.
+    pub fn tolerance_for_fps(color_fps: u32, depth_fps: u32) -> f64 {
+        let period = |fps: u32| {
+            if fps == 0 {
+                1000.0 / 30.0
+            } else {
+                1000.0 / f64::from(fps)
+            }
+        };
+        0.5 * period(color_fps).max(period(depth_fps))
+    }
+
+    /// Adds a colour frame.
+    pub fn push_color(&mut self, p: Pending<C>) {
+        push_checked(
+            &mut self.color,
+            &mut self.last_color,
+            &mut self.stats.color,
+            p,
+        );
+    }
+
+    /// Adds a depth frame.
+    pub fn push_depth(&mut self, p: Pending<D>) {
+        push_checked(
+            &mut self.depth,
+            &mut self.last_depth,
+            &mut self.stats.depth,
+            p,
+        );
+    }
+
+    /// Declares that no more frames will come; pending frames are then decided.
+    pub fn finish(&mut self) {
+        self.finished = true;
+    }
+
+    /// Statistics so far.
+    pub fn stats(&self) -> &PairingStats {
+        &self.stats
+    }
+
+    /// The next decided pair, if any.
+    pub fn pop(&mut self) -> Option<(Pending<C>, Pending<D>)> {
+        let tol = self.stats.tolerance_ms;
+        loop {
+            while self.color.len() > MAX_PENDING {
+                self.color.pop_front();
+                self.stats.color.unpaired += 1;
+            }
+            while self.depth.len() > MAX_PENDING {
+                self.depth.pop_front();
+                self.stats.depth.unpaired += 1;
+            }
+            let (Some(c), Some(d)) = (self.color.front(), self.depth.front()) else {
+                if self.finished {
+                    self.stats.color.unpaired += self.color.len() as u64;
+                    self.stats.depth.unpaired += self.depth.len() as u64;
+                    self.color.clear();
+                    self.depth.clear();
+                }
+                return None;
+            };
+            if c.t < d.t - tol {
+                self.color.pop_front();
+                self.stats.color.unpaired += 1;
+                continue;
+            }
+            if d.t < c.t - tol {
+                self.depth.pop_front();
+                self.stats.depth.unpaired += 1;
+                continue;
+            }
+            let gap = (c.t - d.t).abs();
+            // Would the next colour frame suit this depth frame better?
+            match self.color.get(1) {
+                Some(c2) if (c2.t - d.t).abs() < gap => {
+                    self.color.pop_front();
+                    self.stats.color.unpaired += 1;
+                    continue;
+                }
+                None if !self.finished => return None,
+                _ => {}
+            }
+            match self.depth.get(1) {
+                Some(d2) if (d2.t - c.t).abs() < gap => {
+                    self.depth.pop_front();
+                    self.stats.depth.unpaired += 1;
+                    continue;
+                }
+                None if !self.finished => return None,
+                _ => {}
+            }
+            let (c, d) = (self.color.pop_front()?, self.depth.pop_front()?);
+            self.stats.color.paired += 1;
+            self.stats.depth.paired += 1;
+            return Some((c, d));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn p(t: f64, n: u64) -> Pending<u64> {
+        Pending {
+            t,
+            frame_number: n,
+            item: n,
+        }
+    }
+
+    fn run(colors: &[(f64, u64)], depths: &[(f64, u64)]) -> (Vec<(u64, u64)>, PairingStats) {
+        let mut pr = Pairer::new(Pairer::<u64, u64>::tolerance_for_fps(30, 30));
+        let mut out = Vec::new();
+        // Interleave by time as a recording would.
+        let mut ev: Vec<(f64, bool, u64)> = colors.iter().map(|&(t, n)| (t, true, n)).collect();
+        ev.extend(depths.iter().map(|&(t, n)| (t, false, n)));
+        ev.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for (t, is_c, n) in ev {
+            if is_c {
+                pr.push_color(p(t, n));
+            } else {
+                pr.push_depth(p(t, n));
+            }
+            while let Some((c, d)) = pr.pop() {
+                out.push((c.item, d.item));
+            }
+        }
+        pr.finish();
+        while let Some((c, d)) = pr.pop() {
+            out.push((c.item, d.item));
+        }
+        (out, *pr.stats())
+    }
+
+    #[test]
+    fn pairs_synchronous_streams() {
+        let c: Vec<_> = (0..10).map(|i| (i as f64 * 33.3, 57 + i)).collect();
+        let d: Vec<_> = (0..10).map(|i| (i as f64 * 33.3 + 1.0, 101 + i)).collect();
+        let (pairs, st) = run(&c, &d);
+        assert_eq!(pairs.len(), 10);
+        assert!(pairs
+            .iter()
+            .enumerate()
+            .all(|(i, &(a, b))| a == 57 + i as u64 && b == 101 + i as u64));
+        assert_eq!(
+            (st.color.unpaired, st.depth.unpaired, st.color.dropped),
+            (0, 0, 0)
+        );
+    }
+
+    #[test]
+    fn dropped_frame_is_counted_not_reused() {
+        let c: Vec<_> = (0..10)
+            .filter(|&i| i != 4)
+            .map(|i| (i as f64 * 33.3, i))
+            .collect();
+        let d: Vec<_> = (0..10).map(|i| (i as f64 * 33.3 + 2.0, 100 + i)).collect();
+        let (pairs, st) = run(&c, &d);
+        assert_eq!(pairs.len(), 9);
+        assert!(!pairs.iter().any(|&(_, dn)| dn == 104), "{pairs:?}");
+        assert_eq!(st.color.dropped, 1);
+        assert_eq!(st.depth.unpaired, 1);
+        let mut seen = std::collections::HashSet::new();
+        assert!(pairs.iter().all(|&(c, _)| seen.insert(c)), "colour reused");
+    }
+
+    #[test]
+    fn far_apart_streams_do_not_pair() {
+        let c: Vec<_> = (0..5).map(|i| (i as f64 * 33.3, i)).collect();
+        let d: Vec<_> = (0..5).map(|i| (i as f64 * 33.3 + 17.0, i)).collect();
+        let (pairs, st) = run(&c, &d);
+        assert!(pairs.is_empty(), "{pairs:?}");
+        assert_eq!(st.color.unpaired + st.color.paired, 5);
+        assert_eq!(st.depth.unpaired, 5);
+    }
+
+    #[test]
+    fn double_rate_depth_pairs_nearest() {
+        let c: Vec<_> = (0..5).map(|i| (i as f64 * 33.3, i)).collect();
+        let d: Vec<_> = (0..10).map(|i| (i as f64 * 16.65 + 1.0, i)).collect();
+        let (pairs, st) = run(&c, &d);
+        assert_eq!(pairs, vec![(0, 0), (1, 2), (2, 4), (3, 6), (4, 8)]);
+        assert_eq!(st.depth.unpaired, 5);
+    }
+}
