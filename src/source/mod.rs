@@ -94,7 +94,7 @@ pub enum SourceError {
 }
 
 /// A capture as a stream of paired colour + depth frames in time order.
-pub trait Source: Send {
+pub trait Source: Send + std::fmt::Debug {
     /// The next pair; `Ok(None)` at the end. After an error that ends the capture (truncation,
     /// corrupt chunk) the following calls return `Ok(None)`.
     fn next_frame(&mut self) -> Result<Option<RgbdFrame>, SourceError>;

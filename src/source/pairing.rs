@@ -271,10 +271,11 @@ mod tests {
     #[test]
     fn far_apart_streams_do_not_pair() {
         let c: Vec<_> = (0..5).map(|i| (i as f64 * 33.3, i)).collect();
-        let d: Vec<_> = (0..5).map(|i| (i as f64 * 33.3 + 17.0, i)).collect();
+        // The depth stream starts after the colour stream ended.
+        let d: Vec<_> = (0..5).map(|i| (i as f64 * 33.3 + 500.0, i)).collect();
         let (pairs, st) = run(&c, &d);
         assert!(pairs.is_empty(), "{pairs:?}");
-        assert_eq!(st.color.unpaired + st.color.paired, 5);
+        assert_eq!(st.color.unpaired, 5);
         assert_eq!(st.depth.unpaired, 5);
     }
 

@@ -518,6 +518,15 @@ impl BagReader {
             }
             // Next top-level record.
             if self.pos >= self.file_len {
+                if self.header.index_pos > self.file_len {
+                    return Err(self.truncated(
+                        self.pos,
+                        &format!(
+                            "file ends before the index the header places at byte {}",
+                            self.header.index_pos
+                        ),
+                    ));
+                }
                 return Ok(None);
             }
             let start = self.pos;
@@ -614,25 +623,38 @@ pub(crate) mod tests {
             }
             _ => unreachable!(),
         };
-        let mut bag = MAGIC.to_vec();
-        let hdr = record(
-            &[
-                ("op", &[3]),
-                ("index_pos", &0u64.to_le_bytes()),
-                ("conn_count", &1u32.to_le_bytes()),
-                ("chunk_count", &1u32.to_le_bytes()),
-            ],
-            &[b' '; 64],
-        );
-        bag.extend(hdr);
-        bag.extend(record(
+        let chunk = record(
             &[
                 ("op", &[5]),
                 ("compression", compression.as_bytes()),
                 ("size", &(inner.len() as u32).to_le_bytes()),
             ],
             &stored,
-        ));
+        );
+        let mut bag = MAGIC.to_vec();
+        // The index would start right after the chunk (this bag has no index records).
+        let hdr_len = record(
+            &[
+                ("op", &[3]),
+                ("index_pos", &[0; 8]),
+                ("conn_count", &[0; 4]),
+                ("chunk_count", &[0; 4]),
+            ],
+            &[b' '; 64],
+        )
+        .len();
+        let index_pos = (MAGIC.len() + hdr_len + chunk.len()) as u64;
+        let hdr = record(
+            &[
+                ("op", &[3]),
+                ("index_pos", &index_pos.to_le_bytes()),
+                ("conn_count", &1u32.to_le_bytes()),
+                ("chunk_count", &1u32.to_le_bytes()),
+            ],
+            &[b' '; 64],
+        );
+        bag.extend(hdr);
+        bag.extend(chunk);
         bag
     }
 
@@ -673,7 +695,8 @@ pub(crate) mod tests {
             assert_eq!(msgs.len(), 5, "{c}");
             for (i, (conn, t, v)) in msgs.iter().enumerate() {
                 assert_eq!((*conn, *v), (0, i as u32));
-                assert_eq!(*t, i as u64 * 1_000_000_000 + 5);
+                // time field: sec = 5 (low word), nsec = i (high word).
+                assert_eq!(*t, 5_000_000_000 + i as u64);
             }
         }
     }
@@ -682,9 +705,13 @@ pub(crate) mod tests {
     fn rejects_non_bags_and_bad_compression() {
         let (_, err) = read_all(b"#ROSBAG V1.2\nxxxxxxxx");
         assert!(matches!(err, Some(BagError::NotABag { .. })));
-        let bag = tiny_bag("none", 2);
-        let s = String::from_utf8_lossy(&bag).replace("compression=none", "compression=zzzz");
-        let (_, err) = read_all(s.as_bytes());
+        let mut bag = tiny_bag("none", 2);
+        let at = bag
+            .windows(16)
+            .position(|w| w == b"compression=none")
+            .expect("field");
+        bag[at + 12..at + 16].copy_from_slice(b"zzzz");
+        let (_, err) = read_all(&bag);
         assert!(
             matches!(err, Some(BagError::Corrupt { ref what, .. }) if what.contains("zzzz")),
             "{err:?}"
