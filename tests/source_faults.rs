@@ -210,11 +210,11 @@ fn missing_colour_stream_and_unknown_encoding_are_named() {
 #[test]
 fn unknown_formats_are_refused_by_content() {
     let p = temp_copy("notabag", b"PK\x03\x04 this is a zip file, not a capture");
-    let e = source::open(&p).err().expect("refused");
+    let e = source::open(&p).expect_err("refused");
     assert!(matches!(e, SourceError::UnknownFormat { .. }), "{e}");
     assert!(e.to_string().contains("notabag.bag"));
     let p = temp_copy("oldbag", b"#ROSBAG V1.2\n....");
-    let e = source::open(&p).err().expect("refused");
+    let e = source::open(&p).expect_err("refused");
     assert!(e.to_string().contains("1.2"), "{e}");
     // A real bag under a misleading name is still read.
     let bytes = std::fs::read(fixture("d435i_imu_424x240_5f_lz4.bag")).expect("fixture");
@@ -222,9 +222,7 @@ fn unknown_formats_are_refused_by_content() {
     let p = dir.join("capture.png");
     std::fs::write(&p, &bytes).expect("write");
     assert!(source::open(&p).is_ok());
-    let e = source::open(&dir.join("does-not-exist.bag"))
-        .err()
-        .expect("missing");
+    let e = source::open(&dir.join("does-not-exist.bag")).expect_err("missing");
     assert!(matches!(e, SourceError::Io { .. }));
     let _ = BagError::NotABag { path: p };
 }

@@ -50,16 +50,26 @@ impl std::fmt::Display for StreamId {
 
 /// What a topic carries.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub(crate) enum Topic {
+pub enum Topic {
+    /// `/file_version`.
     FileVersion,
+    /// `/device_0/info`.
     DeviceInfo,
+    /// `/device_0/sensor_N/info`.
     SensorInfo(u32),
+    /// `/device_0/sensor_N/option/<name>/value`.
     SensorOption(u32, String),
+    /// `…/<Stream>_<i>/info`.
     StreamInfo(StreamId),
+    /// `…/<Stream>_<i>/info/camera_info`.
     CameraInfo(StreamId),
+    /// `…/<Stream>_<i>/tf/<group>`.
     Tf(StreamId, u32),
+    /// `…/<Stream>_<i>/image/data`.
     ImageData(StreamId),
+    /// `…/<Stream>_<i>/imu/data`.
     ImuData(StreamId),
+    /// Anything else.
     Other,
 }
 
@@ -69,7 +79,7 @@ fn split_suffix(s: &str, prefix_sep: char) -> Option<(&str, u32)> {
 }
 
 /// Classifies a RealSense topic name.
-pub(crate) fn classify(topic: &str) -> Topic {
+pub fn classify(topic: &str) -> Topic {
     let parts: Vec<&str> = topic.trim_start_matches('/').split('/').collect();
     match parts.as_slice() {
         ["file_version"] => Topic::FileVersion,
