@@ -1,1 +1,29 @@
-fn main() {}
+//! Frames per second reading and decoding every frame of the 640x480 LZ4 fixture
+//! (`fixtures/realsense/d435_scene_640x480_30f_lz4.bag`, 30 colour + 30 depth frames).
+//! Compare with `scripts/bench_pyrealsense2.py` (pyrealsense2 non-real-time playback).
+
+use std::path::Path;
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use manipulens::source;
+
+fn read_all(c: &mut Criterion) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures/realsense/d435_scene_640x480_30f_lz4.bag");
+    let mut g = c.benchmark_group("source");
+    g.throughput(Throughput::Elements(30));
+    g.bench_function("realsense_bag_640x480_30f_lz4", |b| {
+        b.iter(|| {
+            let mut s = source::open(&path).expect("fixture opens");
+            let mut n = 0u64;
+            while let Some(f) = s.next_frame().expect("reads") {
+                n += u64::from(f.depth.data[0]) + u64::from(f.color.data[0]);
+            }
+            n
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, read_all);
+criterion_main!(benches);
