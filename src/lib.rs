@@ -5,10 +5,12 @@
 //! radius r, pseudo-ellipsoid radius l, their sensitivities and surface meshes.
 
 pub mod assess;
+pub mod camera;
 pub mod kinematics;
+pub mod lift;
 pub mod manipulability;
 pub mod pose;
 pub mod runtime;
 pub mod simulate;
 pub mod sink;
-pub mod lift;
+pub mod source;

@@ -104,13 +104,13 @@ impl Default for LiftOptions {
 /// for BODY-25 keypoints (0 for face points, which are on the surface).
 pub fn surface_offset_m(body25_index: usize) -> f64 {
     match body25_index {
-        1 => 0.05,            // neck
-        2 | 5 => 0.045,       // shoulders
-        3 | 6 => 0.035,       // elbows
-        4 | 7 => 0.025,       // wrists
-        8 | 9 | 12 => 0.08,   // hips
-        10 | 13 => 0.045,     // knees
-        11 | 14 => 0.035,     // ankles
+        1 => 0.05,          // neck
+        2 | 5 => 0.045,     // shoulders
+        3 | 6 => 0.035,     // elbows
+        4 | 7 => 0.025,     // wrists
+        8 | 9 | 12 => 0.08, // hips
+        10 | 13 => 0.045,   // knees
+        11 | 14 => 0.035,   // ankles
         _ => 0.0,
     }
 }
@@ -158,7 +158,10 @@ pub fn depth_at(depth: &AlignedDepth, u: f64, v: f64, opts: &LiftOptions) -> Opt
     }
     let centre = at(cu, cv);
     let chosen = match centre {
-        Some(c) => clusters.iter().find(|cl| cl[0] <= c && c <= cl[cl.len() - 1]).copied(),
+        Some(c) => clusters
+            .iter()
+            .find(|cl| cl[0] <= c && c <= cl[cl.len() - 1])
+            .copied(),
         None => {
             let min = ((samples.len() as f64) * opts.min_cluster_share).ceil() as usize;
             clusters.iter().find(|cl| cl.len() >= min.max(1)).copied()
@@ -240,9 +243,14 @@ pub fn place_on_ray(
     }
     let best_residual = minima.iter().map(|m| m.1).fold(f64::INFINITY, f64::min);
     // Among near-equally good solutions, take the one nearest the preferred depth.
-    let good: Vec<_> = minima.into_iter().filter(|m| m.1 <= best_residual + 0.01).collect();
+    let good: Vec<_> = minima
+        .into_iter()
+        .filter(|m| m.1 <= best_residual + 0.01)
+        .collect();
     let pick = match prefer_t {
-        Some(p) => good.iter().min_by(|a, b| (a.0 - p).abs().total_cmp(&(b.0 - p).abs())),
+        Some(p) => good
+            .iter()
+            .min_by(|a, b| (a.0 - p).abs().total_cmp(&(b.0 - p).abs())),
         None => good.iter().min_by(|a, b| a.1.total_cmp(&b.1)),
     }?;
     Some(*pick)
