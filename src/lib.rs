@@ -9,6 +9,7 @@ pub mod camera;
 pub mod kinematics;
 pub mod lift;
 pub mod manipulability;
+pub mod pipeline;
 pub mod pose;
 pub mod runtime;
 pub mod simulate;

@@ -9,7 +9,12 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 use tracing::info;
 
+use manipulens::assess::{AssessOptions, Direction};
+use manipulens::kinematics::{ArmModelKind, Side};
+use manipulens::pipeline::{self, AssessConfig, ImageLogging, Lengths, StopFlag, WorldUp};
+use manipulens::pose::{BlazePose, BlazePoseConfig};
 use manipulens::simulate::{heatmap, planar};
+use manipulens::source;
 
 /// Robust manipulability assessment of human arms from RGB-D captures
 /// (ellipsoid radius r vs pseudo-ellipsoid radius l, Shahriari et al., IROS 2024).
@@ -22,9 +27,123 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Assess a recorded capture: pose → 3-D keypoints → joint angles → r, l, δr, δl per
+    /// direction, logged to MCAP for Foxglove.
+    Assess(AssessArgs),
+    /// Show what a capture holds: format, device, streams, calibration, frame counts, drops.
+    Inspect(InspectArgs),
     /// Simulation studies of the paper.
     #[command(subcommand)]
     Simulate(Simulate),
+}
+
+#[derive(Args)]
+struct InspectArgs {
+    /// The capture (RealSense .bag, ...).
+    capture: PathBuf,
+    /// Machine-readable JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ArmChoice {
+    Right,
+    Left,
+    Both,
+}
+
+#[derive(Args)]
+struct AssessArgs {
+    /// The capture (RealSense .bag).
+    capture: PathBuf,
+    /// Output MCAP file.
+    #[arg(short, long, default_value = "session.mcap")]
+    output: PathBuf,
+    /// Which arm (the paper assesses the right one).
+    #[arg(long, value_enum, default_value_t = ArmChoice::Right)]
+    arm: ArmChoice,
+    /// Arm model: `reduced` = q1, q2, q4 with q3 held at 0 (the paper), `full` = q1..q4.
+    #[arg(long, value_enum, default_value_t = ArmModelKind::Reduced)]
+    model: ArmModelKind,
+    /// Clock hours of the horizontal directions (comma-separated; 3 = the subject's right,
+    /// 6 = towards the body, 9 = left, 12 = forward).
+    #[arg(long, value_delimiter = ',', default_value = "3,4,5,6,7,8,9")]
+    hours: Vec<f64>,
+    /// Extra custom direction "x,y,z" in the assessment frame (repeatable).
+    #[arg(long = "direction", value_name = "X,Y,Z", value_parser = parse_triple)]
+    directions: Vec<[f64; 3]>,
+    /// Hand displacement d for δr = d/r and δl = d/l (m).
+    #[arg(long, default_value_t = 0.1)]
+    displacement: f64,
+    /// Frame range START:END (indices, END exclusive); other frames are recorded as skipped.
+    #[arg(long, value_parser = parse_range)]
+    frames: Option<(u64, u64)>,
+    /// World up: auto (accelerometer if recorded, else camera upright), accel, camera, or x,y,z
+    /// in the colour camera frame.
+    #[arg(long, default_value = "auto", value_parser = parse_world_up)]
+    world_up: WorldUp,
+    /// How colour/depth images are logged.
+    #[arg(long, value_enum, default_value_t = ImageLogging::Jpeg)]
+    images: ImageLogging,
+    /// Segment lengths in the Jacobian: per-session medians or this frame's measurement.
+    #[arg(long, value_enum, default_value_t = Lengths::Session)]
+    lengths: Lengths,
+    /// BlazePose landmark model (ONNX); default: the bundled one.
+    #[arg(long)]
+    pose_model: Option<PathBuf>,
+    /// Write a faster, seekable log instead of the crash-safe one.
+    #[arg(long)]
+    no_crash_safe: bool,
+    /// Print the summary as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+fn parse_triple(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    match v.as_slice() {
+        [a, b, c] if v.iter().all(|x| x.is_finite()) => Ok([*a, *b, *c]),
+        _ => Err(format!(
+            "expected three finite comma-separated numbers, got {s:?}"
+        )),
+    }
+}
+
+fn parse_range(s: &str) -> Result<(u64, u64), String> {
+    let (a, b) = s.split_once(':').ok_or("expected START:END")?;
+    let a: u64 = if a.is_empty() {
+        0
+    } else {
+        a.parse().map_err(|e| format!("{a:?}: {e}"))?
+    };
+    let b: u64 = if b.is_empty() {
+        u64::MAX
+    } else {
+        b.parse().map_err(|e| format!("{b:?}: {e}"))?
+    };
+    if a >= b {
+        return Err("START must be below END".into());
+    }
+    Ok((a, b))
+}
+
+fn parse_world_up(s: &str) -> Result<WorldUp, String> {
+    match s {
+        "auto" => Ok(WorldUp::Auto),
+        "accel" | "accelerometer" => Ok(WorldUp::Accelerometer),
+        "camera" => Ok(WorldUp::CameraUpright),
+        v => {
+            let t = parse_triple(v)?;
+            if t.iter().map(|x| x * x).sum::<f64>() == 0.0 {
+                return Err("world up must not be zero".into());
+            }
+            Ok(WorldUp::Vector(t))
+        }
+    }
 }
 
 #[derive(Subcommand)]
@@ -79,7 +198,7 @@ fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,ort=warn")),
         )
         .with_writer(std::io::stderr)
         .with_ansi(std::io::stderr().is_terminal())
@@ -96,7 +215,126 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Simulate(Simulate::Planar(args)) => simulate_planar(args),
+        Command::Inspect(args) => inspect(args),
+        Command::Assess(args) => assess(args),
     }
+}
+
+fn inspect(args: InspectArgs) -> Result<()> {
+    let info = source::inspect::inspect(&args.capture)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&info)?);
+    } else {
+        println!("{info}");
+    }
+    Ok(())
+}
+
+fn assess(args: AssessArgs) -> Result<()> {
+    let mut directions: Vec<Direction> = args.hours.iter().map(|&h| Direction::hour(h)).collect();
+    for (i, v) in args.directions.iter().enumerate() {
+        directions.push(Direction::vector(i, *v)?);
+    }
+    if directions.is_empty() {
+        bail!("no direction to assess");
+    }
+    if !(args.displacement.is_finite() && args.displacement > 0.0) {
+        bail!("--displacement must be a positive number of metres");
+    }
+    let arms = match args.arm {
+        ArmChoice::Right => vec![Side::Right],
+        ArmChoice::Left => vec![Side::Left],
+        ArmChoice::Both => vec![Side::Right, Side::Left],
+    };
+    let config = AssessConfig {
+        input: args.capture.clone(),
+        output: args.output.clone(),
+        arms,
+        assess: AssessOptions {
+            model: args.model,
+            directions,
+            displacement: args.displacement,
+        },
+        frames: args.frames,
+        world_up: args.world_up,
+        images: args.images,
+        lengths: args.lengths,
+        crash_safe: !args.no_crash_safe,
+        pose_backend: "blazepose-full".into(),
+    };
+    let mut pose = BlazePose::new(BlazePoseConfig {
+        model_path: args.pose_model.clone(),
+        ..Default::default()
+    })?;
+    let stop = StopFlag::default();
+    let handler_stop = stop.clone();
+    ctrlc::set_handler(move || handler_stop.stop()).context("cannot install the Ctrl-C handler")?;
+    info!(input = %config.input.display(), output = %config.output.display(), "assessing");
+    let summary = pipeline::run_assess(&config, &mut pose, &stop)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        print_summary(&summary, &config);
+    }
+    if let Some(e) = &summary.input_error {
+        bail!(
+            "the input ended with an error after {} frames (all of them are in {}): {e}",
+            summary.frames_in,
+            config.output.display()
+        );
+    }
+    Ok(())
+}
+
+fn print_summary(s: &pipeline::SessionSummary, config: &AssessConfig) {
+    println!(
+        "{} frames in {:.1} s ({:.1} frames/s); world up: {}{}",
+        s.frames_in,
+        s.seconds,
+        s.fps,
+        s.world_up_source,
+        if s.interrupted { "; INTERRUPTED" } else { "" }
+    );
+    let counts: Vec<String> = s
+        .status_counts
+        .iter()
+        .map(|(k, v)| format!("{k} {v}"))
+        .collect();
+    println!("frame status: {}", counts.join(", "));
+    for arm in &s.arms {
+        println!();
+        println!(
+            "{:?} arm ({:?} model): {} frames assessed, upper arm {} m, forearm {} m, elbow constrained in {} frames",
+            arm.side,
+            config.assess.model,
+            arm.assessed,
+            arm.upper_arm_m.map_or("?".into(), |v| format!("{v:.3}")),
+            arm.forearm_m.map_or("?".into(), |v| format!("{v:.3}")),
+            arm.elbow_constrained
+        );
+        println!(
+            "{:>6} {:>12} {:>12} {:>12} {:>12} {:>8}",
+            "dir", "median r", "median l", "median δr", "median δl", "r = 0"
+        );
+        println!(
+            "{:>6} {:>12} {:>12} {:>12} {:>12} {:>8}",
+            "", "[m/rad]", "[m/rad]", "[deg]", "[deg]", "[frames]"
+        );
+        for d in &arm.directions {
+            let deg = |v: Option<f64>| v.map_or("∞".to_string(), |x| format!("{x:.1}"));
+            println!(
+                "{:>6} {:>12.4} {:>12.4} {:>12} {:>12} {:>8}",
+                d.label,
+                d.r_median,
+                d.l_median,
+                deg(d.delta_r_median_deg),
+                deg(d.delta_l_median_deg),
+                d.r_zero_frames
+            );
+        }
+    }
+    println!();
+    println!("log: {}", config.output.display());
 }
 
 fn simulate_planar(args: PlanarArgs) -> Result<()> {
