@@ -276,6 +276,13 @@ fn assess(args: AssessArgs) -> Result<()> {
     } else {
         print_summary(&summary, &config);
     }
+    if summary.interrupted {
+        bail!(
+            "interrupted after {} frames; the log {} is finished and holds all of them",
+            summary.frames_in,
+            config.output.display()
+        );
+    }
     if let Some(e) = &summary.input_error {
         bail!(
             "the input ended with an error after {} frames (all of them are in {}): {e}",
