@@ -30,10 +30,13 @@ fn assess(args: &[&str]) -> std::process::Output {
         .unwrap()
 }
 
-/// All messages of a (possibly unfinished) MCAP file, by topic, in file order.
-fn read_log(path: &Path) -> (BTreeMap<String, Vec<(u64, Vec<u8>)>>, bool) {
+/// Messages by topic: (log time, payload) in file order.
+type Log = BTreeMap<String, Vec<(u64, Vec<u8>)>>;
+
+/// All messages of a (possibly unfinished) MCAP file, and whether it is complete.
+fn read_log(path: &Path) -> (Log, bool) {
     let bytes = std::fs::read(path).unwrap();
-    let mut by_topic: BTreeMap<String, Vec<(u64, Vec<u8>)>> = BTreeMap::new();
+    let mut by_topic = Log::new();
     let mut complete = true;
     let stream =
         mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())
