@@ -198,62 +198,62 @@ pub fn lift_keypoint(
     }
 }
 
-/// The point on the ray `t·ray` (t > 0) that best satisfies `|E − S| = upper` and
-/// `|E − W| = fore`; `prefer_t` (e.g. the measured or previous depth along the ray) breaks the
-/// two-fold ambiguity. Returns `(t, residual)` with the RMS length error (m).
-pub fn place_on_ray(
-    ray: &Vector3<f64>,
-    shoulder: &Vector3<f64>,
-    wrist: &Vector3<f64>,
-    upper: f64,
-    fore: f64,
-    prefer_t: Option<f64>,
-) -> Option<(f64, f64)> {
-    let ray = ray.try_normalize(1e-12)?;
-    let cost = |t: f64| {
-        let e = ray * t;
-        let a = (e - shoulder).norm() - upper;
-        let b = (e - wrist).norm() - fore;
-        a * a + b * b
+/// Ranges `t` along the unit `ray` (from the camera centre) at which a point lies at
+/// `radius` from `centre`: the two intersections of the ray with that sphere, or, when the ray
+/// misses it, the single point of closest approach (the best the length allows).
+pub fn ray_sphere(ray: &Vector3<f64>, centre: &Vector3<f64>, radius: f64) -> Vec<f64> {
+    let Some(d) = ray.try_normalize(1e-12) else {
+        return Vec::new();
     };
-    // Local minima of a 1-D cost on a fine grid, refined by golden-section search.
-    let (lo, hi) = (0.1, 8.0);
-    let steps = 800;
-    let dt = (hi - lo) / steps as f64;
-    let values: Vec<f64> = (0..=steps).map(|k| cost(lo + k as f64 * dt)).collect();
-    let mut minima = Vec::new();
-    for k in 1..steps {
-        if values[k] <= values[k - 1] && values[k] <= values[k + 1] {
-            let (mut a, mut b) = (lo + (k - 1) as f64 * dt, lo + (k + 1) as f64 * dt);
-            let g = 0.5 * (5f64.sqrt() - 1.0);
-            for _ in 0..40 {
-                let (c, d) = (b - g * (b - a), a + g * (b - a));
-                if cost(c) < cost(d) {
-                    b = d;
-                } else {
-                    a = c;
-                }
-            }
-            let t = 0.5 * (a + b);
-            minima.push((t, (cost(t) / 2.0).sqrt()));
+    let b = d.dot(centre);
+    let disc = b * b - centre.norm_squared() + radius * radius;
+    let mut out = if disc > 0.0 {
+        vec![b - disc.sqrt(), b + disc.sqrt()]
+    } else {
+        vec![b]
+    };
+    out.retain(|t| t.is_finite() && *t > 0.05);
+    out
+}
+
+/// Places a joint on its viewing ray at `length` from its parent joint, treating the measured
+/// range as what it physically is: a *lower bound* (the joint centre cannot be in front of the
+/// surface the camera sees along its ray; an occluder — the hand in front of the elbow — only
+/// makes the measurement nearer).
+///
+/// Returns the chosen range and whether it replaces the measurement:
+/// * candidates nearer than the visible surface (`measured − offset − 2 cm`) are dropped;
+/// * the candidate nearest the measurement (else nearest `prefer`) is chosen;
+/// * the measurement is kept when it is not more than `occlusion_m` in front of that candidate.
+pub fn resolve_on_ray(
+    ray: &Vector3<f64>,
+    parent: &Vector3<f64>,
+    length: f64,
+    measured: Option<f64>,
+    offset: f64,
+    prefer: Option<f64>,
+    occlusion_m: f64,
+) -> Option<(f64, bool)> {
+    let mut cands = ray_sphere(ray, parent, length);
+    if let Some(m) = measured {
+        let visible = m - offset;
+        let behind: Vec<f64> = cands
+            .iter()
+            .copied()
+            .filter(|t| *t >= visible - 0.02)
+            .collect();
+        if !behind.is_empty() {
+            cands = behind;
         }
     }
-    if minima.is_empty() {
-        return None;
-    }
-    let best_residual = minima.iter().map(|m| m.1).fold(f64::INFINITY, f64::min);
-    // Among near-equally good solutions, take the one nearest the preferred depth.
-    let good: Vec<_> = minima
+    let target = measured.or(prefer)?;
+    let t = cands
         .into_iter()
-        .filter(|m| m.1 <= best_residual + 0.01)
-        .collect();
-    let pick = match prefer_t {
-        Some(p) => good
-            .iter()
-            .min_by(|a, b| (a.0 - p).abs().total_cmp(&(b.0 - p).abs())),
-        None => good.iter().min_by(|a, b| a.1.total_cmp(&b.1)),
-    }?;
-    Some(*pick)
+        .min_by(|a, b| (a - target).abs().total_cmp(&(b - target).abs()))?;
+    match measured {
+        Some(m) if m >= t - occlusion_m => Some((m, false)),
+        _ => Some((t, true)),
+    }
 }
 
 /// Running per-session estimate of one segment length (median of accepted samples).

@@ -33,9 +33,9 @@ const FOREARM_RANGE: (f64, f64) = (0.15, 0.40);
 /// Default lengths (m) until the session has calibrated its own.
 const DEFAULT_UPPER_ARM: f64 = 0.30;
 const DEFAULT_FOREARM: f64 = 0.26;
-/// A measured elbow whose segment lengths are off by more than this (m) is replaced by the
-/// constrained placement.
-const LENGTH_TOLERANCE_M: f64 = 0.05;
+/// A measured joint more than this (m) in front of its length-constrained placement is taken
+/// to be occluded (the camera saw something in front of it).
+const OCCLUSION_M: f64 = 0.04;
 
 /// Failures that end a run (per-frame problems are recorded as statuses instead).
 #[derive(Debug, Error)]
@@ -256,6 +256,8 @@ struct ArmState {
     upper: SegmentLength,
     fore: SegmentLength,
     previous: Option<ArmAngles>,
+    /// Distance of last frame's elbow from the camera (m), for temporal continuity.
+    previous_elbow_range: Option<f64>,
     assessed: u64,
     elbow_constrained: u64,
     per_direction: Vec<DirectionSamples>,
@@ -403,6 +405,7 @@ pub fn run_assess(
             upper: SegmentLength::default(),
             fore: SegmentLength::default(),
             previous: None,
+            previous_elbow_range: None,
             assessed: 0,
             elbow_constrained: 0,
             per_direction: vec![DirectionSamples::default(); config.assess.directions.len()],
@@ -758,47 +761,71 @@ fn assess_one_arm(
         .ok_or((Status::NoDepth, "shoulder".into()))?;
     let wr = k3[w_i].vector().ok_or((Status::NoDepth, "wrist".into()))?;
     let measured_e = k3[e_i].vector();
-    // Session lengths: learn from frames whose measured elbow is consistent.
+    // Session lengths: learn only from segments seen roughly side-on (depth change at most half
+    // the in-image extent), where an occluding hand or the depth noise cannot bias them.
+    let side_on = |a: &Vector3<f64>, b: &Vector3<f64>| {
+        let d = b - a;
+        d.z.abs() <= 0.5 * d.x.hypot(d.y)
+    };
     if let Some(e) = measured_e {
-        arm.upper
-            .add((e - s).norm(), UPPER_ARM_RANGE.0, UPPER_ARM_RANGE.1);
-        arm.fore
-            .add((wr - e).norm(), FOREARM_RANGE.0, FOREARM_RANGE.1);
+        if side_on(&s, &e) {
+            arm.upper
+                .add((e - s).norm(), UPPER_ARM_RANGE.0, UPPER_ARM_RANGE.1);
+        }
+        if side_on(&e, &wr) {
+            arm.fore
+                .add((wr - e).norm(), FOREARM_RANGE.0, FOREARM_RANGE.1);
+        }
     }
     let upper = arm.upper.median(5).unwrap_or(DEFAULT_UPPER_ARM);
     let fore = arm.fore.median(5).unwrap_or(DEFAULT_FOREARM);
-    let consistent = measured_e.is_some_and(|e| {
-        ((e - s).norm() - upper).abs() <= LENGTH_TOLERANCE_M
-            && ((wr - e).norm() - fore).abs() <= LENGTH_TOLERANCE_M
-    });
-    if !consistent {
-        // Constrain the elbow on its viewing ray (the depth there belongs to something in front).
-        let kp = &body.keypoints[e_i];
-        let ray = deproject_pixel_to_point(intr, [kp.x, kp.y], 1.0);
-        let ray = Vector3::new(ray[0] as f64, ray[1] as f64, ray[2] as f64);
-        let prefer = arm.previous.and(measured_e.map(|e| e.norm()));
-        match lift::place_on_ray(&ray, &s, &wr, upper, fore, prefer) {
-            Some((t, residual)) if residual < 0.08 => {
-                let e = ray.normalize() * t;
-                k3[e_i] = Keypoint3d {
-                    position: Some([e.x, e.y, e.z]),
-                    source: DepthSource::Constrained,
-                    samples: k3[e_i].samples,
-                };
-                arm.elbow_constrained += 1;
-            }
-            _ if measured_e.is_some() => {}
-            _ => {
-                return Err((
-                    Status::NoDepth,
-                    format!(
-                        "no valid depth at {} and no consistent placement",
-                        NAMES[e_i]
-                    ),
-                ))
-            }
-        }
+    // Elbow, then wrist, each on its viewing ray at segment length from its parent; measured
+    // depths are lower bounds (see `lift::resolve_on_ray`).
+    let ray_of = |i: usize| {
+        let kp = &body.keypoints[i];
+        let r = deproject_pixel_to_point(intr, [kp.x, kp.y], 1.0);
+        Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64).normalize()
+    };
+    let (ray_e, ray_w) = (ray_of(e_i), ray_of(w_i));
+    let prefer_e = arm.previous_elbow_range.or(Some(s.norm()));
+    let elbow = lift::resolve_on_ray(
+        &ray_e,
+        &s,
+        upper,
+        measured_e.map(|e| e.norm()),
+        lift::surface_offset_m(e_i),
+        prefer_e,
+        OCCLUSION_M,
+    );
+    let Some((te, e_constrained)) = elbow else {
+        return Err((Status::NoDepth, format!("no valid depth at {}", NAMES[e_i])));
+    };
+    let e = ray_e * te;
+    if e_constrained {
+        k3[e_i] = Keypoint3d {
+            position: Some([e.x, e.y, e.z]),
+            source: DepthSource::Constrained,
+            samples: k3[e_i].samples,
+        };
+        arm.elbow_constrained += 1;
     }
+    if let Some((tw, true)) = lift::resolve_on_ray(
+        &ray_w,
+        &e,
+        fore,
+        Some(wr.norm()),
+        lift::surface_offset_m(w_i),
+        None,
+        OCCLUSION_M,
+    ) {
+        let w = ray_w * tw;
+        k3[w_i] = Keypoint3d {
+            position: Some([w.x, w.y, w.z]),
+            source: DepthSource::Constrained,
+            samples: k3[w_i].samples,
+        };
+    }
+    arm.previous_elbow_range = k3[e_i].vector().map(|e| e.norm());
     let points = body_points(k3);
     let torso =
         TorsoFrame::new(&points, arm.side, up).map_err(|e| (Status::Degenerate, e.to_string()))?;
@@ -909,6 +936,11 @@ fn arm_numbers(
     m.insert("model".into(), json!(config.assess.model));
     m.insert("upper_arm_m".into(), json!(lu));
     m.insert("forearm_m".into(), json!(lf));
+    for (name, i) in [("shoulder", idx.0), ("elbow", idx.1), ("wrist", idx.2)] {
+        if let Some(p) = k3[i].position {
+            m.insert(format!("{name}_camera_m"), json!(p));
+        }
+    }
     m.insert("shoulder_depth".into(), json!(k3[idx.0].source));
     m.insert("elbow_depth".into(), json!(k3[idx.1].source));
     m.insert("wrist_depth".into(), json!(k3[idx.2].source));

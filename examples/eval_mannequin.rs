@@ -1,0 +1,174 @@
+//! Accuracy of `assess` on a mannequin recording with ground truth (issue "assess" acceptance):
+//! joint-angle error of q1, q2, q4 (median, 95th percentile) and, per motion segment, δr and δl
+//! at the segment's start against the true ‖Δq‖ — once with the bundled pose model and once
+//! with the ground-truth 2-D keypoints (which isolates the lifting).
+//!
+//! `cargo run --release --example eval_mannequin [capture.bag] [capture.gt.json]`
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use manipulens::assess::{AssessOptions, Direction};
+use manipulens::kinematics::Side;
+use manipulens::pipeline::{self, AssessConfig, ImageLogging, Lengths, StopFlag, WorldUp};
+use manipulens::pose::{
+    BlazePose, BlazePoseConfig, Body25, Keypoint, Person, PoseError, PoseModel, RgbImage,
+    BODY25_NAMES,
+};
+
+/// Serves the ground truth's 2-D keypoints, frame by frame.
+struct GroundTruthPose {
+    frames: Vec<serde_json::Value>,
+    next: usize,
+}
+
+impl PoseModel for GroundTruthPose {
+    fn name(&self) -> &str {
+        "ground-truth-2d"
+    }
+    fn estimate(&mut self, _frame: RgbImage<'_>) -> Result<Vec<Person>, PoseError> {
+        let f = &self.frames[self.next.min(self.frames.len() - 1)];
+        self.next += 1;
+        let mut body = Body25::default();
+        for (i, name) in BODY25_NAMES.iter().enumerate() {
+            if let Some(p) = f["keypoints_2d_color_px"][*name].as_array() {
+                body.keypoints[i] = Keypoint::new(
+                    p[0].as_f64().unwrap() as f32,
+                    p[1].as_f64().unwrap() as f32,
+                    1.0,
+                );
+            }
+        }
+        Ok(vec![Person {
+            track_id: 1,
+            score: 1.0,
+            body,
+        }])
+    }
+}
+
+fn percentile(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+fn run(label: &str, pose: &mut dyn PoseModel, bag: &PathBuf, gt: &serde_json::Value) {
+    let out = std::env::temp_dir().join(format!("eval-{label}.mcap"));
+    let config = AssessConfig {
+        input: bag.clone(),
+        output: out.clone(),
+        arms: vec![Side::Right],
+        // The paper's hours plus 12, the direction of the return strokes from hour 6.
+        assess: AssessOptions {
+            directions: [3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 12.0]
+                .iter()
+                .map(|&h| Direction::hour(h))
+                .collect(),
+            ..Default::default()
+        },
+        frames: None,
+        world_up: WorldUp::Auto,
+        images: ImageLogging::None,
+        lengths: Lengths::Session,
+        crash_safe: false,
+        pose_backend: label.into(),
+    };
+    let summary = pipeline::run_assess(&config, pose, &StopFlag::default()).expect("assess");
+    let bytes = std::fs::read(&out).unwrap();
+    let mut per_frame: BTreeMap<u64, serde_json::Value> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic == "/arm/right/assessment" {
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            if v["status"] == "assessed" {
+                per_frame.insert(v["frame"].as_u64().unwrap(), v);
+            }
+        }
+    }
+    let frames = gt["frames"].as_array().unwrap();
+    let mut err: [Vec<f64>; 3] = Default::default();
+    for (i, f) in frames.iter().enumerate() {
+        let Some(v) = per_frame.get(&(i as u64)) else {
+            continue;
+        };
+        for (slot, k) in [0usize, 1, 3].iter().enumerate() {
+            let truth = f["q_right_rad"][*k].as_f64().unwrap().to_degrees();
+            let got = v[format!("q{}_deg", k + 1)].as_f64().unwrap();
+            err[slot].push((got - truth).abs());
+        }
+    }
+    println!(
+        "\n== {label}: {} of {} frames assessed, {:.1} frames/s; status {:?}",
+        per_frame.len(),
+        frames.len(),
+        summary.fps,
+        summary.status_counts
+    );
+    println!("joint-angle error [deg]   median    p95");
+    for (slot, name) in ["q1", "q2", "q4"].iter().enumerate() {
+        let mut e = err[slot].clone();
+        if e.is_empty() {
+            continue;
+        }
+        println!(
+            "  {name:<22} {:>7.2} {:>7.2}",
+            percentile(&mut e, 0.5),
+            percentile(&mut e, 0.95)
+        );
+    }
+    println!("segment (hour, phase)   true‖Δq‖   δr      δl    [deg]");
+    let (mut er, mut el, mut n) = (0.0, 0.0, 0);
+    for s in gt["segments"].as_array().unwrap() {
+        let start = s["start_frame"].as_u64().unwrap();
+        let label = format!("h{}", s["direction_hour"]);
+        let truth = s["dq_norm_reduced_deg"].as_f64().unwrap();
+        let Some(v) = per_frame.get(&start) else {
+            println!(
+                "  {:<22} {truth:>7.1}  (not assessed)",
+                format!("{} {}", s["hour"], s["phase"])
+            );
+            continue;
+        };
+        let dr = v[format!("delta_r_{label}_deg")]
+            .as_f64()
+            .unwrap_or(f64::INFINITY);
+        let dl = v[format!("delta_l_{label}_deg")]
+            .as_f64()
+            .unwrap_or(f64::INFINITY);
+        println!(
+            "  {:<22} {truth:>7.1} {dr:>7.1} {dl:>7.1}",
+            format!("{} {}", s["hour"], s["phase"])
+        );
+        er += (dr - truth).abs();
+        el += (dl - truth).abs();
+        n += 1;
+    }
+    if n > 0 {
+        println!(
+            "  mean |δr − ‖Δq‖| = {:.2}°, mean |δl − ‖Δq‖| = {:.2}° over {n} segments",
+            er / n as f64,
+            el / n as f64
+        );
+    }
+}
+
+fn main() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let args: Vec<String> = std::env::args().collect();
+    let bag = args
+        .get(1)
+        .map(PathBuf::from)
+        .unwrap_or(root.join("fixtures/sample/dev_D1_c2_h369.bag"));
+    let gt_path = args
+        .get(2)
+        .map(PathBuf::from)
+        .unwrap_or(root.join("fixtures/sample/dev_D1_c2_h369.gt.json"));
+    let gt: serde_json::Value = serde_json::from_slice(&std::fs::read(gt_path).unwrap()).unwrap();
+    let mut gt_pose = GroundTruthPose {
+        frames: gt["frames"].as_array().unwrap().clone(),
+        next: 0,
+    };
+    run("ground-truth-2d", &mut gt_pose, &bag, &gt);
+    let mut blaze = BlazePose::new(BlazePoseConfig::default()).expect("bundled model");
+    run("blazepose", &mut blaze, &bag, &gt);
+}
