@@ -52,10 +52,10 @@ fn percentile(v: &mut [f64], p: f64) -> f64 {
     v[((v.len() - 1) as f64 * p).round() as usize]
 }
 
-fn run(label: &str, pose: &mut dyn PoseModel, bag: &PathBuf, gt: &serde_json::Value) {
+fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_json::Value) {
     let out = std::env::temp_dir().join(format!("eval-{label}.mcap"));
     let config = AssessConfig {
-        input: bag.clone(),
+        input: bag.to_path_buf(),
         output: out.clone(),
         arms: vec![Side::Right],
         // The paper's hours plus 12, the direction of the return strokes from hour 6.
