@@ -13,15 +13,16 @@ ORT_VERSION="1.31.1"
 ORT_WHEEL="onnxruntime-${ORT_VERSION}-cp311-cp311-manylinux_2_28_x86_64.whl"
 ORT_WHEEL_SHA256="5752bd508126ae7c49894d3b9d2e83f0c3d487319246d04c444b393308d7ad7f"
 ORT_DIR="${MANIPULENS_ROOT}/.cache/onnxruntime"
-APT_PACKAGES=(libopencv-dev clang libclang-dev pkg-config python3-pip)
+APT_PACKAGES=(libopencv-dev clang libclang-dev pkg-config python3-pip python3-venv)
 
 log() { printf '[bootstrap] %s\n' "$*" >&2; }
 
 ensure_apt_packages() {
     local missing=()
     for p in "${APT_PACKAGES[@]}"; do
-        # python3-pip is only needed when no pip is on PATH already (pyenv, venv, ...).
+        # python3-pip / python3-venv only when the python3 on PATH lacks them (pyenv has both).
         if [[ "$p" == python3-pip ]] && python3 -m pip --version >/dev/null 2>&1; then continue; fi
+        if [[ "$p" == python3-venv ]] && python3 -c "import ensurepip, venv" >/dev/null 2>&1; then continue; fi
         dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")
     done
     ((${#missing[@]} == 0)) && return 0
