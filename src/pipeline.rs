@@ -22,7 +22,9 @@ use crate::camera::{deproject_pixel_to_point, AlignContext, AlignMethod, Intrins
 use crate::kinematics::{ArmAngles, ArmModel, AssessmentFrame, BodyPoints, Side, TorsoFrame};
 use crate::lift::{self, AlignedDepth, DepthSource, Keypoint3d, LiftOptions, SegmentLength};
 use crate::manipulability::{Ellipsoid, Tolerance};
-use crate::pose::{Body25, PoseModel, RgbImage, SelectionPolicy, SubjectSelector, BODY25_LEN};
+use crate::pose::{
+    Body25, PoseModel, RgbImage, SelectionPolicy, SubjectSelector, BODY25_LEN, BODY25_NAMES,
+};
 use crate::sink::foxglove_msgs as fm;
 use crate::sink::{topics, McapSession, SinkError, SinkOptions};
 use crate::source::{self, RgbdFrame, SourceError};
@@ -728,17 +730,6 @@ fn assess_one_arm(
     up: &Vector3<f64>,
     out: &mut FrameOutput,
 ) -> Result<(), (Status, String)> {
-    const NAMES: [&str; 9] = [
-        "Nose",
-        "Neck",
-        "RShoulder",
-        "RElbow",
-        "RWrist",
-        "LShoulder",
-        "LElbow",
-        "LWrist",
-        "MidHip",
-    ];
     let (s_i, e_i, w_i) = match arm.side {
         Side::Right => (2, 3, 4),
         Side::Left => (5, 6, 7),
@@ -747,13 +738,16 @@ fn assess_one_arm(
         if !body.keypoints[i].is_present() {
             return Err((
                 Status::MissingKeypoint,
-                format!("{} not detected", NAMES[i]),
+                format!("{} not detected", BODY25_NAMES[i]),
             ));
         }
     }
     for i in [1usize, 2, 5, s_i, w_i] {
         if k3[i].source == DepthSource::Missing {
-            return Err((Status::NoDepth, format!("no valid depth at {}", NAMES[i])));
+            return Err((
+                Status::NoDepth,
+                format!("no valid depth at {}", BODY25_NAMES[i]),
+            ));
         }
     }
     let s = k3[s_i]
@@ -798,7 +792,10 @@ fn assess_one_arm(
         OCCLUSION_M,
     );
     let Some((te, e_constrained)) = elbow else {
-        return Err((Status::NoDepth, format!("no valid depth at {}", NAMES[e_i])));
+        return Err((
+            Status::NoDepth,
+            format!("no valid depth at {}", BODY25_NAMES[e_i]),
+        ));
     };
     let e = ray_e * te;
     if e_constrained {
