@@ -44,9 +44,37 @@ pub enum PoseError {
     /// Inference failed at run time.
     #[error("pose inference failed: {0}")]
     Inference(#[from] ort::Error),
-    /// Cropping (OpenCV) failed.
-    #[error("crop failed: {0}")]
+    /// An OpenCV operation (crop, resize, drawing, image I/O) failed.
+    #[error("OpenCV: {0}")]
     Crop(#[from] opencv::Error),
+    /// The network output could not be decoded.
+    #[error(transparent)]
+    Decode(#[from] super::openpose_decode::DecodeError),
+    /// A keypoints JSON file (or folder of them) is malformed.
+    #[error("{path}: {message}")]
+    Json {
+        /// The file or folder.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// Reading or writing a file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A replayed source has no more frames.
+    #[error("all {frames} frames of the keypoints source have been used")]
+    SourceExhausted {
+        /// Number of frames it had.
+        frames: usize,
+    },
+    /// An input image could not be read.
+    #[error("cannot read image {0}")]
+    ImageRead(PathBuf),
 }
 
 impl From<crate::runtime::RuntimeError> for PoseError {

@@ -14,6 +14,10 @@ pub mod blazepose;
 pub mod body25;
 mod error;
 mod image;
+pub mod openpose;
+pub mod openpose_decode;
+pub mod openpose_json;
+pub mod openpose_synth;
 pub mod roi;
 pub mod select;
 

@@ -1,0 +1,430 @@
+//! OpenPose BODY_25 as a pose backend: the user's own ONNX conversion of
+//! `pose_iter_584000.caffemodel` (see `models/README.md`; the weights are under OpenPose's
+//! non-commercial licence, so this project never ships or downloads them) run with ONNX
+//! Runtime, and OpenPose's pre- and post-processing.
+//!
+//! # Pipeline per frame (`shared/reference/openpose-body25.md`)
+//! 1. **Net size.** [`NetResolution`] (`--net_resolution`, default `-1x368`): a `-1` side is
+//!    chosen from the frame's aspect ratio, rounded to the nearest multiple of 16.
+//! 2. **Resize.** The RGB frame becomes BGR and is scaled by
+//!    `s = min(net_w / w, net_h / h)` with an affine warp anchored at the top-left corner
+//!    (source pixel centre `i` → net pixel centre `s·i`), black padding right and bottom,
+//!    `INTER_CUBIC` when enlarging and `INTER_AREA` when shrinking, as OpenPose's
+//!    `resizeFixedAspectRatio` (OpenCV's `warpAffine` runs `INTER_AREA` as bilinear, exactly
+//!    as it does for OpenPose).
+//! 3. **Normalise.** `value / 256 − 0.5`, HWC → CHW float (`[1, 3, net_h, net_w]`).
+//! 4. **Infer.** The output `[1, 78, net_h/8, net_w/8]` (heatmaps, background, PAFs).
+//! 5. **Upsample.** Each channel is resized to the net-input size with bicubic interpolation
+//!    (OpenCV `resize`, `INTER_CUBIC`), as OpenPose's `resizeAndMerge` for one scale.
+//! 6. **Decode.** [`super::openpose_decode::decode`] (NMS, PAF scoring, assembly, OpenPose's
+//!    default thresholds), then net pixels → source pixels by dividing by `s`.
+//!
+//! Persons come out in decreasing score; OpenPose does not track, so `track_id` is the rank in
+//! the frame (use [`super::SubjectSelector`] to follow a subject).
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+
+use opencv::core::{Mat, Scalar, Size, Vec3b, BORDER_CONSTANT, CV_32F};
+use opencv::imgproc::{self, INTER_AREA, INTER_CUBIC};
+use opencv::prelude::*;
+use ort::session::Session;
+use ort::value::TensorRef;
+
+use super::body25::{Body25, Keypoint, Person};
+use super::openpose_decode::{decode, DecodeParams, CHANNELS};
+use super::{PoseError, PoseModel, RgbImage};
+
+/// Environment variable naming the ONNX model when the config gives none.
+pub const MODEL_ENV: &str = "MANIPULENS_OPENPOSE_MODEL";
+/// Output stride of the network.
+pub const STRIDE: usize = 8;
+
+/// OpenPose's `--net_resolution`: `WxH`, either side `-1` for "from the aspect ratio".
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NetResolution {
+    /// Width in pixels, or `None` for `-1`.
+    pub width: Option<u32>,
+    /// Height in pixels, or `None` for `-1`.
+    pub height: Option<u32>,
+}
+
+impl Default for NetResolution {
+    /// `-1x368`, OpenPose's default.
+    fn default() -> Self {
+        NetResolution {
+            width: None,
+            height: Some(368),
+        }
+    }
+}
+
+impl fmt::Display for NetResolution {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let side = |s: Option<u32>| s.map_or("-1".to_string(), |v| v.to_string());
+        write!(f, "{}x{}", side(self.width), side(self.height))
+    }
+}
+
+/// A `--net_resolution` string that is not `WxH` with multiples of 16 or `-1`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "invalid net resolution {0:?}: expected WxH, each a positive multiple of 16 or -1, not both -1"
+)]
+pub struct NetResolutionError(pub String);
+
+impl FromStr for NetResolution {
+    type Err = NetResolutionError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad = || NetResolutionError(s.to_string());
+        let (w, h) = s.trim().split_once(['x', 'X']).ok_or_else(bad)?;
+        let side = |v: &str| -> Result<Option<u32>, NetResolutionError> {
+            let v = v.trim();
+            if v == "-1" {
+                return Ok(None);
+            }
+            match v.parse::<u32>() {
+                Ok(n) if n > 0 && n % 16 == 0 => Ok(Some(n)),
+                _ => Err(bad()),
+            }
+        };
+        let r = NetResolution {
+            width: side(w)?,
+            height: side(h)?,
+        };
+        if r.width.is_none() && r.height.is_none() {
+            return Err(bad());
+        }
+        Ok(r)
+    }
+}
+
+impl NetResolution {
+    /// The net-input size for a `width × height` frame: a `-1` side is the other side times
+    /// the aspect ratio, rounded to the nearest multiple of 16 (at least 16).
+    pub fn input_size(&self, width: u32, height: u32) -> (u32, u32) {
+        let round16 = |v: f64| ((v / 16.0).round().max(1.0) as u32) * 16;
+        let aspect = width as f64 / height.max(1) as f64;
+        match (self.width, self.height) {
+            (Some(w), Some(h)) => (w, h),
+            (None, Some(h)) => (round16(h as f64 * aspect), h),
+            (Some(w), None) => (w, round16(w as f64 / aspect)),
+            (None, None) => (round16(368.0 * aspect), 368),
+        }
+    }
+}
+
+/// Settings of the OpenPose backend.
+#[derive(Debug, Clone)]
+pub struct OpenPoseConfig {
+    /// The ONNX model; `None` → `$MANIPULENS_OPENPOSE_MODEL`.
+    pub model_path: Option<PathBuf>,
+    /// Network input size rule.
+    pub net_resolution: NetResolution,
+    /// Post-processing thresholds.
+    pub decode: DecodeParams,
+    /// ONNX Runtime intra-op threads.
+    pub intra_threads: usize,
+}
+
+impl Default for OpenPoseConfig {
+    fn default() -> Self {
+        OpenPoseConfig {
+            model_path: None,
+            net_resolution: NetResolution::default(),
+            decode: DecodeParams::default(),
+            intra_threads: 2,
+        }
+    }
+}
+
+/// The preprocessed network input of one frame.
+#[derive(Debug, Clone)]
+pub struct NetInput {
+    /// `[1, 3, height, width]` BGR, `value / 256 − 0.5`.
+    pub data: Vec<f32>,
+    /// Net-input width.
+    pub width: usize,
+    /// Net-input height.
+    pub height: usize,
+    /// Source → net scale factor `s`.
+    pub scale: f64,
+}
+
+/// Steps 1–3 of the module docs.
+pub fn preprocess(frame: RgbImage<'_>, resolution: &NetResolution) -> Result<NetInput, PoseError> {
+    let (w, h) = (frame.width(), frame.height());
+    let (nw, nh) = resolution.input_size(w, h);
+    let scale = (nw as f64 / w as f64).min(nh as f64 / h as f64);
+    let rgb = Mat::new_rows_cols_with_bytes::<Vec3b>(h as i32, w as i32, frame.data())?;
+    let mut bgr = Mat::default();
+    imgproc::cvt_color_def(&rgb, &mut bgr, imgproc::COLOR_RGB2BGR)?;
+    let m = Mat::from_slice_2d(&[[scale, 0.0, 0.0], [0.0, scale, 0.0]])?;
+    let mut resized = Mat::default();
+    let interpolation = if scale > 1.0 { INTER_CUBIC } else { INTER_AREA };
+    imgproc::warp_affine(
+        &bgr,
+        &mut resized,
+        &m,
+        Size::new(nw as i32, nh as i32),
+        interpolation,
+        BORDER_CONSTANT,
+        Scalar::default(),
+    )?;
+    let bytes = resized.data_bytes()?;
+    let plane = nw as usize * nh as usize;
+    let mut data = vec![0.0f32; 3 * plane];
+    for (i, px) in bytes.chunks_exact(3).enumerate() {
+        for c in 0..3 {
+            data[c * plane + i] = px[c] as f32 / 256.0 - 0.5;
+        }
+    }
+    Ok(NetInput {
+        data,
+        width: nw as usize,
+        height: nh as usize,
+        scale,
+    })
+}
+
+/// Step 5: bicubic resize of each channel of `[channels, h, w]` to `[channels, height, width]`.
+pub fn upsample(
+    maps: &[f32],
+    channels: usize,
+    (h, w): (usize, usize),
+    (height, width): (usize, usize),
+) -> Result<Vec<f32>, PoseError> {
+    let plane = h * w;
+    let mut out = vec![0.0f32; channels * height * width];
+    let mut dst = Mat::default();
+    for c in 0..channels {
+        let src = Mat::new_rows_cols_with_data::<f32>(
+            h as i32,
+            w as i32,
+            &maps[c * plane..(c + 1) * plane],
+        )?;
+        imgproc::resize(
+            &src,
+            &mut dst,
+            Size::new(width as i32, height as i32),
+            0.0,
+            0.0,
+            INTER_CUBIC,
+        )?;
+        debug_assert_eq!(dst.typ(), CV_32F);
+        let values = dst.data_typed::<f32>()?;
+        out[c * height * width..(c + 1) * height * width].copy_from_slice(values);
+    }
+    Ok(out)
+}
+
+/// The OpenPose BODY_25 backend. See the module docs.
+pub struct OpenPose {
+    session: Session,
+    input_name: String,
+    output_name: String,
+    config: OpenPoseConfig,
+    model_path: PathBuf,
+}
+
+impl fmt::Debug for OpenPose {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("OpenPose")
+            .field("model_path", &self.model_path)
+            .field("config", &self.config)
+            .finish()
+    }
+}
+
+/// Where the model is loaded from: `override_path`, else `$MANIPULENS_OPENPOSE_MODEL`.
+pub fn resolve_model_path(override_path: Option<&Path>) -> Result<PathBuf, PoseError> {
+    if let Some(p) = override_path {
+        return Ok(p.to_path_buf());
+    }
+    match std::env::var_os(MODEL_ENV) {
+        Some(p) if !p.is_empty() => Ok(PathBuf::from(p)),
+        _ => Err(PoseError::ModelNotFound {
+            path: PathBuf::from(format!(
+                "${MODEL_ENV} (unset; convert your own pose_iter_584000.caffemodel with \
+                 models/openpose_to_onnx.sh)"
+            )),
+        }),
+    }
+}
+
+impl OpenPose {
+    /// Loads the model and checks that it has one image input `[1, 3, H, W]` and an output.
+    pub fn new(config: OpenPoseConfig) -> Result<Self, PoseError> {
+        let model_path = resolve_model_path(config.model_path.as_deref())?;
+        let session = crate::runtime::load_session(&model_path, config.intra_threads)?;
+        let bad = |detail: String| PoseError::ModelInterface {
+            path: model_path.clone(),
+            detail,
+        };
+        let [input] = session.inputs() else {
+            return Err(bad(format!(
+                "expected one input, found {}",
+                session.inputs().len()
+            )));
+        };
+        let shape: Vec<i64> = input
+            .dtype()
+            .tensor_shape()
+            .map(|s| s.iter().copied().collect())
+            .unwrap_or_default();
+        if shape.len() != 4 || !(shape[1] == 3 || shape[1] == -1) {
+            return Err(bad(format!(
+                "input `{}` has shape {shape:?}, expected [1, 3, H, W]",
+                input.name()
+            )));
+        }
+        let output = session
+            .outputs()
+            .first()
+            .ok_or_else(|| bad("no output".into()))?;
+        let (input_name, output_name) = (input.name().to_string(), output.name().to_string());
+        tracing::info!(model = %model_path.display(), input = %input_name,
+            output = %output_name, net_resolution = %config.net_resolution,
+            "OpenPose BODY_25 model loaded");
+        Ok(OpenPose {
+            session,
+            input_name,
+            output_name,
+            config,
+            model_path,
+        })
+    }
+
+    /// The model file in use.
+    pub fn model_path(&self) -> &Path {
+        &self.model_path
+    }
+
+    /// The settings in use.
+    pub fn config(&self) -> &OpenPoseConfig {
+        &self.config
+    }
+
+    /// Steps 1–5: the upsampled `[78, net_h, net_w]` maps of `frame` and its [`NetInput`]
+    /// geometry (the `data` of the returned input is the network input).
+    pub fn maps(&mut self, frame: RgbImage<'_>) -> Result<(Vec<f32>, NetInput), PoseError> {
+        let input = preprocess(frame, &self.config.net_resolution)?;
+        let tensor =
+            TensorRef::from_array_view(([1usize, 3, input.height, input.width], &input.data[..]))?;
+        let outputs = self
+            .session
+            .run(ort::inputs![self.input_name.as_str() => tensor])?;
+        let (shape, raw) = outputs[self.output_name.as_str()].try_extract_tensor::<f32>()?;
+        let dims: Vec<usize> = shape.iter().map(|&d| d.max(0) as usize).collect();
+        if dims.len() != 4 || dims[0] != 1 || dims[1] != CHANNELS {
+            return Err(PoseError::ModelInterface {
+                path: self.model_path.clone(),
+                detail: format!("output has shape {dims:?}, expected [1, {CHANNELS}, h, w]"),
+            });
+        }
+        let maps = upsample(
+            raw,
+            CHANNELS,
+            (dims[2], dims[3]),
+            (input.height, input.width),
+        )?;
+        Ok((maps, input))
+    }
+}
+
+/// Step 6's back-mapping: decoded persons in net pixels → [`Person`]s in source pixels.
+pub fn to_persons(decoded: &[super::openpose_decode::DecodedPerson], scale: f64) -> Vec<Person> {
+    decoded
+        .iter()
+        .enumerate()
+        .map(|(rank, d)| {
+            let mut body = Body25::default();
+            for (k, part) in body.keypoints.iter_mut().zip(&d.parts) {
+                if let Some(p) = part {
+                    *k = Keypoint::new(
+                        (p.x as f64 / scale) as f32,
+                        (p.y as f64 / scale) as f32,
+                        p.score,
+                    );
+                }
+            }
+            Person {
+                track_id: rank as u64,
+                score: d.score(),
+                body,
+            }
+        })
+        .collect()
+}
+
+impl PoseModel for OpenPose {
+    fn name(&self) -> &str {
+        "openpose"
+    }
+
+    fn estimate(&mut self, frame: RgbImage<'_>) -> Result<Vec<Person>, PoseError> {
+        let (maps, input) = self.maps(frame)?;
+        let decoded = decode(&maps, input.width, input.height, &self.config.decode)?;
+        tracing::debug!(
+            people = decoded.len(),
+            net_w = input.width,
+            net_h = input.height,
+            "OpenPose frame"
+        );
+        Ok(to_persons(&decoded, input.scale))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn net_resolution_parsing_and_sizes() {
+        let r: NetResolution = "-1x368".parse().unwrap();
+        assert_eq!(r, NetResolution::default());
+        assert_eq!(r.to_string(), "-1x368");
+        // OpenPose: "-1x368 is equivalent to 656x368 in 16:9".
+        assert_eq!(r.input_size(1920, 1080), (656, 368));
+        assert_eq!(r.input_size(640, 480), (496, 368)); // 490.7 → 496
+        assert_eq!(
+            "656x368".parse::<NetResolution>().unwrap().input_size(1, 1),
+            (656, 368)
+        );
+        assert_eq!(
+            "320x-1"
+                .parse::<NetResolution>()
+                .unwrap()
+                .input_size(640, 480),
+            (320, 240)
+        );
+        for bad in ["", "368", "-1x-1", "650x368", "0x368", "axb", "-2x368"] {
+            assert!(bad.parse::<NetResolution>().is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn preprocessing_is_bgr_top_left_scaled_and_padded() {
+        // A uniform 8×4 frame into a 32x32 input: scale min(32/8, 32/4) = 4, the image covers
+        // the top 16 rows (source pixel centre i → net pixel centre 4·i), black below.
+        let data: Vec<u8> = [200u8, 100, 0].repeat(8 * 4);
+        let frame = RgbImage::new(8, 4, &data).unwrap();
+        let res: NetResolution = "32x32".parse().unwrap();
+        let input = preprocess(frame, &res).unwrap();
+        assert_eq!((input.width, input.height), (32, 32));
+        assert!((input.scale - 4.0).abs() < 1e-12);
+        let plane = 32 * 32;
+        let at = |c: usize, x: usize, y: usize| input.data[c * plane + y * 32 + x];
+        // Net pixel (12, 4) is source pixel (3, 1): B, G, R = 0, 100, 200 → v/256 − 0.5.
+        for (c, v) in [(0, 0.0), (1, 100.0), (2, 200.0)] {
+            assert!(
+                (at(c, 12, 4) - (v / 256.0 - 0.5)).abs() < 1e-6,
+                "channel {c}"
+            );
+            // Far below the image: padding, black → −0.5.
+            assert_eq!(at(c, 12, 30), -0.5);
+        }
+    }
+}
