@@ -7,9 +7,16 @@
 //! - [`select`]: which person is the subject, and keeping their identity across frames.
 //! - [`blazepose`]: the default backend, MediaPipe BlazePose GHUM full (bundled ONNX model,
 //!   `models/blazepose_landmark_full.onnx`), a single-subject tracker.
+//! - [`openpose`]: OpenPose BODY_25 (the user's own ONNX conversion of the licensed Caffe
+//!   weights, `models/openpose_to_onnx.sh`), multi-person; its output decoder is
+//!   [`openpose_decode`] (pure, tested on maps rendered by [`openpose_synth`]).
+//! - [`openpose_json`]: OpenPose `--write_json` files — replayed as a source of persons per
+//!   frame (with OpenPose's 3D keypoints when present), and written for any backend.
+//! - [`run_on_images`]: a backend on still images → keypoints JSON + overlay PNG per image.
 //! - [`roi`]: rotated square crops and their affine maps (ONNX Runtime set-up is shared, in
 //!   [`crate::runtime`]).
 
+mod batch;
 pub mod blazepose;
 pub mod body25;
 mod error;
@@ -21,10 +28,13 @@ pub mod openpose_synth;
 pub mod roi;
 pub mod select;
 
+pub use batch::{collect_images, draw_skeletons, run_on_images, ImageResult};
 pub use blazepose::{BlazePose, BlazePoseConfig};
 pub use body25::{Body25, Joint, Keypoint, Person, BODY25_LEN, BODY25_NAMES};
 pub use error::PoseError;
 pub use image::RgbImage;
+pub use openpose::{OpenPose, OpenPoseConfig};
+pub use openpose_json::OpenPoseJsonSource;
 pub use select::{SelectionPolicy, SubjectSelector};
 
 /// A pose backend: one RGB8 frame in, the persons found in it out (pixel coordinates of that

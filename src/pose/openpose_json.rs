@@ -215,13 +215,15 @@ pub fn parse_frame(text: &str, path: &Path) -> Result<JsonFrame, PoseError> {
                 }
                 Some(kp)
             }
-            n => return Err(json_error(
-                path,
-                format!(
+            n => {
+                return Err(json_error(
+                    path,
+                    format!(
                     "person {i}: pose_keypoints_3d has {n} values, expected {} (25 × x, y, z, c)",
                     BODY25_LEN * 4
                 ),
-            )),
+                ))
+            }
         };
         people.push(JsonPerson {
             person_id,
