@@ -23,7 +23,7 @@ pick_python() {
   if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c 'import numpy, onnx' 2>/dev/null; then
     echo "creating $venv" >&2
     python3 -m venv "$venv"
-    "$venv/bin/pip" install -q "numpy==2.4.*" "onnx==1.23.*" >&2
+    "$venv/bin/pip" install -q "numpy==2.4.6" "onnx==1.23.2" >&2
   fi
   echo "$venv/bin/python"
 }

@@ -17,7 +17,8 @@
 //! 5. **Upsample.** Each channel is resized to the net-input size with bicubic interpolation
 //!    (OpenCV `resize`, `INTER_CUBIC`), as OpenPose's `resizeAndMerge` for one scale.
 //! 6. **Decode.** [`super::openpose_decode::decode`] (NMS, PAF scoring, assembly, OpenPose's
-//!    default thresholds), then net pixels → source pixels by dividing by `s`.
+//!    default thresholds), then net pixels → source pixels by dividing by `s`; a keypoint
+//!    that falls in the padding (outside the source frame) is dropped.
 //!
 //! Persons come out in decreasing score; OpenPose does not track, so `track_id` is the rank in
 //! the frame (use [`super::SubjectSelector`] to follow a subject).
@@ -334,8 +335,17 @@ impl OpenPose {
     }
 }
 
-/// Step 6's back-mapping: decoded persons in net pixels → [`Person`]s in source pixels.
-pub fn to_persons(decoded: &[super::openpose_decode::DecodedPerson], scale: f64) -> Vec<Person> {
+/// Step 6's back-mapping: decoded persons in net pixels → [`Person`]s in the pixels of a
+/// `width × height` source frame. A keypoint that lands outside the frame (in the padding of
+/// the net input) is reported missing: it cannot belong to the image.
+pub fn to_persons(
+    decoded: &[super::openpose_decode::DecodedPerson],
+    scale: f64,
+    (width, height): (u32, u32),
+) -> Vec<Person> {
+    let inside = |x: f64, y: f64| {
+        (-0.5..width as f64 - 0.5).contains(&x) && (-0.5..height as f64 - 0.5).contains(&y)
+    };
     decoded
         .iter()
         .enumerate()
@@ -343,11 +353,10 @@ pub fn to_persons(decoded: &[super::openpose_decode::DecodedPerson], scale: f64)
             let mut body = Body25::default();
             for (k, part) in body.keypoints.iter_mut().zip(&d.parts) {
                 if let Some(p) = part {
-                    *k = Keypoint::new(
-                        (p.x as f64 / scale) as f32,
-                        (p.y as f64 / scale) as f32,
-                        p.score,
-                    );
+                    let (x, y) = (p.x as f64 / scale, p.y as f64 / scale);
+                    if inside(x, y) {
+                        *k = Keypoint::new(x as f32, y as f32, p.score);
+                    }
                 }
             }
             Person {
@@ -373,7 +382,11 @@ impl PoseModel for OpenPose {
             net_h = input.height,
             "OpenPose frame"
         );
-        Ok(to_persons(&decoded, input.scale))
+        Ok(to_persons(
+            &decoded,
+            input.scale,
+            (frame.width(), frame.height()),
+        ))
     }
 }
 
@@ -426,5 +439,40 @@ mod tests {
             // Far below the image: padding, black → −0.5.
             assert_eq!(at(c, 12, 30), -0.5);
         }
+    }
+
+    #[test]
+    fn decoded_persons_map_back_to_source_pixels_without_padding() {
+        use crate::pose::openpose_decode::{DecodedPerson, Peak};
+        let mut parts = [None; 25];
+        parts[1] = Some(Peak {
+            x: 100.5,
+            y: 40.25,
+            score: 0.8,
+        });
+        parts[2] = Some(Peak {
+            x: 300.0,
+            y: 40.0,
+            score: 0.7,
+        }); // source x 600: inside
+        parts[3] = Some(Peak {
+            x: 330.0,
+            y: 40.0,
+            score: 0.7,
+        }); // x 660: in the padding
+        let d = DecodedPerson {
+            parts,
+            raw_score: 4.5,
+            part_count: 3,
+        };
+        // Source 640×480 at scale 0.5 (net 320×240 plus padding to the right).
+        let persons = to_persons(&[d], 0.5, (640, 480));
+        let body = &persons[0].body;
+        assert_eq!(body.keypoints[1].position(), Some([201.0, 80.5]));
+        assert_eq!(body.keypoints[1].confidence, 0.8);
+        assert_eq!(body.keypoints[2].position(), Some([600.0, 80.0]));
+        assert!(!body.keypoints[3].is_present());
+        assert!(!body.keypoints[0].is_present());
+        assert!((persons[0].score - 0.9).abs() < 1e-6); // 4.5 / (2·3 − 1)
     }
 }
