@@ -109,6 +109,9 @@ pub const MAP_INDEX: [(usize, usize); 26] = [
     (50, 51),
 ];
 
+/// Pixels screened together against the NMS threshold.
+const SCREEN_BLOCK: usize = 32;
+
 /// Pairs that close a loop (shoulder → ear): they may add an ear to a person but never start
 /// one.
 const REDUNDANT_PAIRS: [usize; 2] = [18, 19];
@@ -297,24 +300,32 @@ pub fn find_peaks(
     let at = |x: usize, y: usize| map[y * width + x];
     for y in 0..height {
         let row = &map[y * width..(y + 1) * width];
-        for (x, &v) in row.iter().enumerate() {
-            // `!(v > t)` also rejects NaN.
-            if !(v > threshold) {
+        // Most of a map is below threshold: screen blocks of pixels with a branch-free test
+        // the compiler vectorises, and look at single pixels only in blocks that pass.
+        for (block, chunk) in row.chunks(SCREEN_BLOCK).enumerate() {
+            if !chunk.iter().fold(false, |any, &v| any | (v > threshold)) {
                 continue;
             }
-            if !is_local_max(map, width, height, x, y, v) {
-                continue;
+            for (i, &v) in chunk.iter().enumerate() {
+                // `!(v > t)` also rejects NaN.
+                if !(v > threshold) {
+                    continue;
+                }
+                let x = block * SCREEN_BLOCK + i;
+                if !is_local_max(map, width, height, x, y, v) {
+                    continue;
+                }
+                let (px, py) = match refinement {
+                    PeakRefinement::OpenPose => weighted_centroid(&at, width, height, x, y),
+                    PeakRefinement::LogParabola => log_parabola(&at, width, height, x, y),
+                    PeakRefinement::None => (x as f32, y as f32),
+                };
+                peaks.push(Peak {
+                    x: px,
+                    y: py,
+                    score: v,
+                });
             }
-            let (px, py) = match refinement {
-                PeakRefinement::OpenPose => weighted_centroid(&at, width, height, x, y),
-                PeakRefinement::LogParabola => log_parabola(&at, width, height, x, y),
-                PeakRefinement::None => (x as f32, y as f32),
-            };
-            peaks.push(Peak {
-                x: px,
-                y: py,
-                score: v,
-            });
         }
     }
     peaks.sort_by(|a, b| b.score.total_cmp(&a.score));
