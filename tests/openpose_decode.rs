@@ -42,8 +42,8 @@ fn assert_recovered(decoded: &[DecodedPerson], truth: &[Skeleton], tol: f32) {
     assert_eq!(decoded.len(), truth.len(), "number of people");
     for (n, t) in truth.iter().enumerate() {
         let p = find_person(decoded, t);
-        for part in 0..BODY25_LEN {
-            match (t[part], p.parts[part]) {
+        for (part, (want, got)) in t.iter().zip(&p.parts).enumerate() {
+            match (*want, *got) {
                 (Some(want), Some(got)) => {
                     let err = (got.x - want[0]).hypot(got.y - want[1]);
                     assert!(

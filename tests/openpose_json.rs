@@ -269,7 +269,7 @@ fn run_on_images_writes_json_and_overlay_per_image() {
         resets: 0,
         sizes: vec![],
     };
-    let results = run_on_images(&[img_dir.clone()], &mut backend, &out).unwrap();
+    let results = run_on_images(std::slice::from_ref(&img_dir), &mut backend, &out).unwrap();
     assert_eq!(results.len(), 2);
     assert_eq!(backend.resets, 2, "every image is an independent frame");
     let original = imgcodecs::imread_def(&image).unwrap();

@@ -38,6 +38,8 @@
 //!
 //! Coordinates are net-input pixel indices (the centre of pixel column `i` at `x = i`).
 
+use std::cmp::Ordering;
+
 use thiserror::Error;
 
 use super::body25::BODY25_LEN;
@@ -307,8 +309,8 @@ pub fn find_peaks(
                 continue;
             }
             for (i, &v) in chunk.iter().enumerate() {
-                // `!(v > t)` also rejects NaN.
-                if !(v > threshold) {
+                // Rejects NaN too.
+                if v.partial_cmp(&threshold) != Some(Ordering::Greater) {
                     continue;
                 }
                 let x = block * SCREEN_BLOCK + i;
@@ -346,8 +348,11 @@ fn is_local_max(map: &[f32], width: usize, height: usize, x: usize, y: usize, v:
         for (nx, &n) in row.iter().enumerate().take(x1 + 1).skip(x0) {
             let before = ny < y || (ny == y && nx < x);
             let after = ny > y || (ny == y && nx > x);
-            // Written so that a NaN neighbour rejects the peak.
-            if (before && !(v > n)) || (after && !(v >= n)) {
+            // A NaN neighbour (no ordering) rejects the peak.
+            let ord = v.partial_cmp(&n);
+            if (before && ord != Some(Ordering::Greater))
+                || (after && !matches!(ord, Some(Ordering::Greater | Ordering::Equal)))
+            {
                 return false;
             }
         }
@@ -437,7 +442,7 @@ pub fn line_samples(dx: f32, dy: f32) -> usize {
 fn limb_score(a: &Peak, b: &Peak, paf: &Paf<'_>, params: &DecodeParams) -> Option<f32> {
     let (dx, dy) = (b.x - a.x, b.y - a.y);
     let norm = dx.hypot(dy);
-    if !(norm > 1e-6) {
+    if norm.partial_cmp(&1e-6) != Some(Ordering::Greater) {
         return None;
     }
     let (ux, uy) = (dx / norm, dy / norm);
