@@ -339,25 +339,31 @@ pub fn find_peaks(
 /// the neighbours before it in raster order and at least as large as those after it, so that
 /// of a plateau exactly one pixel (the first) is a peak.
 fn is_local_max(map: &[f32], width: usize, height: usize, x: usize, y: usize, v: f32) -> bool {
+    // `v` beats `n` strictly (`strict`) or at least ties it; a NaN neighbour never loses.
+    let beats = |n: f32, strict: bool| match v.partial_cmp(&n) {
+        Some(Ordering::Greater) => true,
+        Some(Ordering::Equal) => !strict,
+        _ => false,
+    };
     let x0 = x.saturating_sub(1);
     let x1 = (x + 1).min(width - 1);
-    let y0 = y.saturating_sub(1);
-    let y1 = (y + 1).min(height - 1);
-    for ny in y0..=y1 {
-        let row = &map[ny * width..(ny + 1) * width];
-        for (nx, &n) in row.iter().enumerate().take(x1 + 1).skip(x0) {
-            let before = ny < y || (ny == y && nx < x);
-            let after = ny > y || (ny == y && nx > x);
-            // A NaN neighbour (no ordering) rejects the peak.
-            let ord = v.partial_cmp(&n);
-            if (before && ord != Some(Ordering::Greater))
-                || (after && !matches!(ord, Some(Ordering::Greater | Ordering::Equal)))
-            {
-                return false;
-            }
-        }
+    // Same row first (the cheapest rejection), then the row above (all before `v` in raster
+    // order: strict), then the row below (all after: ties allowed).
+    let row = &map[y * width..(y + 1) * width];
+    if (x > 0 && !beats(row[x - 1], true)) || (x1 > x && !beats(row[x1], false)) {
+        return false;
     }
-    true
+    if y > 0
+        && !map[(y - 1) * width + x0..=(y - 1) * width + x1]
+            .iter()
+            .all(|&n| beats(n, true))
+    {
+        return false;
+    }
+    y + 1 >= height
+        || map[(y + 1) * width + x0..=(y + 1) * width + x1]
+            .iter()
+            .all(|&n| beats(n, false))
 }
 
 fn weighted_centroid(
