@@ -475,4 +475,40 @@ mod tests {
         assert!(!body.keypoints[0].is_present());
         assert!((persons[0].score - 0.9).abs() < 1e-6); // 4.5 / (2·3 − 1)
     }
+
+    #[test]
+    fn upsampling_is_per_channel_bicubic_to_the_net_input_size() {
+        // Two 2×8 channels: a constant and a horizontal ramp 0, 1, …, 7.
+        let ramp: Vec<f32> = (0..16).map(|i| (i % 8) as f32).collect();
+        let maps = [vec![0.7f32; 16], ramp].concat();
+        let up = upsample(&maps, 2, (2, 8), (16, 64)).unwrap();
+        assert_eq!(up.len(), 2 * 16 * 64);
+        let plane = 16 * 64;
+        assert!(
+            up[..plane].iter().all(|v| (v - 0.7).abs() < 1e-5),
+            "constant stays constant"
+        );
+        // OpenCV's half-pixel mapping, output column j samples input x = (j + 0.5)/8 − 0.5,
+        // with the cubic convolution kernel of a = −0.75 and replicated borders.
+        let a = -0.75f32;
+        let kernel = |t: f32| {
+            let w0 = ((a * (t + 1.0) - 5.0 * a) * (t + 1.0) + 8.0 * a) * (t + 1.0) - 4.0 * a;
+            let w1 = ((a + 2.0) * t - (a + 3.0)) * t * t + 1.0;
+            let u = 1.0 - t;
+            let w2 = ((a + 2.0) * u - (a + 3.0)) * u * u + 1.0;
+            [w0, w1, w2, 1.0 - w0 - w1 - w2]
+        };
+        let ramp = &up[plane..];
+        for j in 0..64 {
+            let x = (j as f32 + 0.5) / 8.0 - 0.5;
+            let (i, t) = (x.floor() as i32, x - x.floor());
+            let want: f32 = kernel(t)
+                .iter()
+                .enumerate()
+                .map(|(k, w)| w * (i - 1 + k as i32).clamp(0, 7) as f32)
+                .sum();
+            let v = ramp[5 * 64 + j];
+            assert!((v - want).abs() < 1e-4, "column {j}: {v}, want {want}");
+        }
+    }
 }
