@@ -68,6 +68,37 @@ fn input(len: usize) -> Vec<f32> {
 }
 
 #[test]
+fn fixture_prototxt_is_what_its_generator_writes() {
+    let out = Command::new("python3")
+        .arg(Path::new(ROOT).join("fixtures/openpose/make_body25_prototxt.py"))
+        .output()
+        .expect("run python3");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let committed = std::fs::read(prototxt()).unwrap();
+    assert!(
+        out.stdout == committed,
+        "regenerate fixtures/openpose/pose_deploy.prototxt"
+    );
+    // 261 layers, ending in the 78-channel `net_output` concat of heatmaps then PAFs.
+    let text = String::from_utf8(committed).unwrap();
+    assert_eq!(text.matches("layer {").count(), 261);
+    let tail = &text[text.rfind("layer {").unwrap()..];
+    assert!(tail.contains("name: \"net_output\""));
+    let bottoms: Vec<&str> = tail.lines().filter(|l| l.contains("bottom:")).collect();
+    assert_eq!(
+        bottoms,
+        [
+            "  bottom: \"Mconv7_stage1_L1\"",
+            "  bottom: \"Mconv7_stage3_L2\""
+        ]
+    );
+}
+
+#[test]
 fn converted_onnx_matches_opencv_dnn_on_the_caffe_model() {
     let (caffemodel, onnx) = random_model();
     let (h, w) = (64usize, 96usize); // reduced input size; any multiple of 8 works

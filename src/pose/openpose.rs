@@ -5,7 +5,8 @@
 //!
 //! # Pipeline per frame (`shared/reference/openpose-body25.md`)
 //! 1. **Net size.** [`NetResolution`] (`--net_resolution`, default `-1x368`): a `-1` side is
-//!    chosen from the frame's aspect ratio, rounded to the nearest multiple of 16.
+//!    chosen from the frame's aspect ratio, at most its 16:9 value
+//!    (`--net_resolution_dynamic` 1), rounded to the nearest multiple of 16.
 //! 2. **Resize.** The RGB frame becomes BGR and is scaled by
 //!    `s = min(net_w / w, net_h / h)` with an affine warp anchored at the top-left corner
 //!    (source pixel centre `i` → net pixel centre `s·i`), black padding right and bottom,
@@ -42,21 +43,27 @@ pub const MODEL_ENV: &str = "MANIPULENS_OPENPOSE_MODEL";
 /// Output stride of the network.
 pub const STRIDE: usize = 8;
 
-/// OpenPose's `--net_resolution`: `WxH`, either side `-1` for "from the aspect ratio".
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// OpenPose's `--net_resolution` (`WxH`, either side `-1` for "from the aspect ratio") with
+/// its `--net_resolution_dynamic` limit.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NetResolution {
     /// Width in pixels, or `None` for `-1`.
     pub width: Option<u32>,
     /// Height in pixels, or `None` for `-1`.
     pub height: Option<u32>,
+    /// `--net_resolution_dynamic` (default 1): a `-1` side is at most this many times its
+    /// 16:9 value (656 for a height of 368), so frames wider than 16:9 are not given a wider
+    /// net; 0 or less removes the limit.
+    pub dynamic: f32,
 }
 
 impl Default for NetResolution {
-    /// `-1x368`, OpenPose's default.
+    /// `-1x368` with `net_resolution_dynamic` 1, OpenPose's defaults.
     fn default() -> Self {
         NetResolution {
             width: None,
             height: Some(368),
+            dynamic: 1.0,
         }
     }
 }
@@ -94,6 +101,7 @@ impl FromStr for NetResolution {
         let r = NetResolution {
             width: side(w)?,
             height: side(h)?,
+            dynamic: 1.0,
         };
         if r.width.is_none() && r.height.is_none() {
             return Err(bad());
@@ -104,15 +112,24 @@ impl FromStr for NetResolution {
 
 impl NetResolution {
     /// The net-input size for a `width × height` frame: a `-1` side is the other side times
-    /// the aspect ratio, rounded to the nearest multiple of 16 (at least 16).
+    /// the aspect ratio — at most [`NetResolution::dynamic`] times its 16:9 value — rounded to
+    /// the nearest multiple of 16 (at least 16), as OpenPose's `ScaleAndSizeExtractor`.
     pub fn input_size(&self, width: u32, height: u32) -> (u32, u32) {
         let round16 = |v: f64| ((v / 16.0).round().max(1.0) as u32) * 16;
         let aspect = width as f64 / height.max(1) as f64;
+        let dynamic = self.dynamic as f64;
+        let limit = |free: f64, cap: f64| if dynamic > 0.0 { free.min(cap) } else { free };
         match (self.width, self.height) {
             (Some(w), Some(h)) => (w, h),
-            (None, Some(h)) => (round16(h as f64 * aspect), h),
-            (Some(w), None) => (w, round16(w as f64 / aspect)),
-            (None, None) => (round16(368.0 * aspect), 368),
+            (None, Some(h)) => {
+                let h64 = h as f64;
+                (round16(limit(h64 * aspect, h64 * dynamic * 16.0 / 9.0)), h)
+            }
+            (Some(w), None) => {
+                let w64 = w as f64;
+                (w, round16(limit(w64 / aspect, w64 * dynamic * 9.0 / 16.0)))
+            }
+            (None, None) => NetResolution::default().input_size(width, height),
         }
     }
 }
@@ -402,17 +419,22 @@ mod tests {
         // OpenPose: "-1x368 is equivalent to 656x368 in 16:9".
         assert_eq!(r.input_size(1920, 1080), (656, 368));
         assert_eq!(r.input_size(640, 480), (496, 368)); // 490.7 → 496
-        assert_eq!(
-            "656x368".parse::<NetResolution>().unwrap().input_size(1, 1),
-            (656, 368)
-        );
-        assert_eq!(
-            "320x-1"
-                .parse::<NetResolution>()
-                .unwrap()
-                .input_size(640, 480),
-            (320, 240)
-        );
+        let fixed: NetResolution = "656x368".parse().unwrap();
+        assert_eq!(fixed.input_size(1, 1), (656, 368));
+        // Wider than 16:9: net_resolution_dynamic 1 caps the free width at its 16:9 value
+        // (min(368·16/9, 368·2) = 654.2 → 656); without the limit it follows the frame.
+        assert_eq!(r.input_size(1000, 500), (656, 368));
+        let free = NetResolution { dynamic: 0.0, ..r };
+        assert_eq!(free.input_size(1000, 500), (736, 368));
+        // A free height is capped at 9/16 of the width, as OpenPose's code does (so a 4:3
+        // frame at 320x-1 gets min(180, 240) = 180 → 176; with the limit off, 240).
+        let by_width: NetResolution = "320x-1".parse().unwrap();
+        assert_eq!(by_width.input_size(640, 480), (320, 176));
+        let by_width_free = NetResolution {
+            dynamic: 0.0,
+            ..by_width
+        };
+        assert_eq!(by_width_free.input_size(640, 480), (320, 240));
         for bad in ["", "368", "-1x-1", "650x368", "0x368", "axb", "-2x368"] {
             assert!(bad.parse::<NetResolution>().is_err(), "{bad}");
         }
