@@ -75,6 +75,10 @@ fn written_frames_read_back_identically() {
     assert_eq!(raw["version"], serde_json::json!(1.3));
     let kp = raw["people"][0]["pose_keypoints_2d"].as_array().unwrap();
     assert_eq!(kp.len(), 75);
+    // Present keypoints in OpenPose's corner-based pixels (+0.5).
+    let nose = persons[0].body.get(Joint::Nose);
+    assert_eq!(kp[0].as_f64().unwrap() as f32, nose.x + 0.5);
+    assert_eq!(kp[1].as_f64().unwrap() as f32, nose.y + 0.5);
     let w = Joint::LWrist.index() * 3;
     assert_eq!(
         &kp[w..w + 3],
@@ -123,7 +127,8 @@ fn openpose_layout_with_3d_keypoints_is_exposed() {
         !p.body.get(Joint::RWrist).is_present(),
         "0,0,0 is missing, not a point at 0,0"
     );
-    assert_eq!(p.body.get(Joint::Neck).position(), Some([11.0, 21.0]));
+    // OpenPose writes pixel centres at i + 0.5; this crate has them at i.
+    assert_eq!(p.body.get(Joint::Neck).position(), Some([10.5, 20.5]));
     let kp3 = p.keypoints_3d.expect("3D keypoints");
     assert!(!kp3[4].is_present());
     assert!(kp3[1].is_present());

@@ -12,8 +12,15 @@
 //!
 //! On reading, `version` may be a number or a string and `person_id` a number or a one-element
 //! array (OpenPose writes `[-1]` when tracking is off); anything else that does not fit is an
-//! error naming the file and the person. Pixel coordinates are taken as they are: OpenPose's
-//! convention (centre of pixel column `i` at `x = i`) is this crate's.
+//! error naming the file and the person.
+//!
+//! # Pixel convention
+//! OpenPose's 2D coordinates are corner-based: its NMS adds `0.5 / scale` to each peak in net
+//! pixels before scaling to the source (`poseExtractorCaffe.cpp`, `nmsOffset`), so the centre of
+//! source pixel column `i` is written as `x = i + 0.5`. This crate's convention has that centre
+//! at `x = i` (`CONVENTIONS.md`), so reading subtracts [`PIXEL_OFFSET`] from x and y and
+//! writing adds it back; the JSON files stay exactly OpenPose's. 3D keypoints are metric and
+//! taken as they are.
 //!
 //! # Source
 //! [`OpenPoseJsonSource`] lists the `*_keypoints.json` files of a folder in natural order (so
@@ -33,6 +40,8 @@ use super::{PoseError, PoseModel, RgbImage};
 pub const FILE_SUFFIX: &str = "_keypoints.json";
 /// The `version` OpenPose 1.7 writes.
 pub const VERSION: f64 = 1.3;
+/// OpenPose JSON x/y minus this crate's x/y: OpenPose puts pixel centres at `i + 0.5`.
+pub const PIXEL_OFFSET: f32 = 0.5;
 
 /// One 3D keypoint of OpenPose's 3D module; confidence 0 means missing.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -187,7 +196,7 @@ pub fn parse_frame(text: &str, path: &Path) -> Result<JsonFrame, PoseError> {
             n if n == BODY25_LEN * 3 => {
                 let mut body = Body25::default();
                 for (k, v) in body.keypoints.iter_mut().zip(p.pose_keypoints_2d.chunks(3)) {
-                    *k = Keypoint::new(v[0], v[1], v[2]);
+                    *k = Keypoint::new(v[0] - PIXEL_OFFSET, v[1] - PIXEL_OFFSET, v[2]);
                 }
                 body
             }
@@ -262,7 +271,7 @@ pub fn frame_to_json(people: &[JsonPerson]) -> String {
                     .iter()
                     .flat_map(|k| {
                         if k.is_present() {
-                            [k.x, k.y, k.confidence]
+                            [k.x + PIXEL_OFFSET, k.y + PIXEL_OFFSET, k.confidence]
                         } else {
                             [0.0; 3]
                         }
