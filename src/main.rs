@@ -12,7 +12,9 @@ use tracing::info;
 use manipulens::assess::{AssessOptions, Direction};
 use manipulens::kinematics::{ArmModelKind, Side};
 use manipulens::pipeline::{self, AssessConfig, ImageLogging, Lengths, StopFlag, WorldUp};
-use manipulens::pose::{BlazePose, BlazePoseConfig};
+use manipulens::pose::{
+    BlazePose, BlazePoseConfig, OpenPose, OpenPoseConfig, OpenPoseJsonSource, PoseModel,
+};
 use manipulens::simulate::{heatmap, planar};
 use manipulens::source;
 
@@ -32,6 +34,9 @@ enum Command {
     Assess(AssessArgs),
     /// Show what a capture holds: format, device, streams, calibration, frame counts, drops.
     Inspect(InspectArgs),
+    /// Run a pose backend on images (files or folders): OpenPose-format keypoint JSON and an
+    /// overlay PNG per image.
+    Pose(PoseArgs),
     /// Simulation studies of the paper.
     #[command(subcommand)]
     Simulate(Simulate),
@@ -44,6 +49,66 @@ struct InspectArgs {
     /// Machine-readable JSON instead of text.
     #[arg(long)]
     json: bool,
+}
+
+/// Pose backends.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Backend {
+    /// MediaPipe BlazePose GHUM full (bundled ONNX model), mapped to BODY-25.
+    Blazepose,
+    /// OpenPose BODY_25 as ONNX (user-supplied model, see models/README.md).
+    Openpose,
+}
+
+#[derive(Args)]
+struct PoseSelection {
+    /// Pose backend.
+    #[arg(long, value_enum, default_value_t = Backend::Blazepose)]
+    pose: Backend,
+    /// Model file (ONNX) of the backend; default: the bundled BlazePose model, or
+    /// $MANIPULENS_OPENPOSE_MODEL for OpenPose.
+    #[arg(long)]
+    pose_model: Option<PathBuf>,
+    /// OpenPose network input size, as OpenPose's --net_resolution.
+    #[arg(long, default_value = "-1x368")]
+    net_resolution: String,
+}
+
+impl PoseSelection {
+    fn build(&self) -> Result<(Box<dyn PoseModel>, String)> {
+        Ok(match self.pose {
+            Backend::Blazepose => (
+                Box::new(BlazePose::new(BlazePoseConfig {
+                    model_path: self.pose_model.clone(),
+                    ..Default::default()
+                })?),
+                "blazepose-full".into(),
+            ),
+            Backend::Openpose => (
+                Box::new(OpenPose::new(OpenPoseConfig {
+                    model_path: self.pose_model.clone(),
+                    net_resolution: self
+                        .net_resolution
+                        .parse()
+                        .map_err(|e| anyhow::anyhow!("--net-resolution: {e}"))?,
+                    ..Default::default()
+                })?),
+                format!("openpose-body25 {}", self.net_resolution),
+            ),
+        })
+    }
+}
+
+#[derive(Args)]
+struct PoseArgs {
+    /// Images (PNG/JPEG) or folders of them.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// Output folder for `<name>_keypoints.json` and `<name>_pose.png`.
+    #[arg(short, long, default_value = "out/pose")]
+    output: PathBuf,
+    #[command(flatten)]
+    backend: PoseSelection,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -89,9 +154,12 @@ struct AssessArgs {
     /// Segment lengths in the Jacobian: per-session medians or this frame's measurement.
     #[arg(long, value_enum, default_value_t = Lengths::Session)]
     lengths: Lengths,
-    /// BlazePose landmark model (ONNX); default: the bundled one.
-    #[arg(long)]
-    pose_model: Option<PathBuf>,
+    #[command(flatten)]
+    backend: PoseSelection,
+    /// Take the 2-D keypoints from a folder of OpenPose `--write_json` files (one per frame, in
+    /// frame order) instead of running a pose model.
+    #[arg(long, conflicts_with = "pose")]
+    keypoints_json: Option<PathBuf>,
     /// Write a faster, seekable log instead of the crash-safe one.
     #[arg(long)]
     no_crash_safe: bool,
@@ -217,7 +285,24 @@ fn run(cli: Cli) -> Result<()> {
         Command::Simulate(Simulate::Planar(args)) => simulate_planar(args),
         Command::Inspect(args) => inspect(args),
         Command::Assess(args) => assess(args),
+        Command::Pose(args) => pose(args),
     }
+}
+
+fn pose(args: PoseArgs) -> Result<()> {
+    let (mut backend, name) = args.backend.build()?;
+    let results = manipulens::pose::run_on_images(&args.inputs, backend.as_mut(), &args.output)?;
+    for r in &results {
+        println!(
+            "{}: {} person(s) → {}, {}",
+            r.image.display(),
+            r.persons.len(),
+            r.json.display(),
+            r.overlay.display()
+        );
+    }
+    info!(backend = %name, images = results.len(), "pose done");
+    Ok(())
 }
 
 fn inspect(args: InspectArgs) -> Result<()> {
@@ -260,17 +345,24 @@ fn assess(args: AssessArgs) -> Result<()> {
         images: args.images,
         lengths: args.lengths,
         crash_safe: !args.no_crash_safe,
-        pose_backend: "blazepose-full".into(),
+        pose_backend: String::new(),
     };
-    let mut pose = BlazePose::new(BlazePoseConfig {
-        model_path: args.pose_model.clone(),
-        ..Default::default()
-    })?;
+    let (mut pose, backend_name): (Box<dyn PoseModel>, String) = match &args.keypoints_json {
+        Some(dir) => (
+            Box::new(OpenPoseJsonSource::open(dir)?),
+            format!("openpose-json {}", dir.display()),
+        ),
+        None => args.backend.build()?,
+    };
+    let config = AssessConfig {
+        pose_backend: backend_name,
+        ..config
+    };
     let stop = StopFlag::default();
     let handler_stop = stop.clone();
     ctrlc::set_handler(move || handler_stop.stop()).context("cannot install the Ctrl-C handler")?;
     info!(input = %config.input.display(), output = %config.output.display(), "assessing");
-    let summary = pipeline::run_assess(&config, &mut pose, &stop)?;
+    let summary = pipeline::run_assess(&config, pose.as_mut(), &stop)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
