@@ -679,13 +679,26 @@ fn process_frame(
         let p = deproject_pixel_to_point(&intr, [px[0] as f32, px[1] as f32], d as f32);
         [p[0] as f64, p[1] as f64, p[2] as f64]
     };
-    let mut k3: Vec<Keypoint3d> = (0..BODY25_LEN)
-        .map(|i| {
-            let kp = &body.keypoints[i];
-            let px = kp.is_present().then_some([kp.x as f64, kp.y as f64]);
-            lift::lift_keypoint(i, px, &depth, &deproject, lift_opts)
-        })
-        .collect();
+    let mut k3: Vec<Keypoint3d> = match pose.keypoints_3d(subject) {
+        // Measured in 3D by the backend: no lifting.
+        Some(given) => (0..BODY25_LEN)
+            .map(|i| match given.get(i).copied().flatten() {
+                Some(p) => Keypoint3d {
+                    position: Some(p),
+                    source: DepthSource::Given,
+                    samples: 0,
+                },
+                None => Keypoint3d::MISSING,
+            })
+            .collect(),
+        None => (0..BODY25_LEN)
+            .map(|i| {
+                let kp = &body.keypoints[i];
+                let px = kp.is_present().then_some([kp.x as f64, kp.y as f64]);
+                lift::lift_keypoint(i, px, &depth, &deproject, lift_opts)
+            })
+            .collect(),
+    };
 
     // Torso and assessment frames need both shoulders and the neck.
     let mut frame_status = Status::Assessed;
@@ -773,54 +786,58 @@ fn assess_one_arm(
     }
     let upper = arm.upper.median(5).unwrap_or(DEFAULT_UPPER_ARM);
     let fore = arm.fore.median(5).unwrap_or(DEFAULT_FOREARM);
-    // Elbow, then wrist, each on its viewing ray at segment length from its parent; measured
-    // depths are lower bounds (see `lift::resolve_on_ray`).
-    let ray_of = |i: usize| {
-        let kp = &body.keypoints[i];
-        let r = deproject_pixel_to_point(intr, [kp.x, kp.y], 1.0);
-        Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64).normalize()
-    };
-    let (ray_e, ray_w) = (ray_of(e_i), ray_of(w_i));
-    let prefer_e = arm.previous_elbow_range.or(Some(s.norm()));
-    let elbow = lift::resolve_on_ray(
-        &ray_e,
-        &s,
-        upper,
-        measured_e.map(|e| e.norm()),
-        lift::surface_offset_m(e_i),
-        prefer_e,
-        OCCLUSION_M,
-    );
-    let Some((te, e_constrained)) = elbow else {
-        return Err((
-            Status::NoDepth,
-            format!("no valid depth at {}", BODY25_NAMES[e_i]),
-        ));
-    };
-    let e = ray_e * te;
-    if e_constrained {
-        k3[e_i] = Keypoint3d {
-            position: Some([e.x, e.y, e.z]),
-            source: DepthSource::Constrained,
-            samples: k3[e_i].samples,
+    // Keypoints measured in 3D by the pose backend are used as they are.
+    let given = k3[e_i].source == DepthSource::Given;
+    if !given {
+        // Elbow, then wrist, each on its viewing ray at segment length from its parent; measured
+        // depths are lower bounds (see `lift::resolve_on_ray`).
+        let ray_of = |i: usize| {
+            let kp = &body.keypoints[i];
+            let r = deproject_pixel_to_point(intr, [kp.x, kp.y], 1.0);
+            Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64).normalize()
         };
-        arm.elbow_constrained += 1;
-    }
-    if let Some((tw, true)) = lift::resolve_on_ray(
-        &ray_w,
-        &e,
-        fore,
-        Some(wr.norm()),
-        lift::surface_offset_m(w_i),
-        None,
-        OCCLUSION_M,
-    ) {
-        let w = ray_w * tw;
-        k3[w_i] = Keypoint3d {
-            position: Some([w.x, w.y, w.z]),
-            source: DepthSource::Constrained,
-            samples: k3[w_i].samples,
+        let (ray_e, ray_w) = (ray_of(e_i), ray_of(w_i));
+        let prefer_e = arm.previous_elbow_range.or(Some(s.norm()));
+        let elbow = lift::resolve_on_ray(
+            &ray_e,
+            &s,
+            upper,
+            measured_e.map(|e| e.norm()),
+            lift::surface_offset_m(e_i),
+            prefer_e,
+            OCCLUSION_M,
+        );
+        let Some((te, e_constrained)) = elbow else {
+            return Err((
+                Status::NoDepth,
+                format!("no valid depth at {}", BODY25_NAMES[e_i]),
+            ));
         };
+        let e = ray_e * te;
+        if e_constrained {
+            k3[e_i] = Keypoint3d {
+                position: Some([e.x, e.y, e.z]),
+                source: DepthSource::Constrained,
+                samples: k3[e_i].samples,
+            };
+            arm.elbow_constrained += 1;
+        }
+        if let Some((tw, true)) = lift::resolve_on_ray(
+            &ray_w,
+            &e,
+            fore,
+            Some(wr.norm()),
+            lift::surface_offset_m(w_i),
+            None,
+            OCCLUSION_M,
+        ) {
+            let w = ray_w * tw;
+            k3[w_i] = Keypoint3d {
+                position: Some([w.x, w.y, w.z]),
+                source: DepthSource::Constrained,
+                samples: k3[w_i].samples,
+            };
+        }
     }
     arm.previous_elbow_range = k3[e_i].vector().map(|e| e.norm());
     let points = body_points(k3);

@@ -49,4 +49,11 @@ pub trait PoseModel {
 
     /// Forgets all state carried between frames (tracks, identities).
     fn reset(&mut self) {}
+
+    /// 3D keypoints (metres, colour camera frame; `None` = missing) of person `person` of the
+    /// last [`PoseModel::estimate`], for backends that measure them (e.g. OpenPose's 3D module
+    /// output). The pipeline then skips lifting from depth.
+    fn keypoints_3d(&self, _person: usize) -> Option<Vec<Option<[f64; 3]>>> {
+        None
+    }
 }

@@ -356,6 +356,8 @@ pub fn natural_cmp(a: &str, b: &str) -> Ordering {
 pub struct OpenPoseJsonSource {
     files: Vec<PathBuf>,
     next: usize,
+    /// 3D keypoints of the persons of the last estimated frame (metres, colour camera frame).
+    last_3d: Vec<Option<[Keypoint3d; BODY25_LEN]>>,
 }
 
 impl OpenPoseJsonSource {
@@ -383,7 +385,11 @@ impl OpenPoseJsonSource {
         }
         files.sort_by(|a, b| natural_cmp(&a.to_string_lossy(), &b.to_string_lossy()));
         tracing::info!(dir = %dir.display(), frames = files.len(), "OpenPose JSON frames found");
-        Ok(OpenPoseJsonSource { files, next: 0 })
+        Ok(OpenPoseJsonSource {
+            files,
+            next: 0,
+            last_3d: Vec::new(),
+        })
     }
 
     /// The frame files, in replay order.
@@ -426,12 +432,16 @@ impl PoseModel for OpenPoseJsonSource {
     /// have been replayed.
     fn estimate(&mut self, _frame: RgbImage<'_>) -> Result<Vec<Person>, PoseError> {
         match self.next() {
-            Some(frame) => Ok(frame?
-                .people
-                .iter()
-                .enumerate()
-                .map(|(i, p)| p.to_person(i))
-                .collect()),
+            Some(frame) => {
+                let frame = frame?;
+                self.last_3d = frame.people.iter().map(|p| p.keypoints_3d).collect();
+                Ok(frame
+                    .people
+                    .iter()
+                    .enumerate()
+                    .map(|(i, p)| p.to_person(i))
+                    .collect())
+            }
             None => Err(PoseError::SourceExhausted {
                 frames: self.files.len(),
             }),
@@ -440,5 +450,19 @@ impl PoseModel for OpenPoseJsonSource {
 
     fn reset(&mut self) {
         self.next = 0;
+        self.last_3d.clear();
+    }
+
+    /// `pose_keypoints_3d` of the file, read as metres in the colour camera frame.
+    fn keypoints_3d(&self, person: usize) -> Option<Vec<Option<[f64; 3]>>> {
+        let k = self.last_3d.get(person)?.as_ref()?;
+        Some(
+            k.iter()
+                .map(|p| {
+                    p.is_present()
+                        .then_some([p.x as f64, p.y as f64, p.z as f64])
+                })
+                .collect(),
+        )
     }
 }
