@@ -8,7 +8,7 @@
 //!    probability). See `models/README.md`.
 //! 3. **Decode.** Landmarks are mapped back through the ROI's affine map to image pixels;
 //!    visibility → sigmoid → keypoint confidence; the 33 BlazePose points are mapped to
-//!    BODY-25 ([`to_body25`]). Nothing is reported from a crop whose presence is below
+//!    BODY-25 (`to_body25`). Nothing is reported from a crop whose presence is below
 //!    [`BlazePoseConfig::presence_threshold`].
 //! 4. **Next ROI** (MediaPipe's `PoseLandmarksToRoi`): the crop for frame t+1 comes from frame
 //!    t's auxiliary landmarks — 33 (body centre, at the hips) and 34 (scale/rotation point):
