@@ -2,7 +2,8 @@
 //! calibration, depth units, IMU presence, per-stream frame counts, duration, gaps and drops.
 //!
 //! The summary makes one pass over the file that decodes message headers only (no pixel
-//! conversion), so it costs about one decompression of the capture. `CaptureInfo` serialises
+//! conversion), so it costs about one decompression of the capture; for rosbag2 `.db3` files
+//! the pass reads only the per-frame metadata strings. `CaptureInfo` serialises
 //! to JSON (`--json`) and implements `Display` for the human-readable form.
 
 use std::collections::{BTreeMap, HashMap};
@@ -93,6 +94,9 @@ struct Acc {
 /// Summarises a capture (see the module docs).
 pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
     let format = sniff(path)?;
+    if format == CaptureFormat::Sqlite {
+        return inspect_db3(path);
+    }
     if format != CaptureFormat::RosBag1 {
         return Err(SourceError::UnknownFormat {
             path: path.to_path_buf(),
@@ -143,22 +147,7 @@ pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
         let n = u64::from(header.seq);
         let name = format!("{}_{}", id.kind, id.index);
         let a = acc.entry(name).or_default();
-        let period = match fps_of(&id.kind, id.index) {
-            0 => f64::INFINITY,
-            f => 1000.0 / f64::from(f),
-        };
-        if let (Some(l), Some(ln)) = (a.last, a.last_n) {
-            if n > ln + 1 {
-                a.dropped += n - ln - 1;
-            }
-            if t - l > 1.5 * period {
-                a.gaps += 1;
-            }
-        }
-        a.frames += 1;
-        a.first.get_or_insert(t);
-        a.last = Some(t);
-        a.last_n = Some(n);
+        a.record(t, n, fps_of(&id.kind, id.index));
         if matches!(topic, Topic::ImageData(_)) {
             let p = Pending {
                 t,
@@ -176,6 +165,57 @@ pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
     pairer.finish();
     while pairer.pop().is_some() {}
 
+    Ok(summarise(
+        path,
+        format,
+        format!(
+            "librealsense ROS1 bag (SDK <= 2.57), file version {}",
+            meta.file_version.map_or("?".into(), |v| v.to_string())
+        ),
+        &meta,
+        acc,
+        &pairer,
+        reader.compressions().to_vec(),
+        reader.file_len(),
+        error,
+    ))
+}
+
+impl Acc {
+    /// Counts one frame (or motion sample) of a stream with nominal rate `fps`.
+    fn record(&mut self, t: f64, n: u64, fps: u32) {
+        let period = match fps {
+            0 => f64::INFINITY,
+            f => 1000.0 / f64::from(f),
+        };
+        if let (Some(l), Some(ln)) = (self.last, self.last_n) {
+            if n > ln + 1 {
+                self.dropped += n - ln - 1;
+            }
+            if t - l > 1.5 * period {
+                self.gaps += 1;
+            }
+        }
+        self.frames += 1;
+        self.first.get_or_insert(t);
+        self.last = Some(t);
+        self.last_n = Some(n);
+    }
+}
+
+/// Builds the summary from static metadata and per-stream counters (shared by the formats).
+#[allow(clippy::too_many_arguments)]
+fn summarise(
+    path: &Path,
+    format: CaptureFormat,
+    sdk_hint: String,
+    meta: &super::realsense_bag::BagMetadata,
+    mut acc: BTreeMap<String, Acc>,
+    pairer: &Pairer<(), ()>,
+    compression: Vec<String>,
+    size_bytes: u64,
+    error: Option<String>,
+) -> CaptureInfo {
     let mut streams = Vec::new();
     for (id, s) in &meta.streams {
         let name = format!("{}_{}", id.kind, id.index);
@@ -211,16 +251,13 @@ pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
         _ => None,
     };
     let has = |k: &str| meta.streams.keys().any(|id| id.kind == k);
-    Ok(CaptureInfo {
+    CaptureInfo {
         path: path.display().to_string(),
         format,
-        sdk_hint: format!(
-            "librealsense ROS1 bag (SDK <= 2.57), file version {}",
-            meta.file_version.map_or("?".into(), |v| v.to_string())
-        ),
+        sdk_hint,
         file_version: meta.file_version,
-        compression: reader.compressions().to_vec(),
-        size_bytes: reader.file_len(),
+        compression,
+        size_bytes,
         device: meta.device_info.iter().cloned().collect(),
         sensors: meta.sensor_names.clone(),
         streams,
@@ -235,7 +272,62 @@ pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
         },
         pairing: (has("Color") && has("Depth")).then(|| *pairer.stats()),
         error,
-    })
+    }
+}
+
+/// Summary of a rosbag2 `.db3` recording: static topics plus one pass over the per-frame
+/// metadata strings (no image is decoded).
+fn inspect_db3(path: &Path) -> Result<CaptureInfo, SourceError> {
+    use super::rosbag2;
+    let (conn, topics) = rosbag2::open_db(path)?;
+    let meta = rosbag2::read_metadata(path, &conn, &topics)?;
+    let fps_of = |id: &super::realsense_bag::StreamId| meta.streams.get(id).map_or(0, |s| s.fps);
+    let color_fps = meta.stream("Color").map_or(0, |(_, s)| s.fps);
+    let depth_fps = meta.stream("Depth").map_or(0, |(_, s)| s.fps);
+    let mut pairer: Pairer<(), ()> =
+        Pairer::new(Pairer::<(), ()>::tolerance_for_fps(color_fps, depth_fps));
+    let mut acc: BTreeMap<String, Acc> = BTreeMap::new();
+    let scan = rosbag2::scan_frame_metadata(path, &conn, &topics, |id, is_image, n, t| {
+        acc.entry(format!("{}_{}", id.kind, id.index))
+            .or_default()
+            .record(t, n, fps_of(id));
+        if is_image {
+            let p = Pending {
+                t,
+                frame_number: n,
+                item: (),
+            };
+            match id.kind.as_str() {
+                "Color" => pairer.push_color(p),
+                "Depth" => pairer.push_depth(p),
+                _ => {}
+            }
+            while pairer.pop().is_some() {}
+        }
+    });
+    let error = scan.err().map(|e| e.to_string());
+    pairer.finish();
+    while pairer.pop().is_some() {}
+    let size = std::fs::metadata(path).map_or(0, |m| m.len());
+    let formats: Vec<String> = topics
+        .iter()
+        .filter(|t| t.kind.ends_with("CompressedImage"))
+        .map(|t| t.name.rsplit('/').next().unwrap_or("").to_string())
+        .collect();
+    Ok(summarise(
+        path,
+        CaptureFormat::Sqlite,
+        format!(
+            "librealsense rosbag2 sqlite (SDK >= 2.58.1), file version {}",
+            meta.file_version.map_or("?".into(), |v| v.to_string())
+        ),
+        &meta,
+        acc,
+        &pairer,
+        formats,
+        size,
+        error,
+    ))
 }
 
 impl fmt::Display for CaptureInfo {

@@ -11,15 +11,22 @@
 //! * [`open`] picks the reader by content (magic bytes), never by file name.
 //!
 //! Modules: [`rosbag1`] (container), [`rosmsg`] (ROS1 message decoding), [`realsense_bag`]
-//! (RealSense topic layout → frames), [`pixels`] (encodings → RGB8 / raw depth), [`pairing`],
-//! [`frame`] (output types), [`inspect`] (capture summary for `manipulens inspect`).
+//! (RealSense topic layout → frames), [`rosbag2`] (SDK ≥ 2.58.1 `.db3` recordings, with
+//! [`cdr`] for ROS 2 message decoding and [`pngdec`] for their PNG images), [`pixels`] (encodings → RGB8 / raw depth), [`pairing`],
+//! [`image_folder`] (PNG/JPEG + depth PNG folders with a calibration TOML), [`fuzzing`]
+//! (byte-slice entry points for the fuzz target), [`frame`] (output types), [`inspect`] (capture summary for `manipulens inspect`).
 
+pub mod cdr;
 pub mod frame;
+pub mod fuzzing;
+pub mod image_folder;
 pub mod inspect;
 pub mod pairing;
 pub mod pixels;
+pub mod pngdec;
 pub mod realsense_bag;
 pub mod rosbag1;
+pub mod rosbag2;
 pub mod rosmsg;
 
 use std::io::Read;
@@ -27,9 +34,11 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 pub use frame::{Calibration, DepthImage, ImuSample, RgbImage, RgbdFrame};
+pub use image_folder::ImageFolder;
 pub use pairing::{PairingStats, StreamCounts};
 pub use realsense_bag::RealSenseBag;
 pub use rosbag1::BagError;
+pub use rosbag2::RealSenseDb3;
 
 /// Errors of the sources; every variant names the file.
 #[derive(Debug, thiserror::Error)]
@@ -41,6 +50,14 @@ pub enum SourceError {
         path: PathBuf,
         /// Cause.
         source: std::io::Error,
+    },
+    /// The SQLite database (rosbag2 `.db3`) could not be read.
+    #[error("{path}: sqlite: {source}")]
+    Sqlite {
+        /// File.
+        path: PathBuf,
+        /// Cause.
+        source: rusqlite::Error,
     },
     /// Container-level damage (truncation, corrupt chunk …).
     #[error(transparent)]
@@ -166,6 +183,8 @@ pub fn sniff(path: &Path) -> Result<CaptureFormat, SourceError> {
 pub fn open(path: &Path) -> Result<Box<dyn Source>, SourceError> {
     match sniff(path)? {
         CaptureFormat::RosBag1 => Ok(Box::new(RealSenseBag::open(path)?)),
+        CaptureFormat::Sqlite => Ok(Box::new(RealSenseDb3::open(path)?)),
+        CaptureFormat::Directory => Ok(Box::new(ImageFolder::open(path)?)),
         other => Err(SourceError::UnknownFormat {
             path: path.to_path_buf(),
             what: format!("{other:?} captures are recognised but not readable yet"),

@@ -1,0 +1,798 @@
+//! RealSense recordings in rosbag2 sqlite format (`.db3`, SDK ≥ 2.58.1) as a [`Source`].
+//!
+//! Container: an SQLite database with tables `topics(id, name, type, serialization_format, …)`
+//! and `messages(id, topic_id, timestamp, data)`; every message is CDR ([`super::cdr`]).
+//! Layout written by the SDK (device 0):
+//!
+//! | topic | type | content |
+//! |---|---|---|
+//! | `/file_version` | `std_msgs/msg/UInt32` | |
+//! | `/device_0/info`, `/device_0/sensor_N/info` | `String` | `Name=…;Serial Number=…;` |
+//! | `/device_0/sensor_N/option/<Name>/value` | `String` | the value printed with 6 decimals |
+//! | `…/<Stream>_<i>/info` | `String` | `encoding=Z16;fps=30` |
+//! | `…/<Stream>_<i>/camera_info` | `String` | `width=…;height=…;fx=…;ppx=…;fy=…;ppy=…;model=…;coeffs=a,b,c,d,e` |
+//! | `…/<Stream>_<i>/tf/ref_<g>` | `String` | `rotation=` 9 values (column-major, as `rs2_extrinsics`) `;translation=` 3 |
+//! | `…/<Stream>_<i>/image/data/compressed…` | `sensor_msgs/msg/CompressedImage` | PNG (depth: after the 12-byte `compressedDepth` header) |
+//! | `…/<Stream>_<i>/image/metadata`, `…/imu/metadata` | `String` | `Frame number=…;timestamp=…;…` |
+//! | `…/Accel_0/imu/data`, `Gyro_0` | `sensor_msgs/msg/Imu` | |
+//!
+//! `header.stamp` of images and IMU samples is the record time; the SDK's frame timestamp
+//! (ms) and frame number are in the metadata message written right after each data message,
+//! so a decoded frame waits for its metadata before it reaches the [`Pairer`]. Calibration
+//! values are only as precise as their 6-decimal printing.
+//!
+//! Streaming: static topics are read once at open; frames are then fetched in batches of
+//! [`BATCH`] rows ordered by `(timestamp, id)` with a keyset condition, so at most one batch of
+//! messages is in memory and the statement borrows nothing across calls. A message larger than
+//! [`MAX_MESSAGE_BYTES`] is an error, not an allocation.
+
+use std::collections::{HashMap, VecDeque};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use rusqlite::{Connection, OpenFlags};
+
+use super::cdr::{self, CompressedImage, Imu};
+use super::frame::{Calibration, DepthImage, ImuSample, RgbImage, RgbdFrame};
+use super::pairing::{Pairer, PairingStats, Pending};
+use super::pngdec;
+use super::realsense_bag::{BagMetadata, StreamId};
+use super::{Source, SourceError};
+use crate::camera::{DistortionModel, Extrinsics, Intrinsics};
+
+/// Rows fetched per query in the frame pass.
+pub const BATCH: usize = 32;
+/// Largest message accepted (a 4K RGB frame as PNG is far below this).
+pub const MAX_MESSAGE_BYTES: i64 = 128 << 20;
+
+/// What a rosbag2 RealSense topic carries.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Db3Topic {
+    /// `/file_version`.
+    FileVersion,
+    /// `/device_0/info`.
+    DeviceInfo,
+    /// `/device_0/sensor_N/info`.
+    SensorInfo(u32),
+    /// `/device_0/sensor_N/option/<name>/value`.
+    SensorOption(u32, String),
+    /// `…/<Stream>_<i>/info`.
+    StreamInfo(StreamId),
+    /// `…/<Stream>_<i>/camera_info` (the `key=value` string, not `image/camera_info`).
+    CameraInfo(StreamId),
+    /// `…/<Stream>_<i>/tf/ref_<g>`.
+    Tf(StreamId, u32),
+    /// `…/<Stream>_<i>/image/data…`.
+    ImageData(StreamId),
+    /// `…/<Stream>_<i>/image/metadata`.
+    ImageMetadata(StreamId),
+    /// `…/<Stream>_<i>/imu/data`.
+    ImuData(StreamId),
+    /// `…/<Stream>_<i>/imu/metadata`.
+    ImuMetadata(StreamId),
+    /// Anything else.
+    Other,
+}
+
+fn split_num(s: &str) -> Option<(&str, u32)> {
+    let (a, b) = s.rsplit_once('_')?;
+    Some((a, b.parse().ok()?))
+}
+
+/// Classifies a topic name of a RealSense rosbag2 recording.
+pub fn classify(topic: &str) -> Db3Topic {
+    let parts: Vec<&str> = topic.trim_start_matches('/').split('/').collect();
+    match parts.as_slice() {
+        ["file_version"] => Db3Topic::FileVersion,
+        [dev, "info"] if dev.starts_with("device_") => Db3Topic::DeviceInfo,
+        [dev, sensor, rest @ ..] if dev.starts_with("device_") => {
+            let Some(("sensor", s)) = split_num(sensor) else {
+                return Db3Topic::Other;
+            };
+            match rest {
+                ["info"] => Db3Topic::SensorInfo(s),
+                ["option", name, "value"] => Db3Topic::SensorOption(s, (*name).to_string()),
+                [stream, tail @ ..] => {
+                    let Some((kind, index)) = split_num(stream) else {
+                        return Db3Topic::Other;
+                    };
+                    let id = StreamId {
+                        sensor: s,
+                        kind: kind.to_string(),
+                        index,
+                    };
+                    match tail {
+                        ["info"] => Db3Topic::StreamInfo(id),
+                        ["camera_info"] => Db3Topic::CameraInfo(id),
+                        ["tf", g] => match g.strip_prefix("ref_").unwrap_or(g).parse() {
+                            Ok(g) => Db3Topic::Tf(id, g),
+                            Err(_) => Db3Topic::Other,
+                        },
+                        ["image", "data", ..] => Db3Topic::ImageData(id),
+                        ["image", "metadata"] => Db3Topic::ImageMetadata(id),
+                        ["imu", "data"] => Db3Topic::ImuData(id),
+                        ["imu", "metadata"] => Db3Topic::ImuMetadata(id),
+                        _ => Db3Topic::Other,
+                    }
+                }
+                _ => Db3Topic::Other,
+            }
+        }
+        _ => Db3Topic::Other,
+    }
+}
+
+fn get<'a>(kv: &'a [(String, String)], key: &str) -> Result<&'a str, String> {
+    kv.iter()
+        .find(|(k, _)| k == key)
+        .map(|(_, v)| v.as_str())
+        .ok_or_else(|| format!("missing key {key:?}"))
+}
+
+fn num<T: std::str::FromStr>(kv: &[(String, String)], key: &str) -> Result<T, String> {
+    let v = get(kv, key)?;
+    v.parse()
+        .map_err(|_| format!("key {key:?}: cannot parse {v:?} as a number"))
+}
+
+fn list<const N: usize>(kv: &[(String, String)], key: &str) -> Result<[f32; N], String> {
+    let v = get(kv, key)?;
+    let vals: Vec<&str> = v.split(',').map(str::trim).collect();
+    if vals.len() != N {
+        return Err(format!(
+            "key {key:?}: expected {N} values, found {}",
+            vals.len()
+        ));
+    }
+    let mut out = [0f32; N];
+    for (o, s) in out.iter_mut().zip(vals) {
+        *o = s
+            .parse()
+            .map_err(|_| format!("key {key:?}: cannot parse {s:?}"))?;
+    }
+    Ok(out)
+}
+
+/// Parses the SDK's `camera_info` string into intrinsics.
+pub fn parse_intrinsics(s: &str) -> Result<Intrinsics, String> {
+    let kv = cdr::key_values(s);
+    let model_name = get(&kv, "model")?;
+    Ok(Intrinsics {
+        width: num(&kv, "width")?,
+        height: num(&kv, "height")?,
+        fx: num(&kv, "fx")?,
+        fy: num(&kv, "fy")?,
+        ppx: num(&kv, "ppx")?,
+        ppy: num(&kv, "ppy")?,
+        model: DistortionModel::parse(model_name).map_err(|e| e.to_string())?,
+        coeffs: list::<5>(&kv, "coeffs")?,
+    })
+}
+
+/// Parses the SDK's `tf` string (`rotation` column-major, `translation` in metres).
+pub fn parse_extrinsics(s: &str) -> Result<Extrinsics, String> {
+    let kv = cdr::key_values(s);
+    Ok(Extrinsics {
+        rotation: list::<9>(&kv, "rotation")?,
+        translation: list::<3>(&kv, "translation")?,
+    })
+}
+
+/// Frame number and SDK timestamp (ms) from a `…/metadata` string.
+pub fn parse_frame_metadata(s: &str) -> Result<(u64, f64), String> {
+    let kv = cdr::key_values(s);
+    let n: u64 = num(&kv, "Frame number")?;
+    let t: f64 = num(&kv, "timestamp")?;
+    if !t.is_finite() {
+        return Err(format!("timestamp {t} is not finite"));
+    }
+    Ok((n, t))
+}
+
+fn sql_err(path: &Path, source: rusqlite::Error) -> SourceError {
+    SourceError::Sqlite {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn msg_err(path: &Path, topic: &str, reason: impl std::fmt::Display) -> SourceError {
+    SourceError::Message {
+        path: path.to_path_buf(),
+        topic: topic.to_string(),
+        reason: reason.to_string(),
+    }
+}
+
+/// One topic of the database.
+#[derive(Debug, Clone)]
+pub struct TopicRow {
+    /// `topics.id`.
+    pub id: i64,
+    /// Topic name.
+    pub name: String,
+    /// Message type, e.g. `sensor_msgs/msg/CompressedImage`.
+    pub kind: String,
+    /// Classification.
+    pub topic: Db3Topic,
+}
+
+/// Opens the database read-only and lists its topics; fails with [`SourceError::UnknownFormat`]
+/// when the tables are not those of a rosbag2 file.
+pub fn open_db(path: &Path) -> Result<(Connection, Vec<TopicRow>), SourceError> {
+    let conn = Connection::open_with_flags(
+        path,
+        OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+    )
+    .map_err(|e| sql_err(path, e))?;
+    let tables: Vec<String> = conn
+        .prepare("SELECT name FROM sqlite_master WHERE type = 'table'")
+        .and_then(|mut s| s.query_map([], |r| r.get(0))?.collect())
+        .map_err(|e| sql_err(path, e))?;
+    if !["topics", "messages"]
+        .iter()
+        .all(|t| tables.iter().any(|x| x == t))
+    {
+        return Err(SourceError::UnknownFormat {
+            path: path.to_path_buf(),
+            what: format!(
+                "SQLite database without rosbag2 tables `topics` and `messages` (tables: {})",
+                tables.join(", ")
+            ),
+        });
+    }
+    let topics = conn
+        .prepare("SELECT id, name, type, serialization_format FROM topics ORDER BY id")
+        .and_then(|mut s| {
+            s.query_map([], |r| {
+                Ok((
+                    r.get::<_, i64>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get::<_, String>(2)?,
+                    r.get::<_, String>(3)?,
+                ))
+            })?
+            .collect::<Result<Vec<_>, _>>()
+        })
+        .map_err(|e| sql_err(path, e))?;
+    let mut out = Vec::new();
+    for (id, name, kind, ser) in topics {
+        if ser != "cdr" {
+            return Err(msg_err(
+                path,
+                &name,
+                format!("serialization format {ser:?} (only cdr is read)"),
+            ));
+        }
+        out.push(TopicRow {
+            id,
+            topic: classify(&name),
+            name,
+            kind,
+        });
+    }
+    Ok((conn, out))
+}
+
+fn is_static(t: &Db3Topic) -> bool {
+    matches!(
+        t,
+        Db3Topic::FileVersion
+            | Db3Topic::DeviceInfo
+            | Db3Topic::SensorInfo(_)
+            | Db3Topic::SensorOption(..)
+            | Db3Topic::StreamInfo(_)
+            | Db3Topic::CameraInfo(_)
+            | Db3Topic::Tf(..)
+    )
+}
+
+fn id_list(ids: impl Iterator<Item = i64>) -> String {
+    ids.map(|i| i.to_string()).collect::<Vec<_>>().join(",")
+}
+
+/// Reads the static description (device, sensors, options, streams) from the static topics.
+pub fn read_metadata(
+    path: &Path,
+    conn: &Connection,
+    topics: &[TopicRow],
+) -> Result<BagMetadata, SourceError> {
+    let by_id: HashMap<i64, &TopicRow> = topics
+        .iter()
+        .filter(|t| is_static(&t.topic))
+        .map(|t| (t.id, t))
+        .collect();
+    let mut meta = BagMetadata::default();
+    if by_id.is_empty() {
+        return Ok(meta);
+    }
+    let sql = format!(
+        "SELECT topic_id, CASE WHEN length(data) <= {MAX_MESSAGE_BYTES} THEN data END \
+         FROM messages WHERE topic_id IN ({}) ORDER BY timestamp, id",
+        id_list(by_id.keys().copied())
+    );
+    let mut stmt = conn.prepare(&sql).map_err(|e| sql_err(path, e))?;
+    let mut rows = stmt.query([]).map_err(|e| sql_err(path, e))?;
+    while let Some(row) = rows.next().map_err(|e| sql_err(path, e))? {
+        let tid: i64 = row.get(0).map_err(|e| sql_err(path, e))?;
+        let Some(t) = by_id.get(&tid) else { continue };
+        let data: Option<&[u8]> = row
+            .get_ref(1)
+            .and_then(|v| v.as_blob_or_null().map_err(Into::into))
+            .map_err(|e| sql_err(path, e))?;
+        let data = data.ok_or_else(|| msg_err(path, &t.name, "message too large"))?;
+        absorb(&mut meta, &t.topic, data).map_err(|e| msg_err(path, &t.name, e))?;
+    }
+    Ok(meta)
+}
+
+fn absorb(meta: &mut BagMetadata, topic: &Db3Topic, data: &[u8]) -> Result<(), String> {
+    if let Db3Topic::FileVersion = topic {
+        meta.file_version = Some(cdr::read_u32(data).map_err(|e| e.to_string())?);
+        return Ok(());
+    }
+    let s = cdr::read_string(data).map_err(|e| e.to_string())?;
+    match topic {
+        Db3Topic::DeviceInfo => meta.device_info.extend(cdr::key_values(&s)),
+        Db3Topic::SensorInfo(n) => {
+            if let Some((_, v)) = cdr::key_values(&s).into_iter().find(|(k, _)| k == "Name") {
+                meta.sensor_names.insert(*n, v);
+            }
+        }
+        Db3Topic::SensorOption(n, name) => {
+            let v: f32 = s
+                .trim()
+                .parse()
+                .map_err(|_| format!("option value {s:?} is not a number"))?;
+            meta.options.entry(*n).or_default().insert(name.clone(), v);
+        }
+        Db3Topic::StreamInfo(id) => {
+            let kv = cdr::key_values(&s);
+            let m = meta.streams.entry(id.clone()).or_default();
+            m.fps = num(&kv, "fps")?;
+            m.encoding = get(&kv, "encoding")?.to_string();
+        }
+        Db3Topic::CameraInfo(id) => {
+            let k = parse_intrinsics(&s)?;
+            meta.streams.entry(id.clone()).or_default().intrinsics = Some(k);
+        }
+        Db3Topic::Tf(id, g) => {
+            let e = parse_extrinsics(&s)?;
+            meta.streams.entry(id.clone()).or_default().tf = Some((*g, e));
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
+/// Streams the per-frame metadata messages (images and IMU) in record order, calling
+/// `visit(stream, is_image, frame_number, timestamp_ms)` for each; no pixels are decoded.
+/// Returns the first damaged message as an error after visiting all messages before it.
+pub fn scan_frame_metadata(
+    path: &Path,
+    conn: &Connection,
+    topics: &[TopicRow],
+    mut visit: impl FnMut(&StreamId, bool, u64, f64),
+) -> Result<(), SourceError> {
+    let by_id: HashMap<i64, (&TopicRow, &StreamId, bool)> = topics
+        .iter()
+        .filter_map(|t| match &t.topic {
+            Db3Topic::ImageMetadata(id) => Some((t.id, (t, id, true))),
+            Db3Topic::ImuMetadata(id) => Some((t.id, (t, id, false))),
+            _ => None,
+        })
+        .collect();
+    if by_id.is_empty() {
+        return Ok(());
+    }
+    let sql = format!(
+        "SELECT topic_id, CASE WHEN length(data) <= {MAX_MESSAGE_BYTES} THEN data END \
+         FROM messages WHERE topic_id IN ({}) ORDER BY timestamp, id",
+        id_list(by_id.keys().copied())
+    );
+    let mut stmt = conn.prepare(&sql).map_err(|e| sql_err(path, e))?;
+    let mut rows = stmt.query([]).map_err(|e| sql_err(path, e))?;
+    while let Some(row) = rows.next().map_err(|e| sql_err(path, e))? {
+        let tid: i64 = row.get(0).map_err(|e| sql_err(path, e))?;
+        let Some((t, id, is_image)) = by_id.get(&tid) else {
+            continue;
+        };
+        let data: Option<&[u8]> = row
+            .get_ref(1)
+            .and_then(|v| v.as_blob_or_null().map_err(Into::into))
+            .map_err(|e| sql_err(path, e))?;
+        let data = data.ok_or_else(|| msg_err(path, &t.name, "message too large"))?;
+        let s = cdr::read_string(data).map_err(|e| msg_err(path, &t.name, e))?;
+        let (n, ts) = parse_frame_metadata(&s).map_err(|e| msg_err(path, &t.name, e))?;
+        visit(id, *is_image, n, ts);
+    }
+    Ok(())
+}
+
+/// What the frame pass does with a topic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Role {
+    ColorData,
+    ColorMeta,
+    DepthData,
+    DepthMeta,
+    AccelData,
+    AccelMeta,
+    GyroData,
+    GyroMeta,
+}
+
+/// A decoded message waiting for its metadata.
+#[derive(Debug)]
+enum Waiting {
+    Color(RgbImage),
+    Depth(DepthImage),
+    Imu([f32; 3]),
+}
+
+/// A RealSense rosbag2 (`.db3`) recording as a stream of paired frames.
+pub struct RealSenseDb3 {
+    path: PathBuf,
+    conn: Connection,
+    meta: BagMetadata,
+    calibration: Arc<Calibration>,
+    depth_units: f32,
+    roles: HashMap<i64, (Role, String)>,
+    sql: String,
+    /// Keyset position `(timestamp, id)` of the last row fetched.
+    position: (i64, i64),
+    batch: VecDeque<(i64, Option<Vec<u8>>)>,
+    exhausted: bool,
+    waiting: [Option<Waiting>; 4],
+    pairer: Pairer<RgbImage, DepthImage>,
+    accel: VecDeque<ImuSample>,
+    gyro: VecDeque<ImuSample>,
+    next_index: u64,
+    finished: bool,
+    /// Data messages that never got their metadata message.
+    orphans: u64,
+}
+
+impl std::fmt::Debug for RealSenseDb3 {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RealSenseDb3")
+            .field("path", &self.path)
+            .finish_non_exhaustive()
+    }
+}
+
+impl RealSenseDb3 {
+    /// Opens a recording: reads topics and static description, prepares the frame pass.
+    pub fn open(path: &Path) -> Result<Self, SourceError> {
+        let (conn, topics) = open_db(path)?;
+        let meta = read_metadata(path, &conn, &topics)?;
+        let p = || path.to_path_buf();
+        let missing = |stream: &'static str| SourceError::MissingStream {
+            path: p(),
+            stream,
+            found: topics
+                .iter()
+                .map(|t| t.name.clone())
+                .collect::<Vec<_>>()
+                .join(", "),
+        };
+        let (depth_id, depth) = meta.stream("Depth").ok_or_else(|| missing("depth"))?;
+        let (color_id, color) = meta.stream("Color").ok_or_else(|| missing("colour"))?;
+        let calib_err = |what: String| SourceError::Calibration { path: p(), what };
+        let depth_intr = depth
+            .intrinsics
+            .ok_or_else(|| calib_err("depth stream has no camera_info".into()))?;
+        let color_intr = color
+            .intrinsics
+            .ok_or_else(|| calib_err("colour stream has no camera_info".into()))?;
+        let depth_to_color = match (depth.tf, color.tf) {
+            (Some((gd, td)), Some((gc, tc))) if gd == gc => {
+                Extrinsics::relative(&tc, &td).inverse()
+            }
+            (Some((gd, _)), Some((gc, _))) => {
+                return Err(calib_err(format!(
+                    "depth and colour extrinsics belong to different groups ({gd} vs {gc})"
+                )))
+            }
+            _ => {
+                return Err(calib_err(
+                    "depth or colour stream has no tf extrinsic".into(),
+                ))
+            }
+        };
+        let depth_units = match meta.depth_units() {
+            Some(u) if u > 0.0 => u,
+            _ => {
+                tracing::warn!("{}: no Depth_Units option; using 0.001", path.display());
+                0.001
+            }
+        };
+        let mut roles = HashMap::new();
+        for t in &topics {
+            let role = match &t.topic {
+                Db3Topic::ImageData(id) if id == color_id => Role::ColorData,
+                Db3Topic::ImageMetadata(id) if id == color_id => Role::ColorMeta,
+                Db3Topic::ImageData(id) if id == depth_id => Role::DepthData,
+                Db3Topic::ImageMetadata(id) if id == depth_id => Role::DepthMeta,
+                Db3Topic::ImuData(id) if id.kind == "Accel" => Role::AccelData,
+                Db3Topic::ImuMetadata(id) if id.kind == "Accel" => Role::AccelMeta,
+                Db3Topic::ImuData(id) if id.kind == "Gyro" => Role::GyroData,
+                Db3Topic::ImuMetadata(id) if id.kind == "Gyro" => Role::GyroMeta,
+                _ => continue,
+            };
+            roles.insert(t.id, (role, t.name.clone()));
+        }
+        let sql = format!(
+            "SELECT id, timestamp, topic_id, CASE WHEN length(data) <= {MAX_MESSAGE_BYTES} \
+             THEN data END FROM messages WHERE topic_id IN ({}) AND \
+             (timestamp > ?1 OR (timestamp = ?1 AND id > ?2)) ORDER BY timestamp, id LIMIT {BATCH}",
+            id_list(roles.keys().copied())
+        );
+        let pairer = Pairer::new(Pairer::<(), ()>::tolerance_for_fps(color.fps, depth.fps));
+        let calibration = Arc::new(Calibration {
+            color: color_intr,
+            depth: depth_intr,
+            depth_to_color,
+            depth_aligned_to_color: false,
+        });
+        Ok(Self {
+            path: p(),
+            conn,
+            meta,
+            calibration,
+            depth_units,
+            roles,
+            sql,
+            position: (i64::MIN, i64::MIN),
+            batch: VecDeque::new(),
+            exhausted: false,
+            waiting: [None, None, None, None],
+            pairer,
+            accel: VecDeque::new(),
+            gyro: VecDeque::new(),
+            next_index: 0,
+            finished: false,
+            orphans: 0,
+        })
+    }
+
+    /// The static description read at open.
+    pub fn metadata(&self) -> &BagMetadata {
+        &self.meta
+    }
+
+    /// Data messages dropped because no metadata message (frame timestamp) followed them.
+    pub fn orphaned_messages(&self) -> u64 {
+        self.orphans
+    }
+
+    fn refill(&mut self) -> Result<(), SourceError> {
+        let path = &self.path;
+        let mut stmt = self
+            .conn
+            .prepare_cached(&self.sql)
+            .map_err(|e| sql_err(path, e))?;
+        let mut rows = stmt
+            .query(rusqlite::params![self.position.0, self.position.1])
+            .map_err(|e| sql_err(path, e))?;
+        let mut n = 0;
+        while let Some(row) = rows.next().map_err(|e| sql_err(path, e))? {
+            let id: i64 = row.get(0).map_err(|e| sql_err(path, e))?;
+            let ts: i64 = row.get(1).map_err(|e| sql_err(path, e))?;
+            let tid: i64 = row.get(2).map_err(|e| sql_err(path, e))?;
+            let data: Option<Vec<u8>> = row.get(3).map_err(|e| sql_err(path, e))?;
+            self.position = (ts, id);
+            self.batch.push_back((tid, data));
+            n += 1;
+        }
+        if n < BATCH {
+            self.exhausted = true;
+        }
+        Ok(())
+    }
+
+    /// Handles one message; `Ok(false)` at the end of the database.
+    fn pump(&mut self) -> Result<bool, SourceError> {
+        if self.batch.is_empty() && !self.exhausted {
+            self.refill()?;
+        }
+        let Some((tid, data)) = self.batch.pop_front() else {
+            return Ok(false);
+        };
+        let Some((role, name)) = self.roles.get(&tid) else {
+            return Ok(true);
+        };
+        let (role, path) = (*role, &self.path);
+        let data = data.ok_or_else(|| msg_err(path, name, "message too large"))?;
+        let slot = match role {
+            Role::ColorData | Role::ColorMeta => 0,
+            Role::DepthData | Role::DepthMeta => 1,
+            Role::AccelData | Role::AccelMeta => 2,
+            Role::GyroData | Role::GyroMeta => 3,
+        };
+        let err = |e: String| msg_err(path, name, e);
+        let waiting = match role {
+            Role::ColorData => {
+                let m = CompressedImage::read(&data).map_err(|e| err(e.to_string()))?;
+                let k = &self.calibration.color;
+                let img = pngdec::decode_rgb(m.data, u64::from(k.width) * u64::from(k.height))
+                    .map_err(err)?;
+                Some(Waiting::Color(img))
+            }
+            Role::DepthData => {
+                let m = CompressedImage::read(&data).map_err(|e| err(e.to_string()))?;
+                // `compressedDepth` payloads start with a 12-byte config header (format,
+                // two quantisation floats) before the PNG signature.
+                let png = if m.data.starts_with(b"\x89PNG") {
+                    m.data
+                } else if m.format.contains("compressedDepth") && m.data.len() > 12 {
+                    &m.data[12..]
+                } else {
+                    return Err(err(format!("depth format {:?} is not PNG", m.format)));
+                };
+                let k = &self.calibration.depth;
+                let d = pngdec::decode_depth(png, u64::from(k.width) * u64::from(k.height))
+                    .map_err(err)?;
+                Some(Waiting::Depth(DepthImage {
+                    width: d.width,
+                    height: d.height,
+                    data: d.data,
+                    scale: self.depth_units,
+                }))
+            }
+            Role::AccelData | Role::GyroData => {
+                let imu = Imu::read(&data).map_err(|e| err(e.to_string()))?;
+                let v = if role == Role::AccelData {
+                    imu.linear_acceleration
+                } else {
+                    imu.angular_velocity
+                };
+                Some(Waiting::Imu(v.map(|x| x as f32)))
+            }
+            _ => None,
+        };
+        if let Some(w) = waiting {
+            if self.waiting[slot].replace(w).is_some() {
+                self.orphans += 1;
+                tracing::warn!("{}: {name}: data message without metadata", path.display());
+            }
+            return Ok(true);
+        }
+        // A metadata message: completes the data message before it.
+        let s = cdr::read_string(&data).map_err(|e| err(e.to_string()))?;
+        let (frame_number, t) = parse_frame_metadata(&s).map_err(err)?;
+        match self.waiting[slot].take() {
+            Some(Waiting::Color(item)) => self.pairer.push_color(Pending {
+                t,
+                frame_number,
+                item,
+            }),
+            Some(Waiting::Depth(item)) => self.pairer.push_depth(Pending {
+                t,
+                frame_number,
+                item,
+            }),
+            Some(Waiting::Imu(xyz)) => {
+                let s = ImuSample {
+                    timestamp_ms: t,
+                    frame_number,
+                    xyz,
+                };
+                if slot == 2 {
+                    self.accel.push_back(s);
+                } else {
+                    self.gyro.push_back(s);
+                }
+            }
+            None => tracing::warn!("{}: {name}: metadata without data", path.display()),
+        }
+        Ok(true)
+    }
+}
+
+fn drain_until(q: &mut VecDeque<ImuSample>, t: f64) -> Vec<ImuSample> {
+    let n = q.iter().take_while(|s| s.timestamp_ms <= t).count();
+    q.drain(..n).collect()
+}
+
+impl Source for RealSenseDb3 {
+    fn next_frame(&mut self) -> Result<Option<RgbdFrame>, SourceError> {
+        loop {
+            if let Some((c, d)) = self.pairer.pop() {
+                let frame = RgbdFrame {
+                    index: self.next_index,
+                    color_timestamp_ms: c.t,
+                    depth_timestamp_ms: d.t,
+                    color_frame_number: c.frame_number,
+                    depth_frame_number: d.frame_number,
+                    color: c.item,
+                    depth: d.item,
+                    calibration: Arc::clone(&self.calibration),
+                    accel: drain_until(&mut self.accel, c.t),
+                    gyro: drain_until(&mut self.gyro, c.t),
+                };
+                self.next_index += 1;
+                return Ok(Some(frame));
+            }
+            if self.finished {
+                return Ok(None);
+            }
+            match self.pump() {
+                Ok(true) => {}
+                Ok(false) => {
+                    self.finished = true;
+                    self.orphans += self.waiting.iter_mut().filter_map(Option::take).count() as u64;
+                    self.pairer.finish();
+                }
+                Err(e) => {
+                    // The frames before the damage are still delivered, then this error.
+                    self.finished = true;
+                    self.pairer.finish();
+                    return Err(e);
+                }
+            }
+        }
+    }
+
+    fn calibration(&self) -> &Arc<Calibration> {
+        &self.calibration
+    }
+
+    fn stats(&self) -> PairingStats {
+        *self.pairer.stats()
+    }
+
+    fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn format_name(&self) -> &'static str {
+        "RealSense rosbag2 (sqlite)"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn classifies_sdk_topics() {
+        let c = StreamId {
+            sensor: 1,
+            kind: "Color".into(),
+            index: 0,
+        };
+        assert_eq!(
+            classify("/device_0/sensor_1/Color_0/image/data/compressed"),
+            Db3Topic::ImageData(c.clone())
+        );
+        assert_eq!(
+            classify("/device_0/sensor_1/Color_0/tf/ref_1"),
+            Db3Topic::Tf(c.clone(), 1)
+        );
+        assert_eq!(
+            classify("/device_0/sensor_1/Color_0/camera_info"),
+            Db3Topic::CameraInfo(c)
+        );
+        assert_eq!(classify("/tf_static"), Db3Topic::Other);
+    }
+
+    #[test]
+    fn parses_sdk_strings() {
+        let k = parse_intrinsics(
+            "width=424;height=240;fx=193.25;ppx=212.625;fy=193;ppy=118.875;model=Brown Conrady;coeffs=0,0,0,0,0",
+        )
+        .expect("intrinsics");
+        assert_eq!((k.width, k.fx, k.fy, k.ppy), (424, 193.25, 193.0, 118.875));
+        assert!(parse_intrinsics("width=4;model=None")
+            .unwrap_err()
+            .contains("height"));
+        assert_eq!(
+            parse_frame_metadata("Frame number=502;timestamp=1719000000033.333252;x=1;"),
+            Ok((502, 1_719_000_000_033.333_252))
+        );
+        assert!(parse_extrinsics("rotation=1,0;translation=0,0,0")
+            .unwrap_err()
+            .contains("expected 9"));
+    }
+}
