@@ -251,7 +251,7 @@ impl FolderCalibration {
             }
         };
         let depth_scale = keys.f64_at(&root, "depth_scale", "depth_scale")?;
-        if !(depth_scale > 0.0) {
+        if depth_scale <= 0.0 {
             return Err(keys.err(
                 "depth_scale",
                 format!("must be positive, found {depth_scale}"),
@@ -266,7 +266,7 @@ impl FolderCalibration {
             }
             (Some(v), None) => {
                 let fps = keys.number(v, "fps")?;
-                if !(fps > 0.0) {
+                if fps <= 0.0 {
                     return Err(keys.err("fps", format!("must be positive, found {fps}")));
                 }
                 let start_ms = match root.get("start_ms") {

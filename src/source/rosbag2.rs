@@ -789,7 +789,7 @@ mod tests {
             .contains("height"));
         assert_eq!(
             parse_frame_metadata("Frame number=502;timestamp=1719000000033.333252;x=1;"),
-            Ok((502, 1_719_000_000_033.333_252))
+            Ok((502, 1_719_000_000_000.0 + 100.0 / 3.0)) // t0 + 1/30 s, printed with 6 decimals
         );
         assert!(parse_extrinsics("rotation=1,0;translation=0,0,0")
             .unwrap_err()
