@@ -22,8 +22,8 @@
 //! values are only as precise as their 6-decimal printing.
 //!
 //! Streaming: static topics are read once at open; frames are then fetched in batches of
-//! [`BATCH`] rows ordered by `(timestamp, id)` with a keyset condition, so at most one batch of
-//! messages is in memory and the statement borrows nothing across calls. A message larger than
+//! [`BATCH`] rows (or [`BATCH_BYTES`]) ordered by `(timestamp, id)` with a keyset condition, so
+//! at most one batch of messages is in memory and the statement borrows nothing across calls. A message larger than
 //! [`MAX_MESSAGE_BYTES`] is an error, not an allocation.
 
 use std::collections::{HashMap, VecDeque};
@@ -42,6 +42,8 @@ use crate::camera::{DistortionModel, Extrinsics, Intrinsics};
 
 /// Rows fetched per query in the frame pass.
 pub const BATCH: usize = 32;
+/// A batch stops early once it holds this many bytes of messages.
+pub const BATCH_BYTES: usize = 32 << 20;
 /// Largest message accepted (a 4K RGB frame as PNG is far below this).
 pub const MAX_MESSAGE_BYTES: i64 = 128 << 20;
 
@@ -575,15 +577,20 @@ impl RealSenseDb3 {
         let mut rows = stmt
             .query(rusqlite::params![self.position.0, self.position.1])
             .map_err(|e| sql_err(path, e))?;
-        let mut n = 0;
+        let (mut n, mut bytes) = (0, 0);
         while let Some(row) = rows.next().map_err(|e| sql_err(path, e))? {
             let id: i64 = row.get(0).map_err(|e| sql_err(path, e))?;
             let ts: i64 = row.get(1).map_err(|e| sql_err(path, e))?;
             let tid: i64 = row.get(2).map_err(|e| sql_err(path, e))?;
             let data: Option<Vec<u8>> = row.get(3).map_err(|e| sql_err(path, e))?;
             self.position = (ts, id);
+            bytes += data.as_ref().map_or(0, Vec::len);
             self.batch.push_back((tid, data));
             n += 1;
+            if bytes >= BATCH_BYTES {
+                // The keyset position resumes after this row on the next refill.
+                return Ok(());
+            }
         }
         if n < BATCH {
             self.exhausted = true;
