@@ -138,6 +138,16 @@ fn round_trips_pixels_and_calibration() {
     assert_eq!(st.color.unpaired, 1, "colour 11 has no depth");
     assert_eq!(st.depth.unpaired, 0);
     assert_eq!(st.color.dropped, 1, "number 13 is missing");
+
+    let info = source::inspect::inspect(d).expect("inspect");
+    assert_eq!(info.format, CaptureFormat::Directory);
+    let p = info.pairing.expect("pairing");
+    assert_eq!(
+        (p.color.paired, p.color.unpaired, p.color.dropped),
+        (4, 1, 1)
+    );
+    assert_eq!(info.streams[0].frames, 5);
+    assert_eq!(info.depth_units, Some(0.00025));
 }
 
 #[test]

@@ -469,6 +469,30 @@ impl ImageFolder {
         })
     }
 
+    /// Number of colour frames and the timestamps (ms) of the first and last one.
+    pub fn color_span(&self) -> (usize, Option<(f64, f64)>) {
+        let n = self
+            .entries
+            .iter()
+            .filter(|(_, e)| e.color.is_some())
+            .count();
+        let span = (n > 0).then(|| (self.timestamp(0), self.timestamp(n - 1)));
+        (n, span)
+    }
+
+    /// Metres per raw depth unit.
+    pub fn depth_scale(&self) -> f32 {
+        self.depth_scale
+    }
+
+    /// Nominal frame rate, when the calibration gives one.
+    pub fn fps(&self) -> Option<f64> {
+        match self.timing {
+            Timing::Fps { fps, .. } => Some(fps),
+            Timing::List(_) => None,
+        }
+    }
+
     fn timestamp(&self, i: usize) -> f64 {
         match &self.timing {
             Timing::Fps { fps, start_ms } => start_ms + i as f64 * 1000.0 / fps,

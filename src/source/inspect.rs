@@ -97,6 +97,9 @@ pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
     if format == CaptureFormat::Sqlite {
         return inspect_db3(path);
     }
+    if format == CaptureFormat::Directory {
+        return inspect_folder(path);
+    }
     if format != CaptureFormat::RosBag1 {
         return Err(SourceError::UnknownFormat {
             path: path.to_path_buf(),
@@ -328,6 +331,64 @@ fn inspect_db3(path: &Path) -> Result<CaptureInfo, SourceError> {
         size,
         error,
     ))
+}
+
+/// Summary of an image folder from its calibration and file list (no image is decoded; the
+/// pairing counts are those of the file names).
+fn inspect_folder(path: &Path) -> Result<CaptureInfo, SourceError> {
+    use super::Source;
+    let f = super::image_folder::ImageFolder::open(path)?;
+    let cal = f.calibration().clone();
+    let mut stats = f.stats();
+    stats.color.paired = stats.color.received - stats.color.unpaired;
+    stats.depth.paired = stats.depth.received - stats.depth.unpaired;
+    let (n_color, span) = f.color_span();
+    let fps = f.fps().map_or(0, |v| v.round() as u32);
+    let stream = |name: &str, k: Intrinsics, frames: u64, dropped: u64, enc: &str| StreamSummary {
+        name: name.into(),
+        sensor: 0,
+        encoding: enc.into(),
+        fps,
+        intrinsics: Some(k),
+        frames,
+        first_timestamp_ms: span.map(|s| s.0),
+        last_timestamp_ms: span.map(|s| s.1),
+        dropped,
+        timestamp_gaps: 0,
+    };
+    Ok(CaptureInfo {
+        path: path.display().to_string(),
+        format: CaptureFormat::Directory,
+        sdk_hint: "image folder (PNG/JPEG colour, 16-bit PNG depth, calibration.toml)".into(),
+        file_version: None,
+        compression: Vec::new(),
+        size_bytes: 0,
+        device: BTreeMap::new(),
+        sensors: BTreeMap::new(),
+        streams: vec![
+            stream(
+                "Color_0",
+                cal.color,
+                n_color as u64,
+                stats.color.dropped,
+                "png/jpeg",
+            ),
+            stream(
+                "Depth_0",
+                cal.depth,
+                stats.depth.received,
+                stats.depth.dropped,
+                "png16",
+            ),
+        ],
+        depth_to_color: Some(cal.depth_to_color),
+        depth_units: Some(f.depth_scale()),
+        has_accel: false,
+        has_gyro: false,
+        duration_s: span.map_or(0.0, |s| (s.1 - s.0) / 1000.0),
+        pairing: Some(stats),
+        error: None,
+    })
 }
 
 impl fmt::Display for CaptureInfo {
