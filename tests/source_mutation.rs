@@ -3,8 +3,8 @@
 //! fields set to huge values, truncations, chunk splices) and fed to
 //! `source::fuzzing::parse_bag_bytes`; any panic fails the test with the seed that caused it.
 //!
-//! The default run is short; `MUTATION_ITERS=100000 cargo test --release --test source_mutation
-//! -- --ignored` runs the long one.
+//! The default run is short; `MUTATION_ITERS=100000 MUTATION_SECONDS=600 cargo test --release
+//! --test source_mutation -- --ignored --nocapture` runs the long one (stops at either limit).
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
@@ -65,7 +65,8 @@ fn mutate(base: &[u8], rng: &mut XorShift) -> Vec<u8> {
     m
 }
 
-fn run(iters: u64) {
+fn run(iters: u64, max_seconds: Option<u64>) {
+    let start = std::time::Instant::now();
     let base = std::fs::read(
         Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("fixtures/realsense/d435i_imu_424x240_5f_lz4.bag"),
@@ -75,7 +76,12 @@ fn run(iters: u64) {
     assert!(err.is_none(), "the unmutated fixture parses: {err:?}");
     assert_eq!(clean.frames, 5);
     let mut errors = 0u64;
+    let mut done = 0u64;
     for seed in 1..=iters {
+        if max_seconds.is_some_and(|s| start.elapsed().as_secs() >= s) {
+            break;
+        }
+        done += 1;
         let mut rng = XorShift(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
         let input = mutate(&base, &mut rng);
         let r = catch_unwind(AssertUnwindSafe(|| parse_bag_bytes(&input)));
@@ -92,12 +98,15 @@ fn run(iters: u64) {
             Err(_) => panic!("seed {seed}: the reader panicked"),
         }
     }
-    eprintln!("{iters} mutated inputs, {errors} rejected with an error, no panic");
+    eprintln!(
+        "{done} mutated inputs in {:.0} s, {errors} rejected with an error, no panic",
+        start.elapsed().as_secs_f64()
+    );
 }
 
 #[test]
 fn mutated_bags_never_panic_short() {
-    run(40);
+    run(40, None);
 }
 
 #[test]
@@ -107,5 +116,8 @@ fn mutated_bags_never_panic_long() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(20_000);
-    run(iters);
+    let secs = std::env::var("MUTATION_SECONDS")
+        .ok()
+        .and_then(|v| v.parse().ok());
+    run(iters, secs);
 }
