@@ -15,33 +15,14 @@ use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
 use crate::manipulability::TriangleMesh;
 
-/// BODY-25 limbs drawn as the skeleton (pairs of keypoint indices, OpenPose's list).
-pub const BODY25_LIMBS: [(usize, usize); 24] = [
-    (1, 8),
-    (1, 2),
-    (1, 5),
-    (2, 3),
-    (3, 4),
-    (5, 6),
-    (6, 7),
-    (8, 9),
-    (9, 10),
-    (10, 11),
-    (8, 12),
-    (12, 13),
-    (13, 14),
-    (1, 0),
-    (0, 15),
-    (15, 17),
-    (0, 16),
-    (16, 18),
-    (14, 19),
-    (19, 20),
-    (14, 21),
-    (11, 22),
-    (22, 23),
-    (11, 24),
-];
+/// BODY-25 limbs drawn as the skeleton: OpenPose's limb pairs without the two ear–shoulder
+/// pairs, which OpenPose uses for assembly but does not draw.
+pub fn body25_limbs() -> impl Iterator<Item = (usize, usize)> {
+    crate::pose::openpose_decode::PAIRS
+        .iter()
+        .copied()
+        .filter(|p| !matches!(p, (2, 17) | (5, 18)))
+}
 
 /// Nanoseconds → Foxglove timestamp.
 pub fn timestamp(ns: u64) -> Timestamp {
@@ -167,7 +148,7 @@ pub fn keypoint_annotations(ns: u64, keypoints: &[[f64; 3]]) -> ImageAnnotations
         .map(pt)
         .collect();
     let mut lines = Vec::new();
-    for &(a, b) in &BODY25_LIMBS {
+    for (a, b) in body25_limbs() {
         if present(a) && present(b) {
             lines.push(pt(a));
             lines.push(pt(b));
@@ -200,7 +181,7 @@ pub fn keypoint_annotations(ns: u64, keypoints: &[[f64; 3]]) -> ImageAnnotations
 /// The 3-D skeleton (points in metres in `frame_id`; `None` = missing) as line segments.
 pub fn skeleton_scene(ns: u64, frame_id: &str, points: &[Option<Vector3<f64>>]) -> SceneUpdate {
     let mut segs = Vec::new();
-    for &(a, b) in &BODY25_LIMBS {
+    for (a, b) in body25_limbs() {
         if let (Some(Some(p)), Some(Some(q))) = (points.get(a), points.get(b)) {
             segs.push(Point3 {
                 x: p.x,
