@@ -421,8 +421,8 @@ fn print_summary(s: &pipeline::SessionSummary, config: &AssessConfig) {
             arm.side,
             config.assess.model,
             arm.assessed,
-            arm.upper_arm_m.map_or("?".into(), |v| format!("{v:.3}")),
-            arm.forearm_m.map_or("?".into(), |v| format!("{v:.3}")),
+            arm.upper_arm_m.map_or(format!("{} (default: never seen side-on)", pipeline::DEFAULT_UPPER_ARM), |v| format!("{v:.3}")),
+            arm.forearm_m.map_or(format!("{} (default: never seen side-on)", pipeline::DEFAULT_FOREARM), |v| format!("{v:.3}")),
             arm.elbow_constrained
         );
         println!(

@@ -32,9 +32,10 @@ use crate::source::{self, RgbdFrame, SourceError};
 /// Anthropometric bounds (m) for accepting a measured segment length into the session median.
 const UPPER_ARM_RANGE: (f64, f64) = (0.18, 0.45);
 const FOREARM_RANGE: (f64, f64) = (0.15, 0.40);
-/// Default lengths (m) until the session has calibrated its own.
-const DEFAULT_UPPER_ARM: f64 = 0.30;
-const DEFAULT_FOREARM: f64 = 0.26;
+/// Default lengths (m) until the session has calibrated its own (no side-on view yet).
+pub const DEFAULT_UPPER_ARM: f64 = 0.30;
+/// Default forearm length (m), likewise.
+pub const DEFAULT_FOREARM: f64 = 0.26;
 /// A measured joint more than this (m) in front of its length-constrained placement is taken
 /// to be occluded (the camera saw something in front of it).
 const OCCLUSION_M: f64 = 0.04;
