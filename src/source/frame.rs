@@ -100,3 +100,33 @@ pub struct RgbdFrame {
     /// Gyroscope samples since the previous pair, up to this colour timestamp.
     pub gyro: Vec<ImuSample>,
 }
+
+impl RgbdFrame {
+    /// Builds frame `index` from a timestamp-paired colour and depth image, taking the motion
+    /// samples recorded up to the colour timestamp out of the readers' queues.
+    pub(crate) fn from_pair(
+        index: u64,
+        color: super::pairing::Pending<RgbImage>,
+        depth: super::pairing::Pending<DepthImage>,
+        calibration: &Arc<Calibration>,
+        accel: &mut std::collections::VecDeque<ImuSample>,
+        gyro: &mut std::collections::VecDeque<ImuSample>,
+    ) -> RgbdFrame {
+        let drain_until = |q: &mut std::collections::VecDeque<ImuSample>, t: f64| {
+            let n = q.iter().take_while(|s| s.timestamp_ms <= t).count();
+            q.drain(..n).collect()
+        };
+        RgbdFrame {
+            index,
+            color_timestamp_ms: color.t,
+            depth_timestamp_ms: depth.t,
+            color_frame_number: color.frame_number,
+            depth_frame_number: depth.frame_number,
+            accel: drain_until(accel, color.t),
+            gyro: drain_until(gyro, color.t),
+            color: color.item,
+            depth: depth.item,
+            calibration: Arc::clone(calibration),
+        }
+    }
+}

@@ -697,27 +697,18 @@ impl RealSenseDb3 {
     }
 }
 
-fn drain_until(q: &mut VecDeque<ImuSample>, t: f64) -> Vec<ImuSample> {
-    let n = q.iter().take_while(|s| s.timestamp_ms <= t).count();
-    q.drain(..n).collect()
-}
-
 impl Source for RealSenseDb3 {
     fn next_frame(&mut self) -> Result<Option<RgbdFrame>, SourceError> {
         loop {
             if let Some((c, d)) = self.pairer.pop() {
-                let frame = RgbdFrame {
-                    index: self.next_index,
-                    color_timestamp_ms: c.t,
-                    depth_timestamp_ms: d.t,
-                    color_frame_number: c.frame_number,
-                    depth_frame_number: d.frame_number,
-                    color: c.item,
-                    depth: d.item,
-                    calibration: Arc::clone(&self.calibration),
-                    accel: drain_until(&mut self.accel, c.t),
-                    gyro: drain_until(&mut self.gyro, c.t),
-                };
+                let frame = RgbdFrame::from_pair(
+                    self.next_index,
+                    c,
+                    d,
+                    &self.calibration,
+                    &mut self.accel,
+                    &mut self.gyro,
+                );
                 self.next_index += 1;
                 return Ok(Some(frame));
             }
