@@ -347,24 +347,7 @@ impl RealSenseBag {
                 encoding: depth.encoding.clone(),
             });
         }
-        let depth_to_color = match (depth.tf, color.tf) {
-            (Some((gd, td)), Some((gc, tc))) if gd == gc => {
-                // The SDK's playback registers both directions of every stream pair in its
-                // extrinsics graph; the colour→depth registration comes last and its inverse
-                // is what `depth.get_extrinsics_to(color)` returns (bit-identical to it).
-                Extrinsics::relative(&tc, &td).inverse()
-            }
-            (Some((gd, _)), Some((gc, _))) => {
-                return Err(calib_err(format!(
-                    "depth and colour extrinsics belong to different groups ({gd} vs {gc})"
-                )))
-            }
-            _ => {
-                return Err(calib_err(
-                    "depth or colour stream has no tf extrinsic".into(),
-                ))
-            }
-        };
+        let depth_to_color = depth_to_color_from_tf(depth.tf, color.tf).map_err(calib_err)?;
         let depth_units = match meta.depth_units() {
             Some(u) if u > 0.0 => u,
             _ => {
@@ -552,6 +535,26 @@ impl Source for RealSenseBag {
 
     fn format_name(&self) -> &'static str {
         "RealSense ROS1 bag"
+    }
+}
+
+/// The depth→colour extrinsic from the two streams' `tf` registrations (group, transform).
+///
+/// The SDK's playback registers both directions of every stream pair in its extrinsics graph;
+/// the colour→depth registration comes last and its inverse is what
+/// `depth.get_extrinsics_to(color)` returns (bit-identical to it).
+pub(crate) fn depth_to_color_from_tf(
+    depth: Option<(u32, Extrinsics)>,
+    color: Option<(u32, Extrinsics)>,
+) -> Result<Extrinsics, String> {
+    match (depth, color) {
+        (Some((gd, td)), Some((gc, tc))) if gd == gc => {
+            Ok(Extrinsics::relative(&tc, &td).inverse())
+        }
+        (Some((gd, _)), Some((gc, _))) => Err(format!(
+            "depth and colour extrinsics belong to different groups ({gd} vs {gc})"
+        )),
+        _ => Err("depth or colour stream has no tf extrinsic".into()),
     }
 }
 

@@ -36,7 +36,7 @@ use super::cdr::{self, CompressedImage, Imu};
 use super::frame::{Calibration, DepthImage, ImuSample, RgbImage, RgbdFrame};
 use super::pairing::{Pairer, PairingStats, Pending};
 use super::pngdec;
-use super::realsense_bag::{BagMetadata, StreamId};
+use super::realsense_bag::{depth_to_color_from_tf, BagMetadata, StreamId};
 use super::{Source, SourceError};
 use crate::camera::{DistortionModel, Extrinsics, Intrinsics};
 
@@ -487,21 +487,7 @@ impl RealSenseDb3 {
         let color_intr = color
             .intrinsics
             .ok_or_else(|| calib_err("colour stream has no camera_info".into()))?;
-        let depth_to_color = match (depth.tf, color.tf) {
-            (Some((gd, td)), Some((gc, tc))) if gd == gc => {
-                Extrinsics::relative(&tc, &td).inverse()
-            }
-            (Some((gd, _)), Some((gc, _))) => {
-                return Err(calib_err(format!(
-                    "depth and colour extrinsics belong to different groups ({gd} vs {gc})"
-                )))
-            }
-            _ => {
-                return Err(calib_err(
-                    "depth or colour stream has no tf extrinsic".into(),
-                ))
-            }
-        };
+        let depth_to_color = depth_to_color_from_tf(depth.tf, color.tf).map_err(calib_err)?;
         let depth_units = match meta.depth_units() {
             Some(u) if u > 0.0 => u,
             _ => {
