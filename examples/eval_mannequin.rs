@@ -4,6 +4,7 @@
 //! with the ground-truth 2-D keypoints (which isolates the lifting).
 //!
 //! `cargo run --release --example eval_mannequin [capture.bag] [capture.gt.json]`
+//! (`EVAL_GT_ONLY=1`: only the ground-truth-2-D run, for quick iterations on the lifting)
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -72,6 +73,7 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         lengths: Lengths::Session,
         crash_safe: false,
         pose_backend: label.into(),
+        smoothing: None,
     };
     let summary = pipeline::run_assess(&config, pose, &StopFlag::default()).expect("assess");
     let bytes = std::fs::read(&out).unwrap();
@@ -86,11 +88,47 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         }
     }
     let frames = gt["frames"].as_array().unwrap();
+    let true_lengths = {
+        let k = &frames[0]["keypoints_3d_color_m"];
+        let p = |n: &str| -> Vec<f64> {
+            k[n].as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        };
+        let d = |a: &[f64], b: &[f64]| (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt();
+        let (s, e, w) = (p("RShoulder"), p("RElbow"), p("RWrist"));
+        (d(&s, &e), d(&e, &w))
+    };
     let mut err: [Vec<f64>; 3] = Default::default();
+    // 3-D position error of the lifted arm keypoints, split by how their depth was obtained.
+    let mut pos_err: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     for (i, f) in frames.iter().enumerate() {
         let Some(v) = per_frame.get(&(i as u64)) else {
             continue;
         };
+        for (name, gt_name) in [
+            ("shoulder", "RShoulder"),
+            ("elbow", "RElbow"),
+            ("wrist", "RWrist"),
+        ] {
+            let (Some(got), Some(truth)) = (
+                v[format!("{name}_camera_m")].as_array(),
+                f["keypoints_3d_color_m"][gt_name].as_array(),
+            ) else {
+                continue;
+            };
+            let d: f64 = (0..3)
+                .map(|k| (got[k].as_f64().unwrap() - truth[k].as_f64().unwrap()).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            let how = v[format!("{name}_depth")].as_str().unwrap_or("?");
+            pos_err
+                .entry(format!("{name} ({how})"))
+                .or_default()
+                .push(d * 100.0);
+        }
         for (slot, k) in [0usize, 1, 3].iter().enumerate() {
             let truth = f["q_right_rad"][*k].as_f64().unwrap().to_degrees();
             let got = v[format!("q{}_deg", k + 1)].as_f64().unwrap();
@@ -104,6 +142,12 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         summary.fps,
         summary.status_counts
     );
+    if let Some(a) = summary.arms.first() {
+        println!(
+            "session lengths: upper arm {:?} m, forearm {:?} m (truth {:.3}, {:.3})",
+            a.upper_arm_m, a.forearm_m, true_lengths.0, true_lengths.1
+        );
+    }
     println!("joint-angle error [deg]   median    p95");
     for (slot, name) in ["q1", "q2", "q4"].iter().enumerate() {
         let mut e = err[slot].clone();
@@ -114,6 +158,15 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
             "  {name:<22} {:>7.2} {:>7.2}",
             percentile(&mut e, 0.5),
             percentile(&mut e, 0.95)
+        );
+    }
+    println!("3-D keypoint error [cm]   median    p95   frames");
+    for (k, e) in pos_err.iter_mut() {
+        let n = e.len();
+        println!(
+            "  {k:<22} {:>7.2} {:>7.2} {n:>6}",
+            percentile(e, 0.5),
+            percentile(e, 0.95)
         );
     }
     println!("segment (hour, phase)   true‖Δq‖   δr      δl    [deg]");
@@ -169,6 +222,9 @@ fn main() {
         next: 0,
     };
     run("ground-truth-2d", &mut gt_pose, &bag, &gt);
+    if std::env::var_os("EVAL_GT_ONLY").is_some() {
+        return;
+    }
     let mut blaze = BlazePose::new(BlazePoseConfig::default()).expect("bundled model");
     run("blazepose", &mut blaze, &bag, &gt);
 }

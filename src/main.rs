@@ -13,7 +13,8 @@ use manipulens::assess::{AssessOptions, Direction};
 use manipulens::kinematics::{ArmModelKind, Side};
 use manipulens::pipeline::{self, AssessConfig, ImageLogging, Lengths, StopFlag, WorldUp};
 use manipulens::pose::{
-    BlazePose, BlazePoseConfig, OpenPose, OpenPoseConfig, OpenPoseJsonSource, PoseModel,
+    BlazePose, BlazePoseConfig, OneEuroParams, OpenPose, OpenPoseConfig, OpenPoseJsonSource,
+    PoseModel,
 };
 use manipulens::simulate::{heatmap, planar};
 use manipulens::source;
@@ -163,6 +164,16 @@ struct AssessArgs {
     /// Write a faster, seekable log instead of the crash-safe one.
     #[arg(long)]
     no_crash_safe: bool,
+    /// Smooth the subject's 2-D keypoints over time with a One Euro filter (off by default, as
+    /// in the paper).
+    #[arg(long)]
+    smooth: bool,
+    /// One Euro cutoff at rest (Hz); lower = smoother when still.
+    #[arg(long, default_value_t = OneEuroParams::default().min_cutoff_hz, requires = "smooth")]
+    smooth_min_cutoff: f64,
+    /// One Euro speed coefficient (per px/s); higher = less lag when moving.
+    #[arg(long, default_value_t = OneEuroParams::default().beta, requires = "smooth")]
+    smooth_beta: f64,
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -360,7 +371,17 @@ fn assess(args: AssessArgs) -> Result<()> {
         lengths: args.lengths,
         crash_safe: !args.no_crash_safe,
         pose_backend: String::new(),
+        smoothing: args.smooth.then_some(OneEuroParams {
+            min_cutoff_hz: args.smooth_min_cutoff,
+            beta: args.smooth_beta,
+            ..OneEuroParams::default()
+        }),
     };
+    if let Some(p) = &config.smoothing {
+        if !(p.min_cutoff_hz > 0.0 && p.min_cutoff_hz.is_finite() && p.beta >= 0.0) {
+            bail!("--smooth-min-cutoff must be positive and --smooth-beta non-negative");
+        }
+    }
     let (mut pose, backend_name): (Box<dyn PoseModel>, String) = match &args.keypoints_json {
         Some(dir) => (
             Box::new(OpenPoseJsonSource::open(dir)?),

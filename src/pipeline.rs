@@ -8,7 +8,7 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{mpsc, Arc};
 use std::time::Instant;
 
@@ -23,8 +23,10 @@ use crate::kinematics::{ArmAngles, ArmModel, AssessmentFrame, BodyPoints, Side, 
 use crate::lift::{self, AlignedDepth, DepthSource, Keypoint3d, LiftOptions, SegmentLength};
 use crate::manipulability::{Ellipsoid, Tolerance};
 use crate::pose::{
-    Body25, PoseModel, RgbImage, SelectionPolicy, SubjectSelector, BODY25_LEN, BODY25_NAMES,
+    Body25, KeypointSmoother, OneEuroParams, PoseModel, RgbImage, SelectionPolicy, SubjectSelector,
+    BODY25_LEN, BODY25_NAMES,
 };
+use crate::progress::Progress;
 use crate::sink::foxglove_msgs as fm;
 use crate::sink::{topics, McapSession, SinkError, SinkOptions};
 use crate::source::{self, RgbdFrame, SourceError};
@@ -116,6 +118,8 @@ pub struct AssessConfig {
     pub crash_safe: bool,
     /// Name of the pose backend (for the metadata).
     pub pose_backend: String,
+    /// One Euro smoothing of the subject's 2-D keypoints; `None` = raw detections (the paper).
+    pub smoothing: Option<OneEuroParams>,
 }
 
 /// Set from a signal handler to stop reading and finish the log.
@@ -336,15 +340,21 @@ pub fn run_assess(
     // Built on the first frame, which carries the depth scale.
     let mut align: Option<AlignContext> = None;
 
-    // Reader thread ahead of the pose model.
+    // Reader thread ahead of the pose model; it publishes how much of the input it has read
+    // (f64 bits; NaN when the format cannot tell) for the ETA.
     let (frame_tx, frame_rx) = mpsc::sync_channel::<Result<RgbdFrame, SourceError>>(4);
     let reader_stop = stop.clone();
+    let read_share = Arc::new(AtomicU64::new(f64::NAN.to_bits()));
+    let reader_share = read_share.clone();
     let reader = std::thread::spawn(move || {
         loop {
             if reader_stop.is_set() {
                 break;
             }
-            match src.next_frame() {
+            let next = src.next_frame();
+            let share = src.progress().unwrap_or(f64::NAN);
+            reader_share.store(share.to_bits(), Ordering::Relaxed);
+            match next {
                 Ok(Some(f)) => {
                     if frame_tx.send(Ok(f)).is_err() {
                         break;
@@ -399,6 +409,7 @@ pub fn run_assess(
     });
 
     let mut selector = SubjectSelector::new(SelectionPolicy::default());
+    let mut smoother = config.smoothing.map(KeypointSmoother::new);
     let lift_opts = LiftOptions::default();
     let mut arms: Vec<ArmState> = config
         .arms
@@ -481,17 +492,27 @@ pub fn run_assess(
             &lift_opts,
             &mut arms,
             &up,
+            smoother.as_mut(),
         )?;
         *counts.entry(out.status.name().to_string()).or_default() += 1;
         if out_tx.send(out).is_err() {
             break;
         }
         if last_progress.elapsed().as_secs_f64() > if is_tty { 0.5 } else { 10.0 } {
-            let fps = frames_in as f64 / started.elapsed().as_secs_f64();
+            let elapsed = started.elapsed().as_secs_f64();
+            let fps = frames_in as f64 / elapsed;
+            let share = f64::from_bits(read_share.load(Ordering::Relaxed));
+            let progress = Progress::new(share, elapsed);
             if is_tty {
-                eprint!("\r  frame {frames_in}  {fps:.1} frames/s   ");
+                eprint!("\r{}", progress.bar(frames_in, fps));
             } else {
-                info!(frames = frames_in, fps = format!("{fps:.1}"), "progress");
+                info!(
+                    frames = frames_in,
+                    fps = format!("{fps:.1}"),
+                    done = progress.percent(),
+                    eta = progress.eta(),
+                    "progress"
+                );
             }
             last_progress = Instant::now();
         }
@@ -593,6 +614,7 @@ fn process_frame(
     lift_opts: &LiftOptions,
     arms: &mut [ArmState],
     up: &Vector3<f64>,
+    mut smoother: Option<&mut KeypointSmoother>,
 ) -> Result<FrameOutput, PipelineError> {
     let ns = (frame.color_timestamp_ms.max(0.0) * 1e6).round() as u64;
     let cal = &frame.calibration;
@@ -638,6 +660,9 @@ fn process_frame(
     let persons = pose.estimate(image)?;
     let bodies: Vec<Body25> = persons.into_iter().map(|p| p.body).collect();
     let Some((subject, _id)) = selector.select(&bodies, w, h) else {
+        if let Some(s) = smoother.as_deref_mut() {
+            s.reset();
+        }
         out.status = Status::NoPerson;
         out.reason = "the pose model found nobody".into();
         for arm in arms.iter() {
@@ -651,7 +676,8 @@ fn process_frame(
         }
         return Ok(out);
     };
-    let body = &bodies[subject];
+    let smoothed = smoother.map(|s| s.smooth(frame.color_timestamp_ms / 1000.0, &bodies[subject]));
+    let body = smoothed.as_ref().unwrap_or(&bodies[subject]);
     out.keypoints2d = Some(
         body.keypoints
             .iter()

@@ -594,4 +594,8 @@ impl Source for ImageFolder {
     fn format_name(&self) -> &'static str {
         "image folder"
     }
+
+    fn progress(&self) -> Option<f64> {
+        (!self.entries.is_empty()).then(|| self.pos as f64 / self.entries.len() as f64)
+    }
 }

@@ -123,6 +123,11 @@ pub trait Source: Send + std::fmt::Debug {
     fn path(&self) -> &Path;
     /// Human-readable format name.
     fn format_name(&self) -> &'static str;
+    /// How much of the capture has been consumed, in `[0, 1]`, for progress and ETA; `None`
+    /// when the format cannot tell.
+    fn progress(&self) -> Option<f64> {
+        None
+    }
 }
 
 /// Capture formats recognised by [`sniff`].

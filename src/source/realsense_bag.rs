@@ -536,6 +536,11 @@ impl Source for RealSenseBag {
     fn format_name(&self) -> &'static str {
         "RealSense ROS1 bag"
     }
+
+    fn progress(&self) -> Option<f64> {
+        let len = self.reader.file_len();
+        (len > 0).then(|| (self.reader.position() as f64 / len as f64).clamp(0.0, 1.0))
+    }
 }
 
 /// The depth→colour extrinsic from the two streams' `tf` registrations (group, transform).

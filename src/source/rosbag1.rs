@@ -286,6 +286,11 @@ impl BagReader {
         self.file_len
     }
 
+    /// Byte offset of the next record to read.
+    pub fn position(&self) -> u64 {
+        self.pos
+    }
+
     /// A connection seen so far (connections precede their messages).
     pub fn connection(&self, id: u32) -> Option<&Connection> {
         self.connections.get(&id)

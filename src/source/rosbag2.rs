@@ -453,6 +453,8 @@ pub struct RealSenseDb3 {
     finished: bool,
     /// Data messages that never got their metadata message.
     orphans: u64,
+    /// First and last message timestamps (ns), for progress.
+    time_span: Option<(i64, i64)>,
 }
 
 impl std::fmt::Debug for RealSenseDb3 {
@@ -517,6 +519,16 @@ impl RealSenseDb3 {
             id_list(roles.keys().copied())
         );
         let pairer = Pairer::new(Pairer::<(), ()>::tolerance_for_fps(color.fps, depth.fps));
+        // Only for progress: a damaged file may not answer, which is fine.
+        let time_span = conn
+            .query_row(
+                "SELECT MIN(timestamp), MAX(timestamp) FROM messages",
+                [],
+                |r| Ok((r.get::<_, Option<i64>>(0)?, r.get::<_, Option<i64>>(1)?)),
+            )
+            .ok()
+            .and_then(|(a, b)| Some((a?, b?)))
+            .filter(|(a, b)| b > a);
         let calibration = Arc::new(Calibration {
             color: color_intr,
             depth: depth_intr,
@@ -541,6 +553,7 @@ impl RealSenseDb3 {
             next_index: 0,
             finished: false,
             orphans: 0,
+            time_span,
         })
     }
 
@@ -732,6 +745,14 @@ impl Source for RealSenseDb3 {
 
     fn format_name(&self) -> &'static str {
         "RealSense rosbag2 (sqlite)"
+    }
+
+    fn progress(&self) -> Option<f64> {
+        let (a, b) = self.time_span?;
+        if self.finished {
+            return Some(1.0);
+        }
+        Some(((self.position.0.max(a) - a) as f64 / (b - a) as f64).clamp(0.0, 1.0))
     }
 }
 
