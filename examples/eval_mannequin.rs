@@ -48,6 +48,73 @@ impl PoseModel for GroundTruthPose {
     }
 }
 
+/// Records the first person's 2-D keypoints of every frame a pose model sees.
+struct Recorder<'a> {
+    inner: &'a mut dyn PoseModel,
+    frames: Vec<Option<Body25>>,
+}
+
+impl PoseModel for Recorder<'_> {
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+    fn estimate(&mut self, frame: RgbImage<'_>) -> Result<Vec<Person>, PoseError> {
+        let persons = self.inner.estimate(frame)?;
+        self.frames.push(persons.first().map(|p| p.body.clone()));
+        Ok(persons)
+    }
+}
+
+/// 2-D keypoint error of the pose model against the ground-truth projections, in pixels and
+/// in per cent of the subject's height in the image (`fy · height / z` at the neck).
+fn pixel_errors(recorded: &[Option<Body25>], gt: &serde_json::Value) {
+    let fy = gt["camera"]["color_intrinsics"]["fy"].as_f64().unwrap();
+    let height = 1.70;
+    println!("2-D keypoint error        median px  p95 px  median %h  p95 %h  detected");
+    for name in [
+        "Neck",
+        "RShoulder",
+        "RElbow",
+        "RWrist",
+        "LShoulder",
+        "LElbow",
+        "LWrist",
+        "MidHip",
+    ] {
+        let i = BODY25_NAMES.iter().position(|n| *n == name).unwrap();
+        let (mut px, mut pct, mut seen) = (Vec::new(), Vec::new(), 0);
+        for (f, body) in gt["frames"].as_array().unwrap().iter().zip(recorded) {
+            let Some(t) = f["keypoints_2d_color_px"][name].as_array() else {
+                continue;
+            };
+            let Some(k) = body
+                .as_ref()
+                .map(|b| b.keypoints[i])
+                .filter(|k| k.is_present())
+            else {
+                continue;
+            };
+            seen += 1;
+            let e =
+                (k.x as f64 - t[0].as_f64().unwrap()).hypot(k.y as f64 - t[1].as_f64().unwrap());
+            let z = f["keypoints_3d_color_m"]["Neck"][2].as_f64().unwrap();
+            px.push(e);
+            pct.push(100.0 * e / (fy * height / z));
+        }
+        if px.is_empty() {
+            continue;
+        }
+        println!(
+            "  {name:<22} {:>9.2} {:>7.2} {:>9.2} {:>7.2} {seen:>6}/{}",
+            percentile(&mut px, 0.5),
+            percentile(&mut px, 0.95),
+            percentile(&mut pct, 0.5),
+            percentile(&mut pct, 0.95),
+            recorded.len()
+        );
+    }
+}
+
 fn percentile(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(f64::total_cmp);
     v[((v.len() - 1) as f64 * p).round() as usize]
@@ -226,5 +293,10 @@ fn main() {
         return;
     }
     let mut blaze = BlazePose::new(BlazePoseConfig::default()).expect("bundled model");
-    run("blazepose", &mut blaze, &bag, &gt);
+    let mut recorder = Recorder {
+        inner: &mut blaze,
+        frames: Vec::new(),
+    };
+    run("blazepose", &mut recorder, &bag, &gt);
+    pixel_errors(&recorder.frames, &gt);
 }

@@ -41,6 +41,8 @@ pub const DEFAULT_FOREARM: f64 = 0.26;
 /// A measured joint more than this (m) in front of its length-constrained placement is taken
 /// to be occluded (the camera saw something in front of it).
 const OCCLUSION_M: f64 = 0.04;
+/// Depth probes per arm segment for the model-based elbow/wrist fit.
+const PROBES_PER_SEGMENT: usize = 4;
 
 /// Failures that end a run (per-frame problems are recorded as statuses instead).
 #[derive(Debug, Error)]
@@ -265,6 +267,8 @@ struct ArmState {
     previous: Option<ArmAngles>,
     /// Distance of last frame's elbow from the camera (m), for temporal continuity.
     previous_elbow_range: Option<f64>,
+    /// Last frame's fitted elbow and wrist ranges (m), for temporal continuity.
+    previous_ranges: Option<(f64, f64)>,
     assessed: u64,
     elbow_constrained: u64,
     per_direction: Vec<DirectionSamples>,
@@ -420,6 +424,7 @@ pub fn run_assess(
             fore: SegmentLength::default(),
             previous: None,
             previous_elbow_range: None,
+            previous_ranges: None,
             assessed: 0,
             elbow_constrained: 0,
             per_direction: vec![DirectionSamples::default(); config.assess.directions.len()],
@@ -732,7 +737,18 @@ fn process_frame(
     let mut frame_reason = String::new();
     let mut assessed_any = false;
     for arm in arms.iter_mut() {
-        let record = assess_one_arm(frame.index, body, &mut k3, arm, config, &intr, up, &mut out);
+        let record = assess_one_arm(
+            frame.index,
+            body,
+            &mut k3,
+            arm,
+            config,
+            &intr,
+            up,
+            &depth,
+            lift_opts,
+            &mut out,
+        );
         match record {
             Ok(()) => assessed_any = true,
             Err((status, reason)) => {
@@ -768,6 +784,8 @@ fn assess_one_arm(
     config: &AssessConfig,
     intr: &Intrinsics,
     up: &Vector3<f64>,
+    depth: &AlignedDepth,
+    lift_opts: &LiftOptions,
     out: &mut FrameOutput,
 ) -> Result<(), (Status, String)> {
     let (s_i, e_i, w_i) = match arm.side {
@@ -815,7 +833,67 @@ fn assess_one_arm(
     let fore = arm.fore.median(5).unwrap_or(DEFAULT_FOREARM);
     // Keypoints measured in 3D by the pose backend are used as they are.
     let given = k3[e_i].source == DepthSource::Given;
-    if !given {
+    let ray_of = |px: [f64; 2]| {
+        let r = deproject_pixel_to_point(intr, [px[0] as f32, px[1] as f32], 1.0);
+        Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64).normalize()
+    };
+    let pixel = |i: usize| [body.keypoints[i].x as f64, body.keypoints[i].y as f64];
+    let fitted = if given {
+        None
+    } else {
+        // Probes along the 2-D arm: shoulder → elbow → wrist.
+        let (ps, pe, pw) = (pixel(s_i), pixel(e_i), pixel(w_i));
+        let mut probes = Vec::with_capacity(2 * PROBES_PER_SEGMENT + 1);
+        for (a, b, first) in [(ps, pe, 1), (pe, pw, 0)] {
+            for k in first..=PROBES_PER_SEGMENT {
+                let f = k as f64 / PROBES_PER_SEGMENT as f64;
+                let px = [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])];
+                let ray = ray_of(px);
+                let range = lift::depth_at(depth, px[0], px[1], lift_opts).map(|(z, _)| z / ray.z);
+                probes.push(lift::Probe { ray, range });
+            }
+        }
+        let sigma = |a: &SegmentLength| if a.median(5).is_some() { 0.01 } else { 0.03 };
+        let priors = lift::ArmPriors {
+            upper: (upper, sigma(&arm.upper)),
+            fore: (fore, sigma(&arm.fore)),
+            previous: arm.previous_ranges.map(|p| (p, 0.05)),
+            depth_sigma: 0.015,
+        };
+        let obs = lift::ArmObservation {
+            shoulder: s,
+            elbow_ray: ray_of(pe),
+            wrist_ray: ray_of(pw),
+            probes,
+        };
+        lift::fit_arm(&obs, &priors, &lift::ArmShape::default()).map(|f| (obs, f))
+    };
+    if let Some((obs, fit)) = &fitted {
+        // A fitted joint is `measured` when it sits where its own depth put it, else
+        // `constrained` (hidden behind the hand or forearm).
+        for (i, ray, t) in [
+            (e_i, obs.elbow_ray, fit.elbow_range),
+            (w_i, obs.wrist_ray, fit.wrist_range),
+        ] {
+            let p = ray * t;
+            let agrees = k3[i]
+                .vector()
+                .is_some_and(|m| (m.norm() - t).abs() <= OCCLUSION_M);
+            if !agrees && i == e_i {
+                arm.elbow_constrained += 1;
+            }
+            k3[i] = Keypoint3d {
+                position: Some([p.x, p.y, p.z]),
+                source: if agrees {
+                    DepthSource::Measured
+                } else {
+                    DepthSource::Constrained
+                },
+                samples: k3[i].samples,
+            };
+        }
+        arm.previous_ranges = Some((fit.elbow_range, fit.wrist_range));
+    } else if !given {
         // Elbow, then wrist, each on its viewing ray at segment length from its parent; measured
         // depths are lower bounds (see `lift::resolve_on_ray`).
         let ray_of = |i: usize| {

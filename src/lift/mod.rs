@@ -10,15 +10,21 @@
 //! 2. **Surface vs joint centre, and self-occlusion.** The camera sees skin or clothing a few
 //!    centimetres in front of the joint centre, so each measured point is pushed back along its
 //!    viewing ray by a typical half-thickness of that joint. When a limb points at the camera,
-//!    the elbow's pixel shows the hand in front of it: the elbow is then *constrained* — placed
-//!    on its viewing ray at upper-arm length from the shoulder and forearm length from the
-//!    wrist, with the lengths calibrated over the session — instead of measured.
+//!    the elbow's and the wrist's pixels show the hand in front of them: the elbow and wrist
+//!    are then placed on their viewing rays by [`arm_fit`] — a three-capsule arm model whose
+//!    surface must match the depth along the whole 2-D arm, with the session's segment lengths
+//!    and the previous frame as priors — and marked *constrained* where that differs from their
+//!    own depth by more than 4 cm.
 //!
 //! Each keypoint records how its 3-D position was obtained ([`DepthSource`]) so a reviewer can
 //! see it in the log.
 
 use nalgebra::Vector3;
 use serde::Serialize;
+
+pub mod arm_fit;
+
+pub use arm_fit::{fit_arm, ArmFit, ArmObservation, ArmPriors, ArmShape, Probe};
 
 /// How a 3-D keypoint was obtained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

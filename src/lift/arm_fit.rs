@@ -1,0 +1,334 @@
+//! Model-based placement of the elbow and wrist along their viewing rays.
+//!
+//! When the forearm points at the camera, the pixels of the elbow and of the wrist both show
+//! the hand or forearm in front of them, and the upper-arm length alone barely fixes the elbow:
+//! with the upper arm across the image the elbow ray is nearly tangent to the sphere of
+//! upper-arm length around the shoulder, so a 9 cm error in range changes that length by only a
+//! few millimetres. What *does* carry the information is the depth seen along the whole arm.
+//!
+//! So the arm is modelled as three capsules — upper arm (shoulder–elbow), forearm
+//! (elbow–wrist) and hand (continuing the forearm beyond the wrist) — and the elbow and wrist
+//! ranges `(te, tw)` are chosen so that the first surface each probe ray hits on the model
+//! matches the depth measured at that probe's pixel (probes along the 2-D skeleton from the
+//! shoulder through the elbow to the wrist), with the segment lengths and the previous frame as
+//! soft priors. A measured surface nearer than the model (an unmodelled occluder) costs little;
+//! one farther than the model (the model would hide it) costs fully.
+
+use nalgebra::Vector3;
+use serde::Serialize;
+
+/// Capsule radii and hand extent (m): typical adult values, not fitted to any capture.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ArmShape {
+    /// Upper-arm radius.
+    pub upper_radius: f64,
+    /// Forearm radius.
+    pub fore_radius: f64,
+    /// Hand radius (half the palm's thickness/width blend).
+    pub hand_radius: f64,
+    /// Wrist centre to the hand capsule's far centre, along the forearm direction.
+    pub hand_length: f64,
+}
+
+impl Default for ArmShape {
+    fn default() -> Self {
+        ArmShape {
+            upper_radius: 0.045,
+            fore_radius: 0.04,
+            hand_radius: 0.04,
+            hand_length: 0.08,
+        }
+    }
+}
+
+/// One probe: a unit viewing ray and the range (m, along the ray) of the surface measured at its
+/// pixel, if any.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Probe {
+    /// Unit ray from the camera centre.
+    pub ray: Vector3<f64>,
+    /// Measured surface range along the ray.
+    pub range: Option<f64>,
+}
+
+/// What the fit knows about one arm in one frame.
+#[derive(Debug, Clone)]
+pub struct ArmObservation {
+    /// Shoulder centre (camera frame, m), held fixed.
+    pub shoulder: Vector3<f64>,
+    /// Unit ray through the elbow's pixel.
+    pub elbow_ray: Vector3<f64>,
+    /// Unit ray through the wrist's pixel.
+    pub wrist_ray: Vector3<f64>,
+    /// Depth probes along the 2-D arm.
+    pub probes: Vec<Probe>,
+}
+
+/// Soft priors of the fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmPriors {
+    /// Upper-arm length (m) and its standard deviation.
+    pub upper: (f64, f64),
+    /// Forearm length (m) and its standard deviation.
+    pub fore: (f64, f64),
+    /// Previous frame's `(te, tw)`, if any, and the standard deviation of a frame's change.
+    pub previous: Option<((f64, f64), f64)>,
+    /// Depth noise (m) of a probe.
+    pub depth_sigma: f64,
+}
+
+/// The fitted ranges along the elbow and wrist rays, and the cost reached.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmFit {
+    /// Elbow range (m).
+    pub elbow_range: f64,
+    /// Wrist range (m).
+    pub wrist_range: f64,
+    /// Final cost (sum of squared normalised residuals).
+    pub cost: f64,
+}
+
+/// First range `t > 0` at which the ray `t·d` (unit `d`) enters the capsule of radius `rho`
+/// around segment `a`–`b`; `None` when it misses. The capsule is convex, so its entry is the
+/// earliest entry into its cylinder or either end sphere.
+pub fn ray_capsule(d: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>, rho: f64) -> Option<f64> {
+    let mut best: Option<f64> = None;
+    let mut keep = |t: f64| {
+        if t > 0.0 && t.is_finite() && best.is_none_or(|b| t < b) {
+            best = Some(t);
+        }
+    };
+    for c in [a, b] {
+        let dc = d.dot(c);
+        let disc = dc * dc - c.norm_squared() + rho * rho;
+        if disc >= 0.0 {
+            keep(dc - disc.sqrt());
+        }
+    }
+    let axis = b - a;
+    let len = axis.norm();
+    if len > 1e-9 {
+        let u = axis / len;
+        let w = -a;
+        let dp = d - u * d.dot(&u);
+        let wp = w - u * w.dot(&u);
+        let qa = dp.norm_squared();
+        let qb = 2.0 * dp.dot(&wp);
+        let qc = wp.norm_squared() - rho * rho;
+        let disc = qb * qb - 4.0 * qa * qc;
+        if qa > 1e-15 && disc >= 0.0 {
+            let t = (-qb - disc.sqrt()) / (2.0 * qa);
+            let s = (d * t - a).dot(&u);
+            if (0.0..=len).contains(&s) {
+                keep(t);
+            }
+        }
+    }
+    best
+}
+
+/// Range along `d` of the first surface of the arm model.
+fn model_range(
+    d: &Vector3<f64>,
+    s: &Vector3<f64>,
+    e: &Vector3<f64>,
+    w: &Vector3<f64>,
+    shape: &ArmShape,
+) -> Option<f64> {
+    let fore = w - e;
+    let hand_end = w + fore.try_normalize(1e-9)? * shape.hand_length;
+    [
+        ray_capsule(d, s, e, shape.upper_radius),
+        ray_capsule(d, e, w, shape.fore_radius),
+        ray_capsule(d, w, &hand_end, shape.hand_radius),
+    ]
+    .into_iter()
+    .flatten()
+    .min_by(f64::total_cmp)
+}
+
+/// Cost of one hypothesis `(te, tw)`.
+fn cost(obs: &ArmObservation, priors: &ArmPriors, shape: &ArmShape, te: f64, tw: f64) -> f64 {
+    let e = obs.elbow_ray * te;
+    let w = obs.wrist_ray * tw;
+    let s = &obs.shoulder;
+    let mut c = (((e - s).norm() - priors.upper.0) / priors.upper.1).powi(2)
+        + (((w - e).norm() - priors.fore.0) / priors.fore.1).powi(2);
+    if let Some(((pe, pw), sigma)) = priors.previous {
+        c += ((te - pe) / sigma).powi(2) + ((tw - pw) / sigma).powi(2);
+    }
+    // An occluder in front of the model is plausible (low cap); the model hiding a surface is
+    // not (higher cap), but a probe a few pixels off a thin limb sees what is behind it, so
+    // neither may dominate.
+    const NEARER_CAP: f64 = 4.0;
+    const FARTHER_CAP: f64 = 9.0;
+    const MISS: f64 = 4.0;
+    for p in &obs.probes {
+        let Some(m) = p.range else { continue };
+        match model_range(&p.ray, s, &e, &w, shape) {
+            Some(pred) => {
+                let r = (m - pred) / priors.depth_sigma;
+                c += (r * r).min(if r > 0.0 { FARTHER_CAP } else { NEARER_CAP });
+            }
+            None => c += MISS,
+        }
+    }
+    c
+}
+
+/// The searched ranges reach this many segment lengths either side of the closest approach.
+const SPAN: f64 = 1.25;
+
+/// Exhaustive search over `te` in `te_span` and `tw` in `tw_span` (default: the forearm's reach
+/// around each elbow hypothesis), keeping the lowest `(cost, te, tw)` in `best`.
+fn grid(
+    obs: &ArmObservation,
+    priors: &ArmPriors,
+    shape: &ArmShape,
+    te_span: (f64, f64),
+    tw_span: Option<(f64, f64)>,
+    step: f64,
+    best: &mut (f64, f64, f64),
+) {
+    let mut te = te_span.0.max(0.1);
+    while te <= te_span.1 {
+        let e = obs.elbow_ray * te;
+        let (tw_lo, tw_hi) = tw_span.unwrap_or_else(|| {
+            let mid = obs.wrist_ray.dot(&e);
+            (mid - SPAN * priors.fore.0, mid + SPAN * priors.fore.0)
+        });
+        let mut tw = tw_lo.max(0.1);
+        while tw <= tw_hi {
+            let c = cost(obs, priors, shape, te, tw);
+            if c < best.0 {
+                *best = (c, te, tw);
+            }
+            tw += step;
+        }
+        te += step;
+    }
+}
+
+/// Searches `(te, tw)` on a coarse grid around the length-consistent region, then refines.
+/// `None` when the observation is degenerate (non-finite).
+pub fn fit_arm(obs: &ArmObservation, priors: &ArmPriors, shape: &ArmShape) -> Option<ArmFit> {
+    let finite = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
+    if !(finite(&obs.shoulder) && finite(&obs.elbow_ray) && finite(&obs.wrist_ray)) {
+        return None;
+    }
+    let te_mid = obs.elbow_ray.dot(&obs.shoulder);
+    let reach = SPAN * priors.upper.0;
+    let mut best = (f64::INFINITY, 0.0, 0.0);
+    // 2 cm is fine enough for the coarse pass: the depth residuals vary on the scale of the
+    // probes' noise (1.5 cm) and the refinements below reach ±12 mm around the best cell.
+    grid(
+        obs,
+        priors,
+        shape,
+        (te_mid - reach, te_mid + reach),
+        None,
+        0.02,
+        &mut best,
+    );
+    if !best.0.is_finite() {
+        return None;
+    }
+    for step in [0.004, 0.001, 0.00025] {
+        let (_, te, tw) = best;
+        let h = 6.0 * step;
+        let tw_span = Some((tw - h, tw + h));
+        grid(
+            obs,
+            priors,
+            shape,
+            (te - h, te + h),
+            tw_span,
+            step,
+            &mut best,
+        );
+    }
+    Some(ArmFit {
+        elbow_range: best.1,
+        wrist_range: best.2,
+        cost: best.0,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ray_capsule_matches_closed_forms() {
+        let d = Vector3::new(0.0, 0.0, 1.0);
+        // Capsule across the ray (axis along x at z = 2): entry at 2 − ρ.
+        let (a, b) = (Vector3::new(-0.3, 0.0, 2.0), Vector3::new(0.3, 0.0, 2.0));
+        assert!((ray_capsule(&d, &a, &b, 0.05).unwrap() - 1.95).abs() < 1e-12);
+        // Capsule along the ray (axis along z from 2 to 2.3): its near cap, at 2 − ρ.
+        let (a, b) = (Vector3::new(0.0, 0.0, 2.3), Vector3::new(0.0, 0.0, 2.0));
+        assert!((ray_capsule(&d, &a, &b, 0.05).unwrap() - 1.95).abs() < 1e-12);
+        // Offset ray at 0.03 from a cross axis: cylinder entry at 2 − √(ρ² − 0.03²).
+        let (a, b) = (Vector3::new(-0.3, 0.03, 2.0), Vector3::new(0.3, 0.03, 2.0));
+        let t = ray_capsule(&d, &a, &b, 0.05).unwrap();
+        assert!((t - (2.0 - (0.05f64.powi(2) - 0.03f64.powi(2)).sqrt())).abs() < 1e-12);
+        // A miss.
+        let (a, b) = (Vector3::new(-0.3, 0.2, 2.0), Vector3::new(0.3, 0.2, 2.0));
+        assert_eq!(ray_capsule(&d, &a, &b, 0.05), None);
+    }
+
+    /// Renders the probes' depths from a known arm with the same model and checks that the fit
+    /// recovers the true ranges, even with the forearm pointing at the camera (the case the
+    /// sphere constraint alone cannot resolve).
+    #[test]
+    fn recovers_a_forearm_pointing_at_the_camera() {
+        let shape = ArmShape::default();
+        let s = Vector3::new(-0.17, -0.19, 2.06);
+        let e = Vector3::new(-0.25, 0.12, 2.06);
+        let w = Vector3::new(-0.275, 0.14, 1.82);
+        let probes = probes_between(&s, &e, &w, &shape);
+        let obs = ArmObservation {
+            shoulder: s,
+            elbow_ray: e.normalize(),
+            wrist_ray: w.normalize(),
+            probes,
+        };
+        let priors = ArmPriors {
+            upper: ((e - s).norm(), 0.01),
+            fore: ((w - e).norm(), 0.02),
+            previous: None,
+            depth_sigma: 0.015,
+        };
+        let fit = fit_arm(&obs, &priors, &shape).unwrap();
+        assert!(
+            (fit.elbow_range - e.norm()).abs() < 0.005,
+            "{fit:?} vs {}",
+            e.norm()
+        );
+        assert!(
+            (fit.wrist_range - w.norm()).abs() < 0.005,
+            "{fit:?} vs {}",
+            w.norm()
+        );
+    }
+
+    fn probes_between(
+        s: &Vector3<f64>,
+        e: &Vector3<f64>,
+        w: &Vector3<f64>,
+        shape: &ArmShape,
+    ) -> Vec<Probe> {
+        // Pixels along the projected skeleton ≈ rays through points along the segments.
+        let mut out = Vec::new();
+        for (a, b) in [(s, e), (e, w)] {
+            for k in 0..=4 {
+                let p = a + (b - a) * (k as f64 / 4.0);
+                let ray = p.normalize();
+                out.push(Probe {
+                    ray,
+                    range: model_range(&ray, s, e, w, shape),
+                });
+            }
+        }
+        out
+    }
+}
