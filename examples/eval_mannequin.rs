@@ -66,12 +66,12 @@ impl PoseModel for Recorder<'_> {
 }
 
 /// 2-D keypoint error of the pose model against the ground-truth projections, in pixels and
-/// in per cent of the subject's height in the image (`fy · height / z` at the neck).
+/// in per cent of the image height, over all frames and split by the ground truth's occlusion
+/// flag.
 fn pixel_errors(recorded: &[Option<Body25>], gt: &serde_json::Value) {
-    let fy = gt["camera"]["color_intrinsics"]["fy"].as_f64().unwrap();
-    let height = 1.70;
-    println!("2-D keypoint error        median px  p95 px  median %h  p95 %h  detected");
-    for name in [
+    let image_h = gt["camera"]["color_intrinsics"]["height"].as_f64().unwrap();
+    println!("2-D keypoint error        median px  p95 px  median %H  p95 %H  detected");
+    let names = [
         "Neck",
         "RShoulder",
         "RElbow",
@@ -80,13 +80,20 @@ fn pixel_errors(recorded: &[Option<Body25>], gt: &serde_json::Value) {
         "LElbow",
         "LWrist",
         "MidHip",
-    ] {
+    ];
+    for (name, occluded) in names
+        .iter()
+        .flat_map(|n| [(*n, None), (*n, Some(false)), (*n, Some(true))])
+    {
         let i = BODY25_NAMES.iter().position(|n| *n == name).unwrap();
         let (mut px, mut pct, mut seen) = (Vec::new(), Vec::new(), 0);
         for (f, body) in gt["frames"].as_array().unwrap().iter().zip(recorded) {
             let Some(t) = f["keypoints_2d_color_px"][name].as_array() else {
                 continue;
             };
+            if occluded.is_some_and(|o| f["occluded_color"][name].as_bool() != Some(o)) {
+                continue;
+            }
             let Some(k) = body
                 .as_ref()
                 .map(|b| b.keypoints[i])
@@ -97,15 +104,20 @@ fn pixel_errors(recorded: &[Option<Body25>], gt: &serde_json::Value) {
             seen += 1;
             let e =
                 (k.x as f64 - t[0].as_f64().unwrap()).hypot(k.y as f64 - t[1].as_f64().unwrap());
-            let z = f["keypoints_3d_color_m"]["Neck"][2].as_f64().unwrap();
             px.push(e);
-            pct.push(100.0 * e / (fy * height / z));
+            pct.push(100.0 * e / image_h);
         }
-        if px.is_empty() {
+        // The split rows only where the joint is occluded in some frames but not all.
+        if px.is_empty() || (occluded.is_some() && seen == recorded.len()) {
             continue;
         }
+        let label = match occluded {
+            None => name.to_string(),
+            Some(true) => format!("{name} (occluded)"),
+            Some(false) => format!("{name} (visible)"),
+        };
         println!(
-            "  {name:<22} {:>9.2} {:>7.2} {:>9.2} {:>7.2} {seen:>6}/{}",
+            "  {label:<22} {:>9.2} {:>7.2} {:>9.2} {:>7.2} {seen:>6}/{}",
             percentile(&mut px, 0.5),
             percentile(&mut px, 0.95),
             percentile(&mut pct, 0.5),
