@@ -6,6 +6,7 @@
 
 pub mod assess;
 pub mod camera;
+pub mod experiment;
 pub mod kinematics;
 pub mod lift;
 pub mod manipulability;

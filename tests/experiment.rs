@@ -1,0 +1,91 @@
+//! The experiment's comparison on the bundled mannequin sample (ground truth by another tool).
+
+use std::path::Path;
+
+use manipulens::experiment::{run_capture, KeypointChoice, KeypointNoise, Truth};
+use manipulens::kinematics::ArmModelKind;
+
+fn sample() -> (std::path::PathBuf, Truth) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/sample");
+    let truth = Truth::read(&root.join("dev_D1_c2_h369.gt.json")).unwrap();
+    (root.join("dev_D1_c2_h369.bag"), truth)
+}
+
+#[test]
+fn exact_keypoints_give_the_true_delta_r() {
+    let (bag, truth) = sample();
+    let dir = tempfile::tempdir().unwrap();
+    let run = run_capture(
+        &bag,
+        &truth,
+        KeypointChoice::Truth {
+            noise: KeypointNoise::default(),
+            seed: 1,
+        },
+        ArmModelKind::Reduced,
+        &dir.path().join("truth.mcap"),
+    )
+    .unwrap();
+    assert_eq!(run.assessed, (270, 270));
+    assert_eq!(run.segments.len(), 6);
+    for s in &run.segments {
+        let (got, want) = (s.delta_r_deg.unwrap(), s.delta_r_true_deg.unwrap());
+        // The mannequin's keypoints are written with 7 decimals (0.1 µm).
+        assert!(
+            ((got - want) / want).abs() < 1e-6,
+            "hour {} {}: δr {got} vs true {want}",
+            s.hour,
+            s.phase
+        );
+    }
+    let (r, l, n) = run.mean_abs_errors(None);
+    println!("exact keypoints: mean |δr−‖Δq‖| {r:?}°, |δl−‖Δq‖| {l:?}° over {n}");
+}
+
+#[test]
+fn deviations_grow_with_the_injected_noise() {
+    let (bag, truth) = sample();
+    let dir = tempfile::tempdir().unwrap();
+    let mean_dev = |sigma: f64| {
+        let mut dr = 0.0;
+        let mut dl = 0.0;
+        let exact = run_capture(
+            &bag,
+            &truth,
+            KeypointChoice::Truth {
+                noise: KeypointNoise::default(),
+                seed: 1,
+            },
+            ArmModelKind::Reduced,
+            &dir.path().join("exact.mcap"),
+        )
+        .unwrap();
+        let noisy = run_capture(
+            &bag,
+            &truth,
+            KeypointChoice::Truth {
+                noise: KeypointNoise {
+                    pixel_sigma: sigma,
+                    depth_sigma_m: 0.0,
+                },
+                seed: 3,
+            },
+            ArmModelKind::Reduced,
+            &dir.path().join("noisy.mcap"),
+        )
+        .unwrap();
+        for (a, b) in exact.segments.iter().zip(&noisy.segments) {
+            dr += (a.delta_r_deg.unwrap() - b.delta_r_deg.unwrap()).abs();
+            dl += (a.delta_l_deg.unwrap() - b.delta_l_deg.unwrap()).abs();
+        }
+        (dr / 6.0, dl / 6.0)
+    };
+    let (r1, l1) = mean_dev(0.5);
+    let (r4, l4) = mean_dev(4.0);
+    println!("mean |Δδr|, |Δδl|: 0.5 px {r1:.3}°, {l1:.3}°; 4 px {r4:.3}°, {l4:.3}°");
+    assert!(r1 > 0.0 && l1 > 0.0, "noise must change the result");
+    assert!(
+        r4 > 2.0 * r1 && l4 > 2.0 * l1,
+        "deviations must grow with the noise"
+    );
+}
