@@ -79,7 +79,7 @@ impl Truth {
             .map_err(|e| format!("camera.color_intrinsics: {e}"))?;
         let up = triple(&v["gravity"]["up_color"]).ok_or("gravity.up_color missing")?;
         let n = (up[0] * up[0] + up[1] * up[1] + up[2] * up[2]).sqrt();
-        if !(n > 0.5) {
+        if n.is_nan() || n <= 0.5 {
             return Err("gravity.up_color is not a direction".into());
         }
         let up_color = [up[0] / n, up[1] / n, up[2] / n];
