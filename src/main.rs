@@ -41,6 +41,41 @@ enum Command {
     /// Simulation studies of the paper.
     #[command(subcommand)]
     Simulate(Simulate),
+    /// The paper's clock-face experiment on captures with ground truth: δr, δl against the
+    /// true ‖Δq‖ with the bundled model and with exact keypoints, plus a noise sweep.
+    Experiment(ExperimentArgs),
+}
+
+#[derive(Args)]
+struct ExperimentArgs {
+    /// Output folder (experiment.md, experiment.json, session logs under logs/).
+    #[arg(short, long, default_value = "out/experiment")]
+    output: PathBuf,
+    /// A capture with ground truth (repeatable); its ground truth is `<capture>.gt.json` with
+    /// the extension replaced, unless `--gt` gives it (same order).
+    #[arg(long = "capture", required = true)]
+    captures: Vec<PathBuf>,
+    /// Ground-truth JSON of each `--capture`, in the same order.
+    #[arg(long = "gt")]
+    gts: Vec<PathBuf>,
+    /// Arm model: `reduced` (q1, q2, q4; the paper) or `full`.
+    #[arg(long, value_enum, default_value_t = ArmModelKind::Reduced)]
+    model: ArmModelKind,
+    /// Pixel noise levels of the sweep (px, comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "0,0.5,1,2,4")]
+    noise_px: Vec<f64>,
+    /// Depth noise added at every sweep level (mm).
+    #[arg(long, default_value_t = 0.0)]
+    noise_depth_mm: f64,
+    /// Noise draws per level.
+    #[arg(long, default_value_t = 3)]
+    repeats: u32,
+    /// Seed of the noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Skip the bundled pose model (the slow part).
+    #[arg(long)]
+    no_bundled: bool,
 }
 
 #[derive(Args)]
@@ -311,7 +346,54 @@ fn run(cli: Cli) -> Result<()> {
         Command::Inspect(args) => inspect(args),
         Command::Assess(args) => assess(args),
         Command::Pose(args) => pose(args),
+        Command::Experiment(args) => experiment(args),
     }
+}
+
+fn experiment(args: ExperimentArgs) -> Result<()> {
+    use manipulens::experiment::{run_experiment, ExperimentPlan};
+    if !args.gts.is_empty() && args.gts.len() != args.captures.len() {
+        bail!(
+            "{} --gt for {} --capture: give one per capture or none",
+            args.gts.len(),
+            args.captures.len()
+        );
+    }
+    if args.noise_px.iter().any(|s| !(s.is_finite() && *s >= 0.0))
+        || !(args.noise_depth_mm.is_finite() && args.noise_depth_mm >= 0.0)
+    {
+        bail!("noise levels must be finite and non-negative");
+    }
+    let captures = args
+        .captures
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let gt = args
+                .gts
+                .get(i)
+                .cloned()
+                .unwrap_or_else(|| c.with_extension("gt.json"));
+            (c.clone(), gt)
+        })
+        .collect();
+    let plan = ExperimentPlan {
+        captures,
+        model: args.model,
+        bundled: !args.no_bundled,
+        pixel_sigmas: args.noise_px.clone(),
+        depth_sigma_m: args.noise_depth_mm / 1000.0,
+        repeats: args.repeats,
+        seed: args.seed,
+        work_dir: args.output.join("logs"),
+    };
+    let result = run_experiment(&plan, &mut |line| info!("{line}"))?;
+    result
+        .write(&args.output)
+        .with_context(|| format!("cannot write {}", args.output.display()))?;
+    println!("{}", result.markdown());
+    println!("written: {}", args.output.join("experiment.md").display());
+    Ok(())
 }
 
 fn pose(args: PoseArgs) -> Result<()> {

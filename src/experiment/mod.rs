@@ -6,10 +6,12 @@ use std::path::PathBuf;
 
 pub mod noisy;
 pub mod run;
+pub mod sweep;
 pub mod truth;
 
 pub use noisy::{KeypointNoise, NoisyTruthPose};
 pub use run::{run_capture, KeypointChoice, RunResult, SegmentResult};
+pub use sweep::{run_experiment, CaptureResult, ExperimentPlan, ExperimentResult, SweepPoint};
 pub use truth::{TrueSegment, Truth};
 
 /// Why an experiment could not run.

@@ -32,8 +32,10 @@ pub enum KeypointChoice {
 pub struct SegmentResult {
     /// Start configuration.
     pub config: Option<u8>,
-    /// Clock hour.
+    /// Clock hour of the hand's direction.
     pub hour: f64,
+    /// Clock hour of the stroke pair.
+    pub stroke_hour: f64,
     /// `out` or `back`.
     pub phase: String,
     /// Frame where δ is read.
@@ -155,6 +157,7 @@ pub fn run_capture(
             SegmentResult {
                 config: s.config,
                 hour: s.hour,
+                stroke_hour: s.stroke_hour,
                 phase: s.phase.clone(),
                 start_frame: s.start_frame,
                 dq_true_deg: dq.to_degrees(),

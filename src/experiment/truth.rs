@@ -16,8 +16,10 @@ use super::ExperimentError;
 pub struct TrueSegment {
     /// Start configuration (1 or 2), when the protocol has one.
     pub config: Option<u8>,
-    /// Clock hour of the hand's direction.
+    /// Clock hour of the hand's direction (a return stroke points the opposite way).
     pub hour: f64,
+    /// Clock hour of the stroke pair this belongs to (the outgoing direction).
+    pub stroke_hour: f64,
     /// `out` or `back`.
     pub phase: String,
     /// Last frame before the motion: where δr and δl are read.
@@ -117,6 +119,9 @@ impl Truth {
                 hour: num(&s["direction_hour"])
                     .or(num(&s["hour"]))
                     .ok_or(format!("segment {i}: hour missing"))?,
+                stroke_hour: num(&s["hour"])
+                    .or(num(&s["direction_hour"]))
+                    .ok_or(format!("segment {i}: hour missing"))?,
                 phase: s["phase"].as_str().unwrap_or("").to_string(),
                 start_frame: field("start_frame")? as u64,
                 dq_reduced_rad: field("dq_norm_reduced_rad")?,
@@ -152,6 +157,7 @@ mod tests {
         assert_eq!(t.keypoints[0][15], None, "the mannequin has no eyes");
         let s = &t.segments[0];
         assert_eq!((s.hour, s.start_frame, s.config), (3.0, 14, Some(2)));
+        assert_eq!((t.segments[1].stroke_hour, t.segments[1].hour), (3.0, 9.0));
         assert!((s.dq_reduced_rad - 0.3204426755522609).abs() < 1e-15);
         assert_eq!(s.delta_r_reduced_rad, Some(0.32162647556067925));
         assert!((t.up_color[1] + 0.997412116423).abs() < 1e-9);
