@@ -21,6 +21,7 @@ fn exact_keypoints_give_the_true_delta_r() {
         KeypointChoice::Truth {
             noise: KeypointNoise::default(),
             seed: 1,
+            lift: false,
         },
         ArmModelKind::Reduced,
         &dir.path().join("truth.mcap"),
@@ -55,6 +56,7 @@ fn deviations_grow_with_the_injected_noise() {
             KeypointChoice::Truth {
                 noise: KeypointNoise::default(),
                 seed: 1,
+                lift: false,
             },
             ArmModelKind::Reduced,
             &dir.path().join("exact.mcap"),
@@ -69,6 +71,7 @@ fn deviations_grow_with_the_injected_noise() {
                     depth_sigma_m: 0.0,
                 },
                 seed: 3,
+                lift: false,
             },
             ArmModelKind::Reduced,
             &dir.path().join("noisy.mcap"),

@@ -45,30 +45,36 @@ impl Gaussian {
     }
 }
 
-/// Serves the truth of frame `n` at the `n`-th call of [`PoseModel::estimate`], both as 2-D
-/// keypoints (their projections) and as 3-D keypoints, so the pipeline skips lifting.
+/// Serves the truth of frame `n` at the `n`-th call of [`PoseModel::estimate`] as 2-D
+/// keypoints (their projections) and, unless it is to be lifted from depth, as 3-D keypoints
+/// (the pipeline then skips lifting).
 #[derive(Debug, Clone)]
 pub struct NoisyTruthPose {
     intrinsics: Intrinsics,
     frames: Vec<Vec<Option<[f64; 3]>>>,
     noise: KeypointNoise,
+    lift: bool,
     rng: Gaussian,
     next: usize,
     last: Vec<Option<[f64; 3]>>,
 }
 
 impl NoisyTruthPose {
-    /// Truth per frame (BODY-25 order, colour camera frame, m) seen through `intrinsics`.
+    /// Truth per frame (BODY-25 order, colour camera frame, m) seen through `intrinsics`;
+    /// with `lift` only the 2-D keypoints are served (depth noise then does not apply: the
+    /// depth comes from the capture).
     pub fn new(
         intrinsics: Intrinsics,
         frames: Vec<Vec<Option<[f64; 3]>>>,
         noise: KeypointNoise,
         seed: u64,
+        lift: bool,
     ) -> Self {
         NoisyTruthPose {
             intrinsics,
             frames,
             noise,
+            lift,
             rng: Gaussian(seed),
             next: 0,
             last: Vec::new(),
@@ -131,7 +137,7 @@ impl PoseModel for NoisyTruthPose {
     }
 
     fn keypoints_3d(&self, person: usize) -> Option<Vec<Option<[f64; 3]>>> {
-        (person == 0).then(|| self.last.clone())
+        (person == 0 && !self.lift).then(|| self.last.clone())
     }
 }
 
@@ -156,7 +162,13 @@ mod tests {
     #[test]
     fn without_noise_the_truth_passes_exactly() {
         let p = [0.1234567890123, -0.2, 2.0];
-        let mut m = NoisyTruthPose::new(intr(), vec![vec![Some(p)]], KeypointNoise::default(), 1);
+        let mut m = NoisyTruthPose::new(
+            intr(),
+            vec![vec![Some(p)]],
+            KeypointNoise::default(),
+            1,
+            false,
+        );
         let frame = vec![0u8; 640 * 480 * 3];
         m.estimate(RgbImage::new(640, 480, &frame).unwrap())
             .unwrap();
@@ -174,7 +186,7 @@ mod tests {
             pixel_sigma: 3.0,
             depth_sigma_m: 0.01,
         };
-        let mut m = NoisyTruthPose::new(intr(), vec![vec![Some(p)]; n], noise, 7);
+        let mut m = NoisyTruthPose::new(intr(), vec![vec![Some(p)]; n], noise, 7, false);
         let frame = vec![0u8; 640 * 480 * 3];
         let (mut su, mut sz) = (0.0, 0.0);
         for _ in 0..n {
@@ -189,5 +201,24 @@ mod tests {
         let (su, sz) = ((su / n as f64).sqrt(), (sz / n as f64).sqrt());
         assert!((su - 3.0).abs() < 0.15, "pixel σ {su}");
         assert!((sz - 0.01).abs() < 0.0005, "depth σ {sz}");
+    }
+
+    #[test]
+    fn to_be_lifted_it_serves_only_2d() {
+        let p = [0.1, -0.2, 2.0];
+        let mut m = NoisyTruthPose::new(
+            intr(),
+            vec![vec![Some(p)]],
+            KeypointNoise::default(),
+            1,
+            true,
+        );
+        let frame = vec![0u8; 640 * 480 * 3];
+        let persons = m
+            .estimate(RgbImage::new(640, 480, &frame).unwrap())
+            .unwrap();
+        let k = persons[0].body.keypoints[0];
+        assert!((k.x - 350.0).abs() < 1e-4 && (k.y - 180.0).abs() < 1e-4);
+        assert_eq!(m.keypoints_3d(0), None);
     }
 }

@@ -18,12 +18,15 @@ use super::{ExperimentError, KeypointNoise, NoisyTruthPose, Truth};
 pub enum KeypointChoice {
     /// The bundled pose model on the images, lifted with depth (what a user runs).
     Bundled,
-    /// The ground-truth 3-D keypoints with this noise (no lifting).
+    /// The ground-truth keypoints with this noise: in 3-D (no lifting), or in 2-D and lifted
+    /// from the capture's depth like a pose model's (which isolates the lifting).
     Truth {
         /// The injected noise.
         noise: KeypointNoise,
         /// Seed of the noise.
         seed: u64,
+        /// Serve 2-D only and lift from depth.
+        lift: bool,
     },
 }
 
@@ -63,6 +66,8 @@ pub struct RunResult {
     pub segments: Vec<SegmentResult>,
     /// Frames assessed / in.
     pub assessed: (u64, u64),
+    /// |q − q_true| (deg) of q1…q4 over the assessed frames: (median, 95th percentile).
+    pub angle_errors_deg: [Option<(f64, f64)>; 4],
 }
 
 impl RunResult {
@@ -107,16 +112,22 @@ pub fn run_capture(
             Lengths::Session,
             WorldUp::Auto,
         ),
-        // Exact keypoints carry exact per-frame lengths, and the true up: nothing but the
-        // injected noise separates the run from the truth.
-        KeypointChoice::Truth { noise, seed } => (
+        // Exact 3-D keypoints carry exact per-frame lengths, and the true up: nothing but the
+        // injected noise separates the run from the truth. Lifted ones use session lengths,
+        // as a pose model's would.
+        KeypointChoice::Truth { noise, seed, lift } => (
             Box::new(NoisyTruthPose::new(
                 truth.color,
                 truth.keypoints.clone(),
                 noise,
                 seed,
+                lift,
             )),
-            Lengths::Frame,
+            if lift {
+                Lengths::Session
+            } else {
+                Lengths::Frame
+            },
             WorldUp::Vector(truth.up_color),
         ),
     };
@@ -140,6 +151,22 @@ pub fn run_capture(
     let summary = pipeline::run_assess(&config, pose.as_mut(), &StopFlag::default())
         .map_err(ExperimentError::Assess)?;
     let records = read_right_arm(log)?;
+    let mut errors: [Vec<f64>; 4] = Default::default();
+    for (frame, v) in &records {
+        let Some(Some(q)) = truth.q_right.get(*frame as usize) else {
+            continue;
+        };
+        for (k, e) in errors.iter_mut().enumerate() {
+            if let Some(got) = v[format!("q{}_deg", k + 1)].as_f64() {
+                e.push((got - q[k].to_degrees()).abs());
+            }
+        }
+    }
+    let angle_errors_deg = errors.map(|mut e| {
+        e.sort_by(f64::total_cmp);
+        let at = |p: f64| e[((e.len() - 1) as f64 * p).round() as usize];
+        (!e.is_empty()).then(|| (at(0.5), at(0.95)))
+    });
     let segments = truth
         .segments
         .iter()
@@ -176,6 +203,7 @@ pub fn run_capture(
             summary.arms.first().map_or(0, |a| a.assessed),
             summary.frames_in,
         ),
+        angle_errors_deg,
     })
 }
 

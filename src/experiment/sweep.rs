@@ -91,6 +91,7 @@ pub fn run_experiment(
         let exact_choice = KeypointChoice::Truth {
             noise: KeypointNoise::default(),
             seed: plan.seed,
+            lift: false,
         };
         progress(&format!("{}: exact keypoints", capture.display()));
         let exact = run_capture(capture, &truth, exact_choice, plan.model, &log("exact"))?;
@@ -128,6 +129,7 @@ pub fn run_experiment(
                 let choice = KeypointChoice::Truth {
                     noise,
                     seed: plan.seed.wrapping_add(1 + k as u64),
+                    lift: false,
                 };
                 let run = run_capture(capture, &truth, choice, plan.model, &log("noisy"))?;
                 for (s, x) in run.segments.iter().zip(&exact.segments) {

@@ -47,6 +47,8 @@ pub struct Truth {
     pub up_color: [f64; 3],
     /// Per frame, BODY-25 joint centres in the colour camera frame (m); `None` = not given.
     pub keypoints: Vec<Vec<Option<[f64; 3]>>>,
+    /// Per frame, the right arm's true q1…q4 (rad), when given.
+    pub q_right: Vec<Option<[f64; 4]>>,
     /// Strokes.
     pub segments: Vec<TrueSegment>,
 }
@@ -94,7 +96,16 @@ impl Truth {
         };
         let frames = v["frames"].as_array().ok_or("no frames")?;
         let mut keypoints = Vec::with_capacity(frames.len());
+        let mut q_right = Vec::with_capacity(frames.len());
         for (i, f) in frames.iter().enumerate() {
+            q_right.push(
+                f["q_right_rad"]
+                    .as_array()
+                    .and_then(|a| match a.as_slice() {
+                        [a, b, c, d] => Some([num(a)?, num(b)?, num(c)?, num(d)?]),
+                        _ => None,
+                    }),
+            );
             let mut k = vec![None; BODY25_LEN];
             let kp = &f["keypoints_3d_color_m"];
             for (slot, name) in BODY25_NAMES.iter().enumerate() {
@@ -136,6 +147,7 @@ impl Truth {
             color,
             up_color,
             keypoints,
+            q_right,
             segments,
         })
     }
@@ -155,6 +167,7 @@ mod tests {
         // Frame 0's right elbow, as in the file.
         assert_eq!(t.keypoints[0][3], Some([-0.2480256, 0.1200606, 2.0636647]));
         assert_eq!(t.keypoints[0][15], None, "the mannequin has no eyes");
+        assert_eq!(t.q_right[0].unwrap()[3], 1.4835298641951802);
         let s = &t.segments[0];
         assert_eq!((s.hour, s.start_frame, s.config), (3.0, 14, Some(2)));
         assert_eq!((t.segments[1].stroke_hour, t.segments[1].hour), (3.0, 9.0));
