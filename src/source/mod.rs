@@ -21,6 +21,7 @@ pub mod frame;
 pub mod fuzzing;
 pub mod image_folder;
 pub mod inspect;
+pub mod lz4frame;
 pub mod pairing;
 pub mod pixels;
 pub mod pngdec;

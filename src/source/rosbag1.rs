@@ -195,8 +195,10 @@ pub struct BagReader {
     pos: u64,
     header: BagHeaderInfo,
     connections: HashMap<u32, Connection>,
-    /// Current decompressed chunk and the read position inside it.
+    /// Current decompressed chunk (`chunk[..chunk_len]`; the buffer is kept between chunks and
+    /// only grows, so it is not zeroed for every chunk) and the read position inside it.
     chunk: Vec<u8>,
+    chunk_len: usize,
     chunk_pos: usize,
     chunk_offset: u64,
     /// Scratch buffer for compressed chunk data.
@@ -236,6 +238,7 @@ impl BagReader {
             },
             connections: HashMap::new(),
             chunk: Vec::new(),
+            chunk_len: 0,
             chunk_pos: 0,
             chunk_offset: 0,
             raw: Vec::new(),
@@ -397,46 +400,53 @@ impl BagReader {
                 format!("chunk claims {size} uncompressed bytes (limit {MAX_CHUNK_BYTES})"),
             ));
         }
+        // Both buffers only grow (`data_len` is bounded by the file, `size` by the cap), so
+        // steady-state chunks cost no allocation and no zeroing.
+        let data_len = data_len as usize;
         let mut raw = std::mem::take(&mut self.raw);
-        raw.clear();
-        raw.resize(data_len as usize, 0);
-        let res = self.read_exact_into(&mut raw, offset, "chunk data");
+        if raw.len() < data_len {
+            raw.resize(data_len, 0);
+        }
+        let res = self.read_exact_into(&mut raw[..data_len], offset, "chunk data");
         if let Err(e) = res {
             self.raw = raw;
             return Err(e);
         }
+        let raw_data = &raw[..data_len];
         let mut out = std::mem::take(&mut self.chunk);
-        out.clear();
+        self.chunk_len = 0;
         let result = match compression.as_str() {
             "none" => {
-                if size != data_len {
+                if size != data_len as u64 {
                     Err(format!(
                         "uncompressed chunk of {data_len} bytes declares size {size}"
                     ))
                 } else {
-                    out.extend_from_slice(&raw);
-                    Ok(())
+                    out.clear();
+                    out.extend_from_slice(raw_data);
+                    Ok(out.len())
                 }
             }
-            "lz4" => lz4_flex::frame::FrameDecoder::new(&raw[..])
-                .take(size + 1)
-                .read_to_end(&mut out)
-                .map(|_| ())
+            "lz4" => super::lz4frame::decode_into(raw_data, &mut out, size as usize)
                 .map_err(|e| format!("lz4 chunk does not decode: {e}")),
-            "bz2" => bzip2::read::BzDecoder::new(&raw[..])
-                .take(size + 1)
-                .read_to_end(&mut out)
-                .map(|_| ())
-                .map_err(|e| format!("bz2 chunk does not decode: {e}")),
+            "bz2" => {
+                out.clear();
+                bzip2::read::BzDecoder::new(raw_data)
+                    .take(size + 1)
+                    .read_to_end(&mut out)
+                    .map_err(|e| format!("bz2 chunk does not decode: {e}"))
+            }
             other => Err(format!("unknown chunk compression {other:?}")),
         };
         self.raw = raw;
-        if let Err(w) = result {
-            self.chunk = out;
-            return Err(self.corrupt(offset, w));
-        }
-        if out.len() as u64 != size {
-            let got = out.len();
+        let got = match result {
+            Ok(n) => n,
+            Err(w) => {
+                self.chunk = out;
+                return Err(self.corrupt(offset, w));
+            }
+        };
+        if got as u64 != size {
             self.chunk = out;
             return Err(self.corrupt(
                 offset,
@@ -447,6 +457,7 @@ impl BagReader {
             self.compressions.push(compression);
         }
         self.chunk = out;
+        self.chunk_len = got;
         self.chunk_pos = 0;
         self.chunk_offset = offset;
         self.chunks_read += 1;
@@ -481,10 +492,10 @@ impl BagReader {
     fn advance(&mut self) -> Result<Option<(u32, u64, usize, usize)>, BagError> {
         loop {
             // Records inside the current chunk.
-            while self.chunk_pos < self.chunk.len() {
+            while self.chunk_pos < self.chunk_len {
                 let at = self.chunk_pos;
                 let off = self.chunk_offset;
-                let buf = &self.chunk;
+                let buf = &self.chunk[..self.chunk_len];
                 let parse = || -> Result<InnerRecord, String> {
                     let hlen = read_u32(buf, at).ok_or("record header length cut short")? as usize;
                     let hs = at + 4;
@@ -544,14 +555,17 @@ impl BagReader {
                     // Unchunked message: hold it as a one-message "chunk".
                     let conn = h.u32("conn").map_err(|w| self.corrupt(start, w))?;
                     let time = h.time("time").map_err(|w| self.corrupt(start, w))?;
+                    let n = dlen as usize;
                     let mut data = std::mem::take(&mut self.chunk);
-                    data.clear();
-                    data.resize(dlen as usize, 0);
-                    let r = self.read_exact_into(&mut data, start, "message record");
+                    if data.len() < n {
+                        data.resize(n, 0);
+                    }
+                    let r = self.read_exact_into(&mut data[..n], start, "message record");
                     self.chunk = data;
+                    self.chunk_len = if r.is_ok() { n } else { 0 };
                     r?;
-                    self.chunk_pos = self.chunk.len();
-                    return Ok(Some((conn, time, 0, self.chunk.len())));
+                    self.chunk_pos = n;
+                    return Ok(Some((conn, time, 0, n)));
                 }
                 3 => {
                     return Err(self.corrupt(start, "second bag header record".into()));
