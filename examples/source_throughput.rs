@@ -5,7 +5,10 @@ use std::time::Instant;
 
 fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
-    let path = std::path::PathBuf::from(args.next().ok_or_else(|| anyhow::anyhow!("usage: source_throughput CAPTURE [repeats]"))?);
+    let path = std::path::PathBuf::from(
+        args.next()
+            .ok_or_else(|| anyhow::anyhow!("usage: source_throughput CAPTURE [repeats]"))?,
+    );
     let repeats: usize = args.next().map_or(Ok(5), |s| s.parse())?;
     let mut best = f64::INFINITY;
     let mut pairs = 0u64;

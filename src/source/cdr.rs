@@ -138,6 +138,26 @@ impl<'a> CdrReader<'a> {
         Ok(out)
     }
 
+    /// Reads an `octet` / `uint8` / `bool`.
+    pub fn u8(&mut self, what: &str) -> Result<u8, CdrError> {
+        Ok(self.take(1, what)?[0])
+    }
+
+    /// Reads a `sequence<float64>`; the count is checked against the bytes left before
+    /// anything is allocated.
+    pub fn f64_seq(&mut self, what: &str) -> Result<Vec<f64>, CdrError> {
+        let n = self.u32(what)? as usize;
+        if n.saturating_mul(8) > self.buf.len() - self.pos {
+            return Err(self.fail(what, format!("sequence of {n} float64 runs past the end")));
+        }
+        (0..n).map(|_| self.f64(what)).collect()
+    }
+
+    /// Bytes left after the cursor.
+    pub fn remaining(&self) -> usize {
+        self.buf.len() - self.pos
+    }
+
     /// Reads a `sequence<uint8>` as a borrowed slice.
     pub fn bytes(&mut self, what: &str) -> Result<&'a [u8], CdrError> {
         let n = self.u32(what)? as usize;
@@ -232,6 +252,111 @@ impl Imu {
             linear_acceleration,
         })
     }
+}
+
+/// `sensor_msgs/msg/Image`, borrowing the pixels.
+#[derive(Debug, Clone)]
+pub struct Image<'a> {
+    /// Header (realsense-ros: the frame timestamp and the optical frame id).
+    pub header: Header,
+    /// Rows.
+    pub height: u32,
+    /// Columns.
+    pub width: u32,
+    /// Pixel encoding (`rgb8`, `16UC1`, …).
+    pub encoding: String,
+    /// Non-zero when multi-byte values are big-endian.
+    pub is_bigendian: u8,
+    /// Bytes per row.
+    pub step: u32,
+    /// Pixel bytes.
+    pub data: &'a [u8],
+}
+
+impl<'a> Image<'a> {
+    /// Decodes the message.
+    pub fn read(buf: &'a [u8]) -> Result<Self, CdrError> {
+        let mut c = CdrReader::new(buf)?;
+        Ok(Self {
+            header: Header::read(&mut c)?,
+            height: c.u32("height")?,
+            width: c.u32("width")?,
+            encoding: c.string("encoding")?,
+            is_bigendian: c.u8("is_bigendian")?,
+            step: c.u32("step")?,
+            data: c.bytes("data")?,
+        })
+    }
+}
+
+/// The calibration fields of a `sensor_msgs/msg/CameraInfo` (R, P, binning and ROI are read
+/// past only as far as needed: they follow K and are not used).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraInfo {
+    /// Header.
+    pub header: Header,
+    /// Rows.
+    pub height: u32,
+    /// Columns.
+    pub width: u32,
+    /// `plumb_bob`, `rational_polynomial`, `equidistant`, …
+    pub distortion_model: String,
+    /// Distortion coefficients.
+    pub d: Vec<f64>,
+    /// Row-major camera matrix `[fx 0 cx; 0 fy cy; 0 0 1]`.
+    pub k: [f64; 9],
+}
+
+impl CameraInfo {
+    /// Decodes the message.
+    pub fn read(buf: &[u8]) -> Result<Self, CdrError> {
+        let mut c = CdrReader::new(buf)?;
+        Ok(Self {
+            header: Header::read(&mut c)?,
+            height: c.u32("height")?,
+            width: c.u32("width")?,
+            distortion_model: c.string("distortion_model")?,
+            d: c.f64_seq("d")?,
+            k: c.f64s::<9>("k")?,
+        })
+    }
+}
+
+/// One `geometry_msgs/msg/TransformStamped`: `p_parent = R(rotation) · p_child + translation`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TransformStamped {
+    /// Header; `frame_id` is the parent frame.
+    pub header: Header,
+    /// Child frame.
+    pub child_frame_id: String,
+    /// Translation (m).
+    pub translation: [f64; 3],
+    /// Rotation quaternion `x, y, z, w`.
+    pub rotation: [f64; 4],
+}
+
+/// Decodes a `tf2_msgs/msg/TFMessage`.
+pub fn read_tf_message(buf: &[u8]) -> Result<Vec<TransformStamped>, CdrError> {
+    let mut c = CdrReader::new(buf)?;
+    let n = c.u32("transforms")? as usize;
+    // Each element takes at least 80 bytes: no allocation beyond what the message can hold.
+    let mut out = Vec::with_capacity(n.min(c.remaining() / 80));
+    for _ in 0..n {
+        out.push(TransformStamped {
+            header: Header::read(&mut c)?,
+            child_frame_id: c.string("child_frame_id")?,
+            translation: c.f64s::<3>("transform.translation")?,
+            rotation: c.f64s::<4>("transform.rotation")?,
+        });
+    }
+    Ok(out)
+}
+
+/// Decodes a `realsense2_camera_msgs/msg/Extrinsics` (ROS 2: no header): the SDK's
+/// `rs2_extrinsics` as `float64`, rotation column-major, translation in metres.
+pub fn read_extrinsics(buf: &[u8]) -> Result<([f64; 9], [f64; 3]), CdrError> {
+    let mut c = CdrReader::new(buf)?;
+    Ok((c.f64s::<9>("rotation")?, c.f64s::<3>("translation")?))
 }
 
 /// Splits a librealsense `key=value;key=value;` string into pairs (keys and values trimmed;

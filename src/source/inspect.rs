@@ -94,6 +94,11 @@ struct Acc {
 /// Summarises a capture (see the module docs).
 pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
     let format = sniff(path)?;
+    if format == CaptureFormat::Mcap
+        || (format == CaptureFormat::Sqlite && super::ros2_driver::is_driver_db3(path)?)
+    {
+        return super::ros2_driver::inspect(path);
+    }
     if format == CaptureFormat::Sqlite {
         return inspect_db3(path);
     }

@@ -42,7 +42,9 @@ pub fn decode_into(input: &[u8], out: &mut Vec<u8>, limit: usize) -> Result<usiz
         }
         let desc_start = pos + 4;
         let flg = *input.get(desc_start).ok_or("frame descriptor cut short")?;
-        let bd = *input.get(desc_start + 1).ok_or("frame descriptor cut short")?;
+        let bd = *input
+            .get(desc_start + 1)
+            .ok_or("frame descriptor cut short")?;
         if flg >> 6 != 1 {
             return Err(format!("unsupported LZ4 frame version {}", flg >> 6));
         }
@@ -86,7 +88,9 @@ pub fn decode_into(input: &[u8], out: &mut Vec<u8>, limit: usize) -> Result<usiz
             let stored = word & 0x8000_0000 != 0;
             let n = (word & 0x7FFF_FFFF) as usize;
             if n > max_block {
-                return Err(format!("block of {n} bytes exceeds the maximum {max_block}"));
+                return Err(format!(
+                    "block of {n} bytes exceeds the maximum {max_block}"
+                ));
             }
             let block = input.get(p..p + n).ok_or("block data cut short")?;
             p += n;

@@ -12,7 +12,8 @@
 //!
 //! Modules: [`rosbag1`] (container), [`rosmsg`] (ROS1 message decoding), [`realsense_bag`]
 //! (RealSense topic layout → frames), [`rosbag2`] (SDK ≥ 2.58.1 `.db3` recordings, with
-//! [`cdr`] for ROS 2 message decoding and [`pngdec`] for their PNG images), [`pixels`] (encodings → RGB8 / raw depth), [`pairing`],
+//! [`cdr`] for ROS 2 message decoding and [`pngdec`] for their PNG images), [`ros2_driver`]
+//! (realsense-ros bags in sqlite or MCAP storage), [`lz4frame`] (LZ4 frames of bag chunks), [`pixels`] (encodings → RGB8 / raw depth), [`pairing`],
 //! [`image_folder`] (PNG/JPEG + depth PNG folders with a calibration TOML), [`fuzzing`]
 //! (byte-slice entry points for the fuzz target), [`frame`] (output types), [`inspect`] (capture summary for `manipulens inspect`).
 
@@ -26,6 +27,7 @@ pub mod pairing;
 pub mod pixels;
 pub mod pngdec;
 pub mod realsense_bag;
+pub mod ros2_driver;
 pub mod rosbag1;
 pub mod rosbag2;
 pub mod rosmsg;
@@ -59,6 +61,14 @@ pub enum SourceError {
         path: PathBuf,
         /// Cause.
         source: rusqlite::Error,
+    },
+    /// The MCAP container could not be read (truncation, corrupt record …).
+    #[error("{path}: mcap: {source}")]
+    Mcap {
+        /// File.
+        path: PathBuf,
+        /// Cause.
+        source: mcap::McapError,
     },
     /// Container-level damage (truncation, corrupt chunk …).
     #[error(transparent)]
@@ -184,11 +194,12 @@ pub fn sniff(path: &Path) -> Result<CaptureFormat, SourceError> {
 pub fn open(path: &Path) -> Result<Box<dyn Source>, SourceError> {
     match sniff(path)? {
         CaptureFormat::RosBag1 => Ok(Box::new(RealSenseBag::open(path)?)),
+        // The same storage holds SDK recordings and realsense-ros bags: decide by topics.
+        CaptureFormat::Sqlite if ros2_driver::is_driver_db3(path)? => {
+            Ok(Box::new(ros2_driver::RosDriverBag::open(path)?))
+        }
         CaptureFormat::Sqlite => Ok(Box::new(RealSenseDb3::open(path)?)),
+        CaptureFormat::Mcap => Ok(Box::new(ros2_driver::RosDriverBag::open(path)?)),
         CaptureFormat::Directory => Ok(Box::new(ImageFolder::open(path)?)),
-        other => Err(SourceError::UnknownFormat {
-            path: path.to_path_buf(),
-            what: format!("{other:?} captures are recognised but not readable yet"),
-        }),
     }
 }

@@ -219,14 +219,179 @@ pub struct TopicRow {
     pub topic: Db3Topic,
 }
 
+/// A database file shorter than its pages say (a truncated copy, an interrupted download).
+///
+/// SQLite refuses such a file as malformed unless `writable_schema` is on, and then reads
+/// missing pages as corrupt (an error at the first row stored there) but a page cut in the
+/// middle as zero-filled, which can make rows vanish or blobs end in zeros without an error.
+/// So a damaged file is read in row-id (insertion) order, which walks the table front to back,
+/// every row is checked (ids increasing, `NOT NULL` columns present), the newest row (the one
+/// most likely to own the cut page) is left out when a page is cut, and the damage is
+/// reported as an error after the frames.
+#[derive(Debug, Clone)]
+pub struct Damage {
+    /// File length.
+    pub file_len: u64,
+    /// What is wrong.
+    pub what: String,
+    /// The file ends inside a page.
+    pub mid_page: bool,
+}
+
+impl Damage {
+    /// The error reported after the frames read before the damage.
+    pub fn error(&self, path: &Path) -> SourceError {
+        SourceError::Bag(super::BagError::Truncated {
+            path: path.to_path_buf(),
+            offset: self.file_len,
+            what: self.what.clone(),
+        })
+    }
+}
+
+/// Compares the file length with the page size and page count in the SQLite header.
+pub fn detect_damage(path: &Path) -> Result<Option<Damage>, SourceError> {
+    let io = |source| SourceError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    let file_len = f.metadata().map_err(io)?.len();
+    let mut h = [0u8; 100];
+    if std::io::Read::read_exact(&mut f, &mut h).is_err() {
+        return Ok(Some(Damage {
+            file_len,
+            what: "file ends inside the 100-byte SQLite header".into(),
+            mid_page: true,
+        }));
+    }
+    let be32 = |o: usize| u32::from_be_bytes([h[o], h[o + 1], h[o + 2], h[o + 3]]);
+    let page_size = match u16::from_be_bytes([h[16], h[17]]) {
+        1 => 65536u64,
+        n => u64::from(n),
+    };
+    if page_size < 512 {
+        return Ok(None); // not a database sqlite would open; let it say so
+    }
+    // The header's page count is valid only when the two change counters agree.
+    let declared = (be32(24) == be32(92)).then(|| u64::from(be32(28)) * page_size);
+    let mid_page = file_len % page_size != 0;
+    let short = declared.is_some_and(|d| d > file_len);
+    if !mid_page && !short {
+        return Ok(None);
+    }
+    Ok(Some(Damage {
+        file_len,
+        what: format!(
+            "SQLite database cut short: {file_len} bytes{}, pages of {page_size} bytes; rows stored after the cut are lost",
+            declared.map_or(String::new(), |d| format!(" of {d}"))
+        ),
+        mid_page,
+    }))
+}
+
+/// Whether the connection was opened on a damaged file ([`Damage`]; `writable_schema` is
+/// turned on for those alone), so queries must walk rows in id order.
+pub fn is_damaged(conn: &Connection) -> bool {
+    conn.pragma_query_value(None, "writable_schema", |r| r.get::<_, i64>(0))
+        .is_ok_and(|v| v != 0)
+}
+
+/// `ORDER BY` for reading messages: time order normally, id order on a damaged file.
+fn message_order(conn: &Connection) -> &'static str {
+    if is_damaged(conn) {
+        "ORDER BY id"
+    } else {
+        "ORDER BY timestamp, id"
+    }
+}
+
+/// Query for streaming messages in id order after id `?1`, checked row by row with
+/// [`read_id_row`]: no topic filter (so that a damaged row is seen, not skipped), payloads only
+/// for the `wanted` topic ids (comma-separated). On a file cut mid-page the newest row is left
+/// out ([`Damage`]).
+pub fn id_order_sql(conn: &Connection, wanted: &str, damage: Option<&Damage>) -> String {
+    let newest = match damage {
+        Some(d) if d.mid_page => conn
+            .query_row("SELECT max(id) FROM messages", [], |r| {
+                r.get::<_, Option<i64>>(0)
+            })
+            .ok()
+            .flatten()
+            .map(|m| format!(" AND id < {m}"))
+            .unwrap_or_default(),
+        _ => String::new(),
+    };
+    format!(
+        "SELECT id, timestamp, topic_id, CASE WHEN topic_id IN ({wanted}) AND \
+         length(data) <= {MAX_MESSAGE_BYTES} THEN data END, data IS NULL FROM messages \
+         WHERE id > ?1{newest} ORDER BY id LIMIT {BATCH}"
+    )
+}
+
+/// A row of [`id_order_sql`].
+#[derive(Debug)]
+pub struct IdRow {
+    /// `messages.id`.
+    pub id: i64,
+    /// Record time (ns).
+    pub timestamp: i64,
+    /// `messages.topic_id`.
+    pub topic_id: i64,
+    /// Payload (wanted topics only; `None` for other topics or a message over the limit).
+    pub data: Option<Vec<u8>>,
+}
+
+/// Reads and checks a row of [`id_order_sql`]: ids must increase and the `NOT NULL` columns
+/// be present, which is how rows zero-filled by SQLite on a truncated file show up.
+pub fn read_id_row(
+    path: &Path,
+    row: &rusqlite::Row<'_>,
+    last_id: i64,
+) -> Result<IdRow, SourceError> {
+    let get = |e| sql_err(path, e);
+    let id: Option<i64> = row.get(0).map_err(get)?;
+    let timestamp: Option<i64> = row.get(1).map_err(get)?;
+    let topic_id: Option<i64> = row.get(2).map_err(get)?;
+    let data: Option<Vec<u8>> = row.get(3).map_err(get)?;
+    let data_null: bool = row.get(4).map_err(get)?;
+    let damaged = |what: String| {
+        SourceError::Bag(super::BagError::Corrupt {
+            path: path.to_path_buf(),
+            offset: 0,
+            what,
+        })
+    };
+    match (id, timestamp, topic_id) {
+        (Some(id), Some(timestamp), Some(topic_id)) if id > last_id && !data_null => Ok(IdRow {
+            id,
+            timestamp,
+            topic_id,
+            data,
+        }),
+        _ => Err(damaged(format!(
+            "damaged message row after id {last_id} (id {id:?}, topic {topic_id:?}, \
+             timestamp {timestamp:?}, data {})",
+            if data_null { "missing" } else { "present" }
+        ))),
+    }
+}
+
 /// Opens the database read-only and lists its topics; fails with [`SourceError::UnknownFormat`]
-/// when the tables are not those of a rosbag2 file.
+/// when the tables are not those of a rosbag2 file. A truncated file ([`Damage`]) is opened
+/// so that the rows before the damage can be read.
 pub fn open_db(path: &Path) -> Result<(Connection, Vec<TopicRow>), SourceError> {
     let conn = Connection::open_with_flags(
         path,
         OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
     )
     .map_err(|e| sql_err(path, e))?;
+    if let Some(d) = detect_damage(path)? {
+        tracing::warn!("{}: {}", path.display(), d.what);
+        // Without it SQLite rejects the whole file when pages are missing.
+        conn.pragma_update(None, "writable_schema", true)
+            .map_err(|e| sql_err(path, e))?;
+    }
     let tables: Vec<String> = conn
         .prepare("SELECT name FROM sqlite_master WHERE type = 'table'")
         .and_then(|mut s| s.query_map([], |r| r.get(0))?.collect())
@@ -310,12 +475,28 @@ pub fn read_metadata(
     }
     let sql = format!(
         "SELECT topic_id, CASE WHEN length(data) <= {MAX_MESSAGE_BYTES} THEN data END \
-         FROM messages WHERE topic_id IN ({}) ORDER BY timestamp, id",
-        id_list(by_id.keys().copied())
+         FROM messages WHERE topic_id IN ({}) {}",
+        id_list(by_id.keys().copied()),
+        message_order(conn)
     );
     let mut stmt = conn.prepare(&sql).map_err(|e| sql_err(path, e))?;
     let mut rows = stmt.query([]).map_err(|e| sql_err(path, e))?;
-    while let Some(row) = rows.next().map_err(|e| sql_err(path, e))? {
+    let damaged = is_damaged(conn);
+    loop {
+        let row = match rows.next() {
+            Ok(Some(row)) => row,
+            Ok(None) => break,
+            // The static topics come first; the frame pass reports the damage after the
+            // frames before it.
+            Err(e) if damaged => {
+                tracing::debug!(
+                    "{}: static topics read up to the damage: {e}",
+                    path.display()
+                );
+                break;
+            }
+            Err(e) => return Err(sql_err(path, e)),
+        };
         let tid: i64 = row.get(0).map_err(|e| sql_err(path, e))?;
         let Some(t) = by_id.get(&tid) else { continue };
         let data: Option<&[u8]> = row
@@ -389,8 +570,9 @@ pub fn scan_frame_metadata(
     }
     let sql = format!(
         "SELECT topic_id, CASE WHEN length(data) <= {MAX_MESSAGE_BYTES} THEN data END \
-         FROM messages WHERE topic_id IN ({}) ORDER BY timestamp, id",
-        id_list(by_id.keys().copied())
+         FROM messages WHERE topic_id IN ({}) {}",
+        id_list(by_id.keys().copied()),
+        message_order(conn)
     );
     let mut stmt = conn.prepare(&sql).map_err(|e| sql_err(path, e))?;
     let mut rows = stmt.query([]).map_err(|e| sql_err(path, e))?;
@@ -445,6 +627,11 @@ pub struct RealSenseDb3 {
     position: (i64, i64),
     batch: VecDeque<(i64, Option<Vec<u8>>)>,
     exhausted: bool,
+    /// A read error met while filling the batch (a damaged page); reported after the rows
+    /// fetched before it, so a truncated database keeps every frame before the damage.
+    read_error: Option<SourceError>,
+    /// Set for a truncated file: rows are read in id order and this is reported at the end.
+    damage: Option<Damage>,
     waiting: [Option<Waiting>; 4],
     pairer: Pairer<RgbImage, DepthImage>,
     accel: VecDeque<ImuSample>,
@@ -510,12 +697,20 @@ impl RealSenseDb3 {
             };
             roles.insert(t.id, (role, t.name.clone()));
         }
-        let sql = format!(
-            "SELECT id, timestamp, topic_id, CASE WHEN length(data) <= {MAX_MESSAGE_BYTES} \
-             THEN data END FROM messages WHERE topic_id IN ({}) AND \
-             (timestamp > ?1 OR (timestamp = ?1 AND id > ?2)) ORDER BY timestamp, id LIMIT {BATCH}",
-            id_list(roles.keys().copied())
-        );
+        let damage = if is_damaged(&conn) {
+            detect_damage(path)?
+        } else {
+            None
+        };
+        let sql = match &damage {
+            Some(d) => id_order_sql(&conn, &id_list(roles.keys().copied()), Some(d)),
+            None => format!(
+                "SELECT id, timestamp, topic_id, CASE WHEN length(data) <= {MAX_MESSAGE_BYTES} \
+                 THEN data END FROM messages WHERE topic_id IN ({}) AND \
+                 (timestamp > ?1 OR (timestamp = ?1 AND id > ?2)) ORDER BY timestamp, id LIMIT {BATCH}",
+                id_list(roles.keys().copied())
+            ),
+        };
         let pairer = Pairer::new(Pairer::<(), ()>::tolerance_for_fps(color.fps, depth.fps));
         let calibration = Arc::new(Calibration {
             color: color_intr,
@@ -534,6 +729,8 @@ impl RealSenseDb3 {
             position: (i64::MIN, i64::MIN),
             batch: VecDeque::new(),
             exhausted: false,
+            read_error: None,
+            damage,
             waiting: [None, None, None, None],
             pairer,
             accel: VecDeque::new(),
@@ -560,15 +757,25 @@ impl RealSenseDb3 {
             .conn
             .prepare_cached(&self.sql)
             .map_err(|e| sql_err(path, e))?;
-        let mut rows = stmt
-            .query(rusqlite::params![self.position.0, self.position.1])
-            .map_err(|e| sql_err(path, e))?;
+        let mut rows = if self.damage.is_some() {
+            stmt.query([self.position.1])
+        } else {
+            stmt.query(rusqlite::params![self.position.0, self.position.1])
+        }
+        .map_err(|e| sql_err(path, e))?;
         let (mut n, mut bytes) = (0, 0);
         while let Some(row) = rows.next().map_err(|e| sql_err(path, e))? {
-            let id: i64 = row.get(0).map_err(|e| sql_err(path, e))?;
-            let ts: i64 = row.get(1).map_err(|e| sql_err(path, e))?;
-            let tid: i64 = row.get(2).map_err(|e| sql_err(path, e))?;
-            let data: Option<Vec<u8>> = row.get(3).map_err(|e| sql_err(path, e))?;
+            let (id, ts, tid, data) = if self.damage.is_some() {
+                let r = read_id_row(path, row, self.position.1)?;
+                (r.id, r.timestamp, r.topic_id, r.data)
+            } else {
+                (
+                    row.get(0).map_err(|e| sql_err(path, e))?,
+                    row.get(1).map_err(|e| sql_err(path, e))?,
+                    row.get(2).map_err(|e| sql_err(path, e))?,
+                    row.get(3).map_err(|e| sql_err(path, e))?,
+                )
+            };
             self.position = (ts, id);
             bytes += data.as_ref().map_or(0, Vec::len);
             self.batch.push_back((tid, data));
@@ -587,10 +794,17 @@ impl RealSenseDb3 {
     /// Handles one message; `Ok(false)` at the end of the database.
     fn pump(&mut self) -> Result<bool, SourceError> {
         if self.batch.is_empty() && !self.exhausted {
-            self.refill()?;
+            if let Err(e) = self.refill() {
+                self.exhausted = true;
+                self.read_error = Some(e);
+            }
         }
         let Some((tid, data)) = self.batch.pop_front() else {
-            return Ok(false);
+            return match (self.read_error.take(), self.damage.take()) {
+                (Some(e), _) => Err(e),
+                (None, Some(d)) => Err(d.error(&self.path)),
+                (None, None) => Ok(false),
+            };
         };
         let Some((role, name)) = self.roles.get(&tid) else {
             return Ok(true);
