@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
 """Time pyrealsense2's non-real-time playback of a bag (all frames, sensor-level playback so
 no frameset is dropped). Usage: python3 scripts/bench_pyrealsense2.py BAG [repeats].
-Needs `pip install pyrealsense2==2.57.7`; kept out of the crate and of CI."""
+Needs `pip install pyrealsense2==2.57.7.10387 numpy`; kept out of the crate and of CI."""
 import sys
 import time
 
+import numpy as np
 import pyrealsense2 as rs
 
 
@@ -28,7 +29,7 @@ def play(path):
             f = q.wait_for_frame(2000)
         except RuntimeError:
             break
-        _ = memoryview(f.get_data()).tobytes()[:1]  # touch (and copy) the pixels, as the Rust reader does
+        _ = np.asanyarray(f.get_data()).flat[0]  # touch the pixels (a view, no copy)
         n += 1
         t_last = time.perf_counter()  # the final wait_for_frame timeout is not counted
         if pb.current_status() == rs.playback_status.stopped and q.poll_for_frame() is None:
