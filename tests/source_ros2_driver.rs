@@ -226,6 +226,10 @@ const EXTR_T: [f64; 3] = [0.015, 0.000_25, -0.000_125];
 
 /// The driver's messages in record order: (topic, type, payload).
 fn messages(depth: Depth, color_enc: &str) -> Vec<(String, &'static str, Vec<u8>)> {
+    messages_in(NS, depth, color_enc)
+}
+
+fn messages_in(ns: &str, depth: Depth, color_enc: &str) -> Vec<(String, &'static str, Vec<u8>)> {
     let img = "sensor_msgs/msg/Image";
     let info = "sensor_msgs/msg/CameraInfo";
     let mut out = Vec::new();
@@ -265,7 +269,7 @@ fn messages(depth: Depth, color_enc: &str) -> Vec<(String, &'static str, Vec<u8>
             m.f64(*v);
         }
         out.push((
-            format!("{NS}/extrinsics/depth_to_color"),
+            format!("{ns}/extrinsics/depth_to_color"),
             "realsense2_camera_msgs/msg/Extrinsics",
             m.done(),
         ));
@@ -279,6 +283,7 @@ fn messages(depth: Depth, color_enc: &str) -> Vec<(String, &'static str, Vec<u8>
         let s = stamp(i);
         let (bpp, order): (usize, &[usize]) = match color_enc {
             "rgb8" => (3, &[0, 1, 2]),
+            "8UC3" => (3, &[0, 1, 2]), // not a colour encoding the reader accepts
             "bgr8" => (3, &[2, 1, 0]),
             "rgba8" => (4, &[0, 1, 2]),
             "bgra8" => (4, &[2, 1, 0]),
@@ -297,7 +302,7 @@ fn messages(depth: Depth, color_enc: &str) -> Vec<(String, &'static str, Vec<u8>
             }
         }
         out.push((
-            format!("{NS}/color/image_raw"),
+            format!("{ns}/color/image_raw"),
             img,
             image(
                 s,
@@ -310,7 +315,7 @@ fn messages(depth: Depth, color_enc: &str) -> Vec<(String, &'static str, Vec<u8>
             ),
         ));
         out.push((
-            format!("{NS}/color/camera_info"),
+            format!("{ns}/color/camera_info"),
             info,
             camera_info(s, "camera_color_optical_frame", &color_cam()),
         ));
@@ -323,24 +328,24 @@ fn messages(depth: Depth, color_enc: &str) -> Vec<(String, &'static str, Vec<u8>
         match depth {
             Depth::Aligned => {
                 out.push((
-                    format!("{NS}/aligned_depth_to_color/image_raw"),
+                    format!("{ns}/aligned_depth_to_color/image_raw"),
                     img,
                     image(s, "camera_color_optical_frame", W, H, "16UC1", W * 2, &d),
                 ));
                 out.push((
-                    format!("{NS}/aligned_depth_to_color/camera_info"),
+                    format!("{ns}/aligned_depth_to_color/camera_info"),
                     info,
                     camera_info(s, "camera_color_optical_frame", &color_cam()),
                 ));
             }
             Depth::RawWithExtrinsicsTopic | Depth::RawWithTfOnly => {
                 out.push((
-                    format!("{NS}/depth/image_rect_raw"),
+                    format!("{ns}/depth/image_rect_raw"),
                     img,
                     image(s, "camera_depth_optical_frame", W, H, "16UC1", W * 2, &d),
                 ));
                 out.push((
-                    format!("{NS}/depth/camera_info"),
+                    format!("{ns}/depth/camera_info"),
                     info,
                     camera_info(s, "camera_depth_optical_frame", &depth_cam()),
                 ));
@@ -348,7 +353,7 @@ fn messages(depth: Depth, color_enc: &str) -> Vec<(String, &'static str, Vec<u8>
             Depth::None => {}
         }
         out.push((
-            format!("{NS}/accel/sample"),
+            format!("{ns}/accel/sample"),
             "sensor_msgs/msg/Imu",
             imu(
                 s,
@@ -612,6 +617,24 @@ fn missing_colour_stream_is_an_error_naming_the_file() {
         );
         assert!(text.contains(&p.display().to_string()), "{text}");
     }
+}
+
+#[test]
+fn a_second_camera_in_the_bag_is_ignored() {
+    let dir = tmp();
+    let a = messages(Depth::Aligned, "rgb8");
+    // Same topics under another namespace, with pixels the reader would refuse.
+    let b = messages_in("/second", Depth::Aligned, "8UC3");
+    let mut both = Vec::new();
+    for (x, y) in a.into_iter().zip(b) {
+        both.push(x);
+        both.push(y);
+    }
+    let p = dir.path().join("two");
+    write_mcap(&p, &both, None);
+    let (frames, err) = read_all(&p);
+    assert!(err.is_none(), "{err:?}");
+    check_frames(&frames, FRAMES);
 }
 
 #[test]

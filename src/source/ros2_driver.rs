@@ -598,6 +598,15 @@ fn survey(path: &Path) -> Result<(Plan, Vec<String>, CaptureFormat), SourceError
                 break;
             }
         };
+        if namespace.is_none() {
+            // The first colour stream declared picks the camera; other namespaces (a second
+            // camera) are ignored from then on.
+            namespace = msgs
+                .topics
+                .iter()
+                .find(|t| t.role == DriverTopic::ColorImage)
+                .map(|t| t.namespace.clone());
+        }
         let t = &msgs.topics[i];
         let ns_ok = |ns: &Option<String>| ns.as_ref().is_none_or(|n| *n == t.namespace);
         let err = |e: cdr::CdrError| msg_err(path, &t.name, e);
@@ -606,9 +615,6 @@ fn survey(path: &Path) -> Result<(Plan, Vec<String>, CaptureFormat), SourceError
             _ if !ns_ok(&namespace) => {}
             DriverTopic::ColorImage | DriverTopic::AlignedDepthImage | DriverTopic::DepthImage => {
                 let img = Image::read(&data).map_err(err)?;
-                if t.role == DriverTopic::ColorImage && namespace.is_none() {
-                    namespace = Some(t.namespace.clone());
-                }
                 let f = match t.role {
                     DriverTopic::ColorImage => &mut s.color,
                     DriverTopic::AlignedDepthImage => &mut s.aligned,
