@@ -782,3 +782,54 @@ fn truncated_db3_keeps_every_frame_before_the_damage() {
         "a cut at 92% keeps most frames: {counts:?}"
     );
 }
+
+#[test]
+fn yuyv_colour_and_float_depth_in_metres() {
+    // 4x2 frames: YUYV row 0 limited-range white, row 1 black; 32FC1 depth in metres.
+    let (w, h) = (4u32, 2u32);
+    let mut cam = color_cam();
+    (cam.w, cam.h) = (w, h);
+    let metres: [f32; 8] = [1.0, 0.0015, f32::NAN, -1.0, 70.0, 0.25, f32::INFINITY, 2.0];
+    // 1.5 mm rounds to 2; NaN, negative, beyond 65.535 m and infinite are "no depth".
+    let want_mm: [u16; 8] = [1000, 2, 0, 0, 0, 250, 0, 2000];
+    let mut msgs = Vec::new();
+    for i in 0..2 {
+        let s = stamp(i);
+        let yuyv: Vec<u8> = [[235u8, 128, 235, 128]; 2]
+            .concat()
+            .into_iter()
+            .chain([[16u8, 128, 16, 128]; 2].concat())
+            .collect();
+        msgs.push((
+            format!("{NS}/color/image_raw"),
+            "sensor_msgs/msg/Image",
+            image(s, "c", w, h, "yuv422_yuy2", w * 2, &yuyv),
+        ));
+        msgs.push((
+            format!("{NS}/color/camera_info"),
+            "sensor_msgs/msg/CameraInfo",
+            camera_info(s, "c", &cam),
+        ));
+        let d: Vec<u8> = metres.iter().flat_map(|m| m.to_le_bytes()).collect();
+        msgs.push((
+            format!("{NS}/aligned_depth_to_color/image_raw"),
+            "sensor_msgs/msg/Image",
+            image(s, "c", w, h, "32FC1", w * 4, &d),
+        ));
+    }
+    let dir = tmp();
+    let p = dir.path().join("yuyv_float");
+    write_db3(&p, &msgs);
+    let (frames, err) = read_all(&p);
+    assert!(err.is_none(), "{err:?}");
+    assert_eq!(frames.len(), 2);
+    for f in &frames {
+        let (top, bottom) = f.color.data.split_at(3 * w as usize);
+        assert!(top.iter().all(|&v| v == 255), "{top:?}");
+        assert!(bottom.iter().all(|&v| v == 0), "{bottom:?}");
+        assert_eq!(f.depth.data, want_mm);
+        assert_eq!(f.depth.scale, 0.001);
+        // No aligned camera_info: the depth carries the colour intrinsics.
+        assert_eq!(f.calibration.depth, f.calibration.color);
+    }
+}
