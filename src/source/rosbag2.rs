@@ -25,6 +25,10 @@
 //! [`BATCH`] rows (or [`BATCH_BYTES`]) ordered by `(timestamp, id)` with a keyset condition, so
 //! at most one batch of messages is in memory and the statement borrows nothing across calls. A message larger than
 //! [`MAX_MESSAGE_BYTES`] is an error, not an allocation.
+//!
+//! Damage: a file shorter than its pages (truncated copy) is detected from the SQLite header
+//! and read in id order with every row checked ([`Damage`]); the frames before the damage
+//! are delivered, then the error.
 
 use std::collections::{HashMap, VecDeque};
 use std::path::{Path, PathBuf};
@@ -355,13 +359,7 @@ pub fn read_id_row(
     let topic_id: Option<i64> = row.get(2).map_err(get)?;
     let data: Option<Vec<u8>> = row.get(3).map_err(get)?;
     let data_null: bool = row.get(4).map_err(get)?;
-    let damaged = |what: String| {
-        SourceError::Bag(super::BagError::Corrupt {
-            path: path.to_path_buf(),
-            offset: 0,
-            what,
-        })
-    };
+    let damaged = |what: String| msg_err(path, "(messages table)", what);
     match (id, timestamp, topic_id) {
         (Some(id), Some(timestamp), Some(topic_id)) if id > last_id && !data_null => Ok(IdRow {
             id,
