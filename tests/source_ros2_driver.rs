@@ -697,6 +697,19 @@ fn inspect_describes_driver_bags() {
         u64::from(FRAMES)
     );
     assert!(info.error.is_none());
+    let text = info.to_string();
+    assert!(
+        text.contains("/camera/camera/aligned_depth_to_color/image_raw"),
+        "{text}"
+    );
+    assert!(text.contains("Inverse Brown Conrady"), "{text}");
+
+    // The same bag cut short: the summary covers what precedes the damage and says so.
+    let bytes = std::fs::read(&p).expect("read");
+    let cut = dir.path().join("cut");
+    std::fs::write(&cut, &bytes[..bytes.len() * 3 / 4]).expect("write");
+    let info = inspect::inspect(&cut).expect("inspects");
+    assert!(info.error.is_some(), "{info}");
 }
 
 /// Frames read from a damaged copy must equal the first frames of the intact file, and if
