@@ -11,6 +11,7 @@ pub mod lift;
 pub mod manipulability;
 pub mod pipeline;
 pub mod pose;
+pub mod report;
 pub mod runtime;
 pub mod simulate;
 pub mod sink;

@@ -40,6 +40,25 @@ enum Command {
     /// Simulation studies of the paper.
     #[command(subcommand)]
     Simulate(Simulate),
+    /// Turn a session log (MCAP from `assess`) into a report: HTML page with figures, Markdown
+    /// summary, summary.json, optional per-frame CSV; `--compare` for several sessions.
+    Report(ReportArgs),
+}
+
+#[derive(Args)]
+struct ReportArgs {
+    /// The session log (MCAP written by `assess`); may be cut short by a crash.
+    #[arg(required_unless_present = "compare")]
+    session: Option<PathBuf>,
+    /// Output folder (created if missing).
+    #[arg(short, long, default_value = "report")]
+    output: PathBuf,
+    /// Also write the per-frame CSV (one row per frame and arm) and its column documentation.
+    #[arg(long)]
+    csv: bool,
+    /// Compare several session logs side by side (with SESSION, if given, as the first).
+    #[arg(long, num_args = 1.., value_name = "MCAP")]
+    compare: Vec<PathBuf>,
 }
 
 #[derive(Args)]
@@ -300,7 +319,32 @@ fn run(cli: Cli) -> Result<()> {
         Command::Inspect(args) => inspect(args),
         Command::Assess(args) => assess(args),
         Command::Pose(args) => pose(args),
+        Command::Report(args) => report(args),
     }
+}
+
+fn report(args: ReportArgs) -> Result<()> {
+    use manipulens::report;
+    let options = report::ReportOptions { csv: args.csv };
+    let out = if args.compare.is_empty() {
+        let log = args.session.context("a session log is required")?;
+        report::write_report(&log, &args.output, options)?
+    } else {
+        let logs: Vec<PathBuf> = args.session.into_iter().chain(args.compare).collect();
+        report::write_comparison(&logs, &args.output, options)?
+    };
+    for (log, complete, assessed) in &out.sessions {
+        println!(
+            "{}: {} frames assessed{}",
+            log.display(),
+            assessed,
+            if *complete { "" } else { "; INCOMPLETE log" }
+        );
+    }
+    for f in &out.files {
+        println!("wrote {}", f.display());
+    }
+    Ok(())
 }
 
 fn pose(args: PoseArgs) -> Result<()> {

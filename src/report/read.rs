@@ -1,0 +1,488 @@
+//! MCAP session log → per-frame rows, read by topic and JSON field name only (layout
+//! [`crate::sink::topics`], version 1), so logs of older tool versions keep working and custom
+//! directions are discovered from the field names.
+//!
+//! The file is streamed record by record (it may be far larger than memory would like and may
+//! have been cut short by a crash): everything up to the first damaged or missing byte is
+//! kept, and [`Session::problems`] says why the log is incomplete.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use mcap::records::Record;
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use serde_json::Value;
+
+use super::ReportError;
+use crate::sink::topics;
+
+/// One scalar field of an arm record.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Scalar {
+    /// A JSON number (f64, exactly as parsed).
+    Num(f64),
+    /// A JSON boolean.
+    Bool(bool),
+    /// A JSON string.
+    Str(String),
+}
+
+/// One `/frame/status` message.
+#[derive(Debug, Clone)]
+pub struct FrameRecord {
+    /// Frame index in the capture.
+    pub frame: u64,
+    /// Log time (ns, the frame's capture time).
+    pub time_ns: u64,
+    /// Status name (`assessed`, `partial`, `skipped`, `no_person`, …).
+    pub status: String,
+    /// Why the frame was not (fully) assessed.
+    pub reason: String,
+}
+
+/// One `/arm/<side>/assessment` message.
+#[derive(Debug, Clone)]
+pub struct ArmRecord {
+    /// Frame index.
+    pub frame: u64,
+    /// Log time (ns).
+    pub time_ns: u64,
+    /// The arm's status for this frame.
+    pub status: String,
+    /// Why the arm was not assessed.
+    pub reason: String,
+    /// Scalar fields as (column index into [`ArmLog::columns`], value).
+    pub values: Vec<(u32, Scalar)>,
+}
+
+impl ArmRecord {
+    /// True when the arm was assessed in this frame.
+    pub fn assessed(&self) -> bool {
+        self.status == "assessed"
+    }
+}
+
+/// All records of one arm.
+#[derive(Debug, Clone, Default)]
+pub struct ArmLog {
+    /// `right`, `left`, … as in the topic name.
+    pub side: String,
+    /// Names of the scalar fields seen, in first-seen order.
+    pub columns: Vec<String>,
+    index: HashMap<String, u32>,
+    /// Records in file order.
+    pub records: Vec<ArmRecord>,
+}
+
+impl ArmLog {
+    fn column(&mut self, name: &str) -> u32 {
+        if let Some(&i) = self.index.get(name) {
+            return i;
+        }
+        let i = self.columns.len() as u32;
+        self.columns.push(name.to_string());
+        self.index.insert(name.to_string(), i);
+        i
+    }
+
+    /// Index of a column by name.
+    pub fn column_index(&self, name: &str) -> Option<u32> {
+        self.index.get(name).copied()
+    }
+
+    /// The numeric value of column `col` in `rec`.
+    pub fn num(rec: &ArmRecord, col: Option<u32>) -> Option<f64> {
+        let col = col?;
+        rec.values.iter().find_map(|(c, v)| match v {
+            Scalar::Num(x) if *c == col => Some(*x),
+            _ => None,
+        })
+    }
+
+    /// The value of column `col` in `rec`.
+    pub fn get(rec: &ArmRecord, col: Option<u32>) -> Option<&Scalar> {
+        let col = col?;
+        rec.values.iter().find(|(c, _)| *c == col).map(|(_, v)| v)
+    }
+}
+
+/// A direction found in the log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DirectionInfo {
+    /// Label as in the field names (`h3`, `v0`, …).
+    pub label: String,
+    /// Clock hour, for clock directions.
+    pub hour: Option<f64>,
+}
+
+/// A session log as read.
+#[derive(Debug, Clone, Default)]
+pub struct Session {
+    /// The file.
+    pub path: PathBuf,
+    /// Its size in bytes.
+    pub bytes: u64,
+    /// The `manipulens` metadata record (written at the start).
+    pub meta: BTreeMap<String, String>,
+    /// The `manipulens.end` metadata record (written at the end; absent after a crash).
+    pub end: Option<BTreeMap<String, String>>,
+    /// `/frame/status` messages in file order.
+    pub frames: Vec<FrameRecord>,
+    /// Per arm (right first, then left, then others by name).
+    pub arms: Vec<ArmLog>,
+    /// Directions, in the order of the session options (else as discovered).
+    pub directions: Vec<DirectionInfo>,
+    /// Why the log is incomplete; empty for a complete log.
+    pub problems: Vec<String>,
+    /// Fields that could not be interpreted (message count per topic), e.g. invalid JSON.
+    pub unreadable_messages: BTreeMap<String, u64>,
+}
+
+impl Session {
+    /// True when the log ends with its footer and nothing is missing.
+    pub fn complete(&self) -> bool {
+        self.problems.is_empty()
+    }
+
+    /// Time of the first frame (ns), the origin of the report's time axes.
+    pub fn t0_ns(&self) -> u64 {
+        let a = self.frames.iter().map(|f| f.time_ns).min();
+        let b = self
+            .arms
+            .iter()
+            .flat_map(|a| a.records.iter().map(|r| r.time_ns))
+            .min();
+        match (a, b) {
+            (Some(a), Some(b)) => a.min(b),
+            (a, b) => a.or(b).unwrap_or(0),
+        }
+    }
+
+    /// The session options (the metadata's `options` JSON), if readable.
+    pub fn options(&self) -> Option<Value> {
+        self.meta
+            .get("options")
+            .and_then(|s| serde_json::from_str(s).ok())
+    }
+
+    /// The arm log of `side`.
+    pub fn arm(&self, side: &str) -> Option<&ArmLog> {
+        self.arms.iter().find(|a| a.side == side)
+    }
+}
+
+/// Reads a session log, tolerating a truncated or damaged tail.
+pub fn read_session(path: &Path) -> Result<Session, ReportError> {
+    let file = File::open(path).map_err(|source| ReportError::Open {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let bytes = file.metadata().map(|m| m.len()).unwrap_or(0);
+    let mut session = Session {
+        path: path.to_path_buf(),
+        bytes,
+        ..Default::default()
+    };
+    let mut state = ReadState::default();
+    let stream_end = stream_records(file, |record| state.record(record, &mut session));
+    let mut problems = Vec::new();
+    match stream_end {
+        StreamEnd::Clean if state.footer => {}
+        StreamEnd::Clean => problems.push("the log ends without its footer".to_string()),
+        StreamEnd::Damaged(e) => problems.push(format!(
+            "the log is cut short or damaged ({e}); everything before the damage was read"
+        )),
+        StreamEnd::Io(e) => {
+            return Err(ReportError::Open {
+                path: path.to_path_buf(),
+                source: e,
+            })
+        }
+    }
+    if !state.header {
+        return Err(ReportError::NotALog {
+            path: path.to_path_buf(),
+            message: "no MCAP header".into(),
+        });
+    }
+    if session.meta.is_empty() && session.frames.is_empty() && session.arms.is_empty() {
+        // A log cut before its first chunk still deserves a report that says so.
+        problems.push("the log holds no manipulens session data".into());
+    }
+    match &session.end {
+        None => problems.push(
+            "the end-of-session record is missing (the run was killed or crashed)".to_string(),
+        ),
+        Some(end) => {
+            if let Some(n) = end.get("frames_in").and_then(|s| s.parse::<u64>().ok()) {
+                if (session.frames.len() as u64) < n {
+                    problems.push(format!(
+                        "{} of {n} frame statuses are in the log",
+                        session.frames.len()
+                    ));
+                }
+            }
+            if end.get("interrupted").is_some_and(|s| s == "true") {
+                problems.push("the run was interrupted (Ctrl-C)".into());
+            }
+            if let Some(e) = end.get("input_error") {
+                problems.push(format!("the input ended with an error: {e}"));
+            }
+        }
+    }
+    session.problems = problems;
+    session.arms.sort_by_key(|a| {
+        (
+            match a.side.as_str() {
+                "right" => 0,
+                "left" => 1,
+                _ => 2,
+            },
+            a.side.clone(),
+        )
+    });
+    session.directions = directions(&session);
+    Ok(session)
+}
+
+enum StreamEnd {
+    Clean,
+    Damaged(String),
+    Io(std::io::Error),
+}
+
+/// Feeds every record of the file (chunks decompressed) to `f`, stopping at the first error.
+fn stream_records(mut file: File, mut f: impl FnMut(Record<'_>)) -> StreamEnd {
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_end_magic(false)
+            // Chunks are up to 4 MiB; a corrupt length must not make us allocate gigabytes.
+            .with_record_length_limit(1 << 30),
+    );
+    while let Some(event) = reader.next_event() {
+        match event {
+            Ok(LinearReadEvent::ReadRequest(n)) => {
+                let want = n.max(1 << 20);
+                let buf = reader.insert(want);
+                let got = loop {
+                    match file.read(buf) {
+                        Ok(k) => break k,
+                        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                        Err(e) => return StreamEnd::Io(e),
+                    }
+                };
+                reader.notify_read(got);
+            }
+            Ok(LinearReadEvent::Record { data, opcode }) => {
+                match mcap::parse_record(opcode, data) {
+                    Ok(r) => f(r),
+                    Err(e) => return StreamEnd::Damaged(e.to_string()),
+                }
+            }
+            Err(e) => return StreamEnd::Damaged(e.to_string()),
+        }
+    }
+    StreamEnd::Clean
+}
+
+#[derive(Default)]
+struct ReadState {
+    header: bool,
+    footer: bool,
+    /// Channel id → what it carries.
+    channels: HashMap<u16, Topic>,
+}
+
+#[derive(Clone)]
+enum Topic {
+    Status,
+    Arm(usize),
+    Other,
+}
+
+impl ReadState {
+    fn record(&mut self, record: Record<'_>, s: &mut Session) {
+        match record {
+            Record::Header(_) => self.header = true,
+            Record::Footer(_) => self.footer = true,
+            Record::Channel(c) => {
+                let topic = if c.topic == topics::FRAME_STATUS {
+                    Topic::Status
+                } else if let Some(side) = c
+                    .topic
+                    .strip_prefix("/arm/")
+                    .and_then(|t| t.strip_suffix("/assessment"))
+                {
+                    let i = match s.arms.iter().position(|a| a.side == side) {
+                        Some(i) => i,
+                        None => {
+                            s.arms.push(ArmLog {
+                                side: side.to_string(),
+                                ..Default::default()
+                            });
+                            s.arms.len() - 1
+                        }
+                    };
+                    Topic::Arm(i)
+                } else {
+                    Topic::Other
+                };
+                self.channels.insert(c.id, topic);
+            }
+            Record::Metadata(m) => {
+                if m.name == "manipulens" {
+                    s.meta = m.metadata;
+                } else if m.name == "manipulens.end" {
+                    s.end = Some(m.metadata);
+                }
+            }
+            Record::Message { header, data } => {
+                let Some(topic) = self.channels.get(&header.channel_id) else {
+                    return;
+                };
+                let t = header.log_time;
+                match topic {
+                    Topic::Status => match parse_status(&data, t) {
+                        Some(f) => s.frames.push(f),
+                        None => {
+                            *s.unreadable_messages
+                                .entry(topics::FRAME_STATUS.into())
+                                .or_default() += 1
+                        }
+                    },
+                    Topic::Arm(i) => {
+                        let arm = &mut s.arms[*i];
+                        if !parse_arm(&data, t, arm) {
+                            *s.unreadable_messages
+                                .entry(format!("/arm/{}/assessment", arm.side))
+                                .or_default() += 1;
+                        }
+                    }
+                    Topic::Other => {}
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
+fn parse_status(data: &[u8], time_ns: u64) -> Option<FrameRecord> {
+    let v: serde_json::Map<String, Value> = serde_json::from_slice(data).ok()?;
+    Some(FrameRecord {
+        frame: v.get("frame")?.as_u64()?,
+        time_ns,
+        status: v.get("status")?.as_str()?.to_string(),
+        reason: v
+            .get("reason")
+            .and_then(Value::as_str)
+            .unwrap_or("")
+            .to_string(),
+    })
+}
+
+/// Axis suffixes of short numeric arrays (3-D points) expanded into scalar columns.
+const AXES: [&str; 3] = ["x", "y", "z"];
+
+fn parse_arm(data: &[u8], time_ns: u64, arm: &mut ArmLog) -> bool {
+    let Ok(v) = serde_json::from_slice::<serde_json::Map<String, Value>>(data) else {
+        return false;
+    };
+    let Some(frame) = v.get("frame").and_then(Value::as_u64) else {
+        return false;
+    };
+    let mut rec = ArmRecord {
+        frame,
+        time_ns,
+        status: v
+            .get("status")
+            .and_then(Value::as_str)
+            .unwrap_or("")
+            .to_string(),
+        reason: v
+            .get("reason")
+            .and_then(Value::as_str)
+            .unwrap_or("")
+            .to_string(),
+        values: Vec::with_capacity(v.len()),
+    };
+    for (k, val) in &v {
+        if matches!(k.as_str(), "frame" | "status" | "reason" | "side") {
+            continue;
+        }
+        let scalar = match val {
+            Value::Number(n) => n.as_f64().map(Scalar::Num),
+            Value::Bool(b) => Some(Scalar::Bool(*b)),
+            Value::String(s) => Some(Scalar::Str(s.clone())),
+            // 3-D points (keypoint positions): one column per axis. Matrices stay in the log.
+            Value::Array(a) if a.len() == 3 && a.iter().all(Value::is_number) => {
+                for (axis, x) in AXES.iter().zip(a) {
+                    if let Some(x) = x.as_f64() {
+                        let c = arm.column(&format!("{k}_{axis}"));
+                        rec.values.push((c, Scalar::Num(x)));
+                    }
+                }
+                None
+            }
+            _ => None,
+        };
+        if let Some(scalar) = scalar {
+            let c = arm.column(k);
+            rec.values.push((c, scalar));
+        }
+    }
+    arm.records.push(rec);
+    true
+}
+
+/// The clock hour of a label `h<hour>`.
+pub fn hour_of_label(label: &str) -> Option<f64> {
+    label
+        .strip_prefix('h')
+        .and_then(|h| h.parse::<f64>().ok())
+        .filter(|h| h.is_finite())
+}
+
+/// Directions: the options' list where the log has it, plus any others found in field names
+/// (`r_<label>` with a matching `l_<label>`).
+fn directions(s: &Session) -> Vec<DirectionInfo> {
+    let mut out: Vec<DirectionInfo> = s
+        .options()
+        .and_then(|o| o.pointer("/assess/directions").cloned())
+        .and_then(|d| d.as_array().cloned())
+        .unwrap_or_default()
+        .iter()
+        .filter_map(|d| {
+            let label = d.get("label")?.as_str()?.to_string();
+            let hour = d
+                .get("hour")
+                .and_then(Value::as_f64)
+                .or_else(|| hour_of_label(&label));
+            Some(DirectionInfo { label, hour })
+        })
+        .collect();
+    let mut found = Vec::new();
+    for arm in &s.arms {
+        for c in &arm.columns {
+            if let Some(label) = c.strip_prefix("r_") {
+                if arm.column_index(&format!("l_{label}")).is_some()
+                    && !out.iter().any(|d| d.label == label)
+                    && !found.iter().any(|d: &DirectionInfo| d.label == label)
+                {
+                    found.push(DirectionInfo {
+                        label: label.to_string(),
+                        hour: hour_of_label(label),
+                    });
+                }
+            }
+        }
+    }
+    found.sort_by(|a, b| {
+        (a.hour.is_none(), a.hour.unwrap_or(0.0), &a.label)
+            .partial_cmp(&(b.hour.is_none(), b.hour.unwrap_or(0.0), &b.label))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    out.extend(found);
+    out
+}
