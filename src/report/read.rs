@@ -201,10 +201,10 @@ pub fn read_session(path: &Path) -> Result<Session, ReportError> {
             })
         }
     }
-    if !state.header {
+    if !state.header && !starts_with_magic(path) {
         return Err(ReportError::NotALog {
             path: path.to_path_buf(),
-            message: "no MCAP header".into(),
+            message: "no MCAP magic at the start".into(),
         });
     }
     if session.meta.is_empty() && session.frames.is_empty() && session.arms.is_empty() {
@@ -233,6 +233,20 @@ pub fn read_session(path: &Path) -> Result<Session, ReportError> {
         }
     }
     session.problems = problems;
+    // Arms the session assessed but never logged a record for (e.g. every frame skipped).
+    let sides: Vec<String> = session
+        .options()
+        .and_then(|o| o.get("arms").cloned())
+        .and_then(|a| serde_json::from_value(a).ok())
+        .unwrap_or_default();
+    for side in sides {
+        if session.arm(&side).is_none() {
+            session.arms.push(ArmLog {
+                side,
+                ..Default::default()
+            });
+        }
+    }
     session.arms.sort_by_key(|a| {
         (
             match a.side.as_str() {
@@ -245,6 +259,14 @@ pub fn read_session(path: &Path) -> Result<Session, ReportError> {
     });
     session.directions = directions(&session);
     Ok(session)
+}
+
+fn starts_with_magic(path: &Path) -> bool {
+    let mut buf = [0u8; 8];
+    File::open(path)
+        .and_then(|mut f| f.read_exact(&mut buf))
+        .is_ok()
+        && buf == mcap::MAGIC
 }
 
 enum StreamEnd {
