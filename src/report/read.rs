@@ -94,17 +94,17 @@ impl ArmLog {
 
     /// The numeric value of column `col` in `rec`.
     pub fn num(rec: &ArmRecord, col: Option<u32>) -> Option<f64> {
-        let col = col?;
-        rec.values.iter().find_map(|(c, v)| match v {
-            Scalar::Num(x) if *c == col => Some(*x),
+        match Self::get(rec, col)? {
+            Scalar::Num(x) => Some(*x),
             _ => None,
-        })
+        }
     }
 
     /// The value of column `col` in `rec`.
     pub fn get(rec: &ArmRecord, col: Option<u32>) -> Option<&Scalar> {
         let col = col?;
-        rec.values.iter().find(|(c, _)| *c == col).map(|(_, v)| v)
+        let i = rec.values.binary_search_by_key(&col, |v| v.0).ok()?;
+        Some(&rec.values[i].1)
     }
 }
 
@@ -186,7 +186,7 @@ pub fn read_session(path: &Path) -> Result<Session, ReportError> {
         ..Default::default()
     };
     let mut state = ReadState::default();
-    let stream_end = stream_records(file, |record| state.record(record, &mut session));
+    let stream_end = read_parallel(file, |item| state.item(item, &mut session));
     let mut problems = Vec::new();
     match stream_end {
         StreamEnd::Clean if state.footer => {}
@@ -275,12 +275,27 @@ enum StreamEnd {
     Io(std::io::Error),
 }
 
-/// Feeds every record of the file (chunks decompressed) to `f`, stopping at the first error.
-fn stream_records(mut file: File, mut f: impl FnMut(Record<'_>)) -> StreamEnd {
+/// What the reader hands on, in file order.
+enum Item {
+    /// A record other than a message (owned).
+    Record(Record<'static>),
+    /// A JSON message, parsed (None: not valid JSON).
+    Json {
+        channel: u16,
+        time_ns: u64,
+        value: Option<JsonObject>,
+    },
+}
+
+type JsonObject = serde_json::Map<String, Value>;
+
+/// Feeds every record of the file to `f` (chunks whole), stopping at the first error.
+fn stream_records(mut file: File, mut f: impl FnMut(Record<'_>) -> bool) -> StreamEnd {
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_skip_end_magic(false)
-            // Chunks are up to 4 MiB; a corrupt length must not make us allocate gigabytes.
+            .with_emit_chunks(true)
+            // Chunks are a few MiB; a corrupt length must not make us allocate gigabytes.
             .with_record_length_limit(1 << 30),
     );
     while let Some(event) = reader.next_event() {
@@ -299,7 +314,11 @@ fn stream_records(mut file: File, mut f: impl FnMut(Record<'_>)) -> StreamEnd {
             }
             Ok(LinearReadEvent::Record { data, opcode }) => {
                 match mcap::parse_record(opcode, data) {
-                    Ok(r) => f(r),
+                    Ok(r) => {
+                        if !f(r) {
+                            return StreamEnd::Clean;
+                        }
+                    }
                     Err(e) => return StreamEnd::Damaged(e.to_string()),
                 }
             }
@@ -307,6 +326,176 @@ fn stream_records(mut file: File, mut f: impl FnMut(Record<'_>)) -> StreamEnd {
         }
     }
     StreamEnd::Clean
+}
+
+/// The records of one chunk: decompressed, JSON messages parsed. Protobuf messages (images,
+/// scenes: most of the bytes) are skipped without a copy; no topic this reader uses has them.
+fn unpack_chunk(header: mcap::records::ChunkHeader, data: &[u8]) -> (Vec<Item>, Option<String>) {
+    let plain;
+    let records: &[u8] = match header.compression.as_str() {
+        "" => data,
+        "zstd" => {
+            let cap = usize::try_from(header.uncompressed_size).unwrap_or(usize::MAX);
+            if cap > 1 << 30 {
+                return (Vec::new(), Some("chunk too large".into()));
+            }
+            match zstd::bulk::decompress(data, cap) {
+                Ok(v) => {
+                    plain = v;
+                    &plain
+                }
+                Err(e) => return (Vec::new(), Some(format!("zstd: {e}"))),
+            }
+        }
+        // Other compressions: the library's (copying) chunk reader.
+        _ => return unpack_chunk_generic(header, data),
+    };
+    let mut items = Vec::new();
+    let mut rest = records;
+    while !rest.is_empty() {
+        if rest.len() < 9 {
+            return (items, Some("chunk ends inside a record".into()));
+        }
+        let opcode = rest[0];
+        let len = u64::from_le_bytes(rest[1..9].try_into().unwrap_or([0; 8]));
+        let Some(body) = usize::try_from(len)
+            .ok()
+            .and_then(|n| rest.get(9..9usize.saturating_add(n)))
+        else {
+            return (items, Some("chunk ends inside a record".into()));
+        };
+        rest = &rest[9 + body.len()..];
+        if opcode == mcap::records::op::MESSAGE {
+            // channel u16, sequence u32, log time u64, publish time u64, data.
+            if body.len() >= 22 && body.get(22) == Some(&b'{') {
+                let channel = u16::from_le_bytes([body[0], body[1]]);
+                let time_ns = u64::from_le_bytes(body[6..14].try_into().unwrap_or([0; 8]));
+                items.push(Item::Json {
+                    channel,
+                    time_ns,
+                    value: serde_json::from_slice(&body[22..]).ok(),
+                });
+            }
+            continue;
+        }
+        match mcap::parse_record(opcode, body) {
+            Ok(r) => items.push(Item::Record(r.into_owned())),
+            Err(e) => return (items, Some(e.to_string())),
+        }
+    }
+    (items, None)
+}
+
+fn unpack_chunk_generic(
+    header: mcap::records::ChunkHeader,
+    data: &[u8],
+) -> (Vec<Item>, Option<String>) {
+    let mut items = Vec::new();
+    let reader = match mcap::read::ChunkReader::new(header, data) {
+        Ok(r) => r,
+        Err(e) => return (items, Some(e.to_string())),
+    };
+    for r in reader {
+        match r {
+            Ok(Record::Message { header, data }) => {
+                if data.first() == Some(&b'{') {
+                    items.push(Item::Json {
+                        channel: header.channel_id,
+                        time_ns: header.log_time,
+                        value: serde_json::from_slice(&data).ok(),
+                    });
+                }
+            }
+            Ok(other) => items.push(Item::Record(other.into_owned())),
+            Err(e) => return (items, Some(e.to_string())),
+        }
+    }
+    (items, None)
+}
+
+/// Streams the file with chunk decompression and JSON parsing spread over the cores, handing
+/// the items to `f` in file order.
+fn read_parallel(file: File, mut f: impl FnMut(Item)) -> StreamEnd {
+    use std::sync::mpsc::{channel, sync_channel};
+    use std::sync::{Arc, Mutex};
+    let workers = std::thread::available_parallelism()
+        .map_or(2, |n| n.get())
+        .clamp(1, 8);
+    type Job = (u64, mcap::records::ChunkHeader, Vec<u8>);
+    type Done = (u64, Vec<Item>, Option<String>);
+    std::thread::scope(|scope| {
+        let (job_tx, job_rx) = sync_channel::<Job>(workers * 2);
+        let job_rx = Arc::new(Mutex::new(job_rx));
+        let (done_tx, done_rx) = channel::<Done>();
+        for _ in 0..workers {
+            let rx = Arc::clone(&job_rx);
+            let tx = done_tx.clone();
+            scope.spawn(move || loop {
+                let job = rx.lock().map(|r| r.recv());
+                let Ok(Ok((seq, header, data))) = job else {
+                    break;
+                };
+                let (items, err) = unpack_chunk(header, &data);
+                if tx.send((seq, items, err)).is_err() {
+                    break;
+                }
+            });
+        }
+        let reader_done = done_tx.clone();
+        let reader = scope.spawn(move || {
+            let mut seq = 0u64;
+            let end = stream_records(file, |r| {
+                let ok = match r {
+                    Record::Chunk { header, data } => {
+                        job_tx.send((seq, header, data.into_owned())).is_ok()
+                    }
+                    // Unchunked files: messages outside chunks.
+                    Record::Message { header, data } => {
+                        let items = if data.first() == Some(&b'{') {
+                            vec![Item::Json {
+                                channel: header.channel_id,
+                                time_ns: header.log_time,
+                                value: serde_json::from_slice(&data).ok(),
+                            }]
+                        } else {
+                            Vec::new()
+                        };
+                        reader_done.send((seq, items, None)).is_ok()
+                    }
+                    other => reader_done
+                        .send((seq, vec![Item::Record(other.into_owned())], None))
+                        .is_ok(),
+                };
+                seq += 1;
+                ok
+            });
+            (seq, end)
+        });
+        drop(done_tx);
+        // Reassemble in file order; stop at the first damaged chunk.
+        let mut pending: BTreeMap<u64, (Vec<Item>, Option<String>)> = BTreeMap::new();
+        let mut next = 0u64;
+        let mut damaged: Option<String> = None;
+        for (seq, items, err) in done_rx.iter() {
+            pending.insert(seq, (items, err));
+            while let Some((items, err)) = pending.remove(&next) {
+                next += 1;
+                if damaged.is_some() {
+                    continue;
+                }
+                items.into_iter().for_each(&mut f);
+                damaged = err;
+            }
+        }
+        let (_, end) = reader
+            .join()
+            .unwrap_or((0, StreamEnd::Damaged("reader thread panicked".into())));
+        match (damaged, end) {
+            (_, StreamEnd::Io(e)) => StreamEnd::Io(e),
+            (Some(e), _) => StreamEnd::Damaged(e),
+            (None, end) => end,
+        }
+    })
 }
 
 #[derive(Default)]
@@ -360,38 +549,45 @@ impl ReadState {
                     s.end = Some(m.metadata);
                 }
             }
-            Record::Message { header, data } => {
-                let Some(topic) = self.channels.get(&header.channel_id) else {
-                    return;
-                };
-                let t = header.log_time;
-                match topic {
-                    Topic::Status => match parse_status(&data, t) {
-                        Some(f) => s.frames.push(f),
-                        None => {
-                            *s.unreadable_messages
-                                .entry(topics::FRAME_STATUS.into())
-                                .or_default() += 1
-                        }
-                    },
-                    Topic::Arm(i) => {
-                        let arm = &mut s.arms[*i];
-                        if !parse_arm(&data, t, arm) {
-                            *s.unreadable_messages
-                                .entry(format!("/arm/{}/assessment", arm.side))
-                                .or_default() += 1;
-                        }
-                    }
-                    Topic::Other => {}
+            _ => {}
+        }
+    }
+
+    fn item(&mut self, item: Item, s: &mut Session) {
+        let (channel, t, value) = match item {
+            Item::Record(r) => return self.record(r, s),
+            Item::Json {
+                channel,
+                time_ns,
+                value,
+            } => (channel, time_ns, value),
+        };
+        let Some(topic) = self.channels.get(&channel) else {
+            return;
+        };
+        match topic {
+            Topic::Status => match value.as_ref().and_then(|v| parse_status(v, t)) {
+                Some(f) => s.frames.push(f),
+                None => {
+                    *s.unreadable_messages
+                        .entry(topics::FRAME_STATUS.into())
+                        .or_default() += 1
+                }
+            },
+            Topic::Arm(i) => {
+                let arm = &mut s.arms[*i];
+                if !value.is_some_and(|v| parse_arm(&v, t, arm)) {
+                    *s.unreadable_messages
+                        .entry(format!("/arm/{}/assessment", arm.side))
+                        .or_default() += 1;
                 }
             }
-            _ => {}
+            Topic::Other => {}
         }
     }
 }
 
-fn parse_status(data: &[u8], time_ns: u64) -> Option<FrameRecord> {
-    let v: serde_json::Map<String, Value> = serde_json::from_slice(data).ok()?;
+fn parse_status(v: &JsonObject, time_ns: u64) -> Option<FrameRecord> {
     Some(FrameRecord {
         frame: v.get("frame")?.as_u64()?,
         time_ns,
@@ -407,10 +603,7 @@ fn parse_status(data: &[u8], time_ns: u64) -> Option<FrameRecord> {
 /// Axis suffixes of short numeric arrays (3-D points) expanded into scalar columns.
 const AXES: [&str; 3] = ["x", "y", "z"];
 
-fn parse_arm(data: &[u8], time_ns: u64, arm: &mut ArmLog) -> bool {
-    let Ok(v) = serde_json::from_slice::<serde_json::Map<String, Value>>(data) else {
-        return false;
-    };
+fn parse_arm(v: &JsonObject, time_ns: u64, arm: &mut ArmLog) -> bool {
     let Some(frame) = v.get("frame").and_then(Value::as_u64) else {
         return false;
     };
@@ -429,7 +622,7 @@ fn parse_arm(data: &[u8], time_ns: u64, arm: &mut ArmLog) -> bool {
             .to_string(),
         values: Vec::with_capacity(v.len()),
     };
-    for (k, val) in &v {
+    for (k, val) in v {
         if matches!(k.as_str(), "frame" | "status" | "reason" | "side") {
             continue;
         }
@@ -454,6 +647,8 @@ fn parse_arm(data: &[u8], time_ns: u64, arm: &mut ArmLog) -> bool {
             rec.values.push((c, scalar));
         }
     }
+    // Sorted by column for the binary search in `ArmLog::get`.
+    rec.values.sort_unstable_by_key(|v| v.0);
     arm.records.push(rec);
     true
 }
