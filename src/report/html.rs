@@ -106,8 +106,8 @@ impl Figures {
             arms.push(ArmFigures {
                 clock: plots::clock(&st.side, &st.directions)?,
                 angles: plots::angles(&st.side, &q)?,
-                radii: plots::radii(&st.side, &dirs)?,
-                stability: plots::stability(&st.side, &stab)?,
+                radii: plots::radii(&dirs)?,
+                stability: plots::stability(&stab)?,
             });
         }
         Ok(Figures { arms })
@@ -127,7 +127,7 @@ h3{margin-top:1.4em}
 table{border-collapse:collapse;margin:.6em 0;font-size:.88em}
 th,td{border:1px solid #ccc;padding:.25em .5em;text-align:right;vertical-align:top}
 th{background:#f2f2f2}td:first-child,th:first-child{text-align:left}
-table.meta td{text-align:left}table.meta td:first-child{font-weight:bold;background:#f8f8f8;white-space:nowrap}
+table.d{font-size:.8em}table.d td{white-space:nowrap}table.meta td{text-align:left}table.meta td:first-child{font-weight:bold;background:#f8f8f8;white-space:nowrap}
 .banner{padding:.7em 1em;border-radius:4px;margin:.8em 0;font-weight:bold}
 .bad{background:#fde2e1;border:1px solid #e08080}.warn{background:#fff3cd;border:1px solid #e0c060}
 .how{background:#eef4fb;border:1px solid #b8cde8;padding:.7em 1em;border-radius:4px}

@@ -119,6 +119,12 @@ fn ranges(lines: &[Line<'_>], y_floor: Option<f64>, y_cap: Option<f64>) -> (f64,
     )
 }
 
+/// Axis tick text: up to 4 decimals, no trailing zeros.
+fn tick(v: f64) -> String {
+    let r = (v * 1e4).round() / 1e4;
+    format!("{}", if r == 0.0 { 0.0 } else { r })
+}
+
 /// Draws one time-series panel into `area`.
 fn time_panel(
     area: &Area<'_>,
@@ -129,9 +135,28 @@ fn time_panel(
     y_cap: Option<f64>,
 ) -> Result<(), ReportError> {
     let (t0, t1, y0, y1) = ranges(lines, y_floor, y_cap);
-    let mut chart = ChartBuilder::on(area)
-        .caption(title, (FONT, 15))
-        .margin(6)
+    // Title and legend in a strip above the plot, so the legend never hides data.
+    let (strip, plot) = area.split_vertically(24);
+    strip
+        .draw(&Text::new(title.to_string(), (64, 5), (FONT, 14)))
+        .map_err(plot_err)?;
+    let mut x = strip.dim_in_pixel().0 as i32 - 16;
+    for line in lines.iter().rev() {
+        let w = 6 * line.label.chars().count() as i32 + 8;
+        x -= w;
+        strip
+            .draw(&Text::new(line.label.to_string(), (x, 6), (FONT, 12)))
+            .map_err(plot_err)?;
+        strip
+            .draw(&PathElement::new(
+                vec![(x - 24, 12), (x - 6, 12)],
+                line.colour.stroke_width(3),
+            ))
+            .map_err(plot_err)?;
+        x -= 36;
+    }
+    let mut chart = ChartBuilder::on(&plot)
+        .margin(4)
         .margin_right(14)
         .x_label_area_size(34)
         .y_label_area_size(62)
@@ -143,52 +168,38 @@ fn time_panel(
         .y_desc(y_desc)
         .x_labels(8)
         .y_labels(6)
+        .x_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| tick(*v))
         .light_line_style(RGBColor(235, 235, 235))
         .bold_line_style(RGBColor(215, 215, 215))
         .label_style((FONT, 12))
         .axis_desc_style((FONT, 13))
         .draw()
         .map_err(plot_err)?;
-    let columns = area.dim_in_pixel().0 as usize;
-    let mut labelled = false;
+    let columns = plot.dim_in_pixel().0 as usize;
+    let mut any = false;
     for line in lines {
         let colour = line.colour;
-        let mut first = true;
         for seg in segments(line.series, t0, t1, columns) {
             let seg: Vec<(f64, f64)> = seg.into_iter().map(|(t, v)| (t, v.min(y1))).collect();
-            let anno = if seg.len() == 1 {
+            any = true;
+            if seg.len() == 1 {
                 chart
                     .draw_series(seg.iter().map(|p| Circle::new(*p, 2, colour.filled())))
-                    .map_err(plot_err)?
+                    .map_err(plot_err)?;
             } else {
                 chart
                     .draw_series(LineSeries::new(seg, colour.stroke_width(2)))
-                    .map_err(plot_err)?
-            };
-            if first {
-                anno.label(line.label).legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
-                });
-                first = false;
-                labelled = true;
+                    .map_err(plot_err)?;
             }
         }
     }
-    if labelled {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(180, 180, 180))
-            .label_font((FONT, 12))
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(plot_err)?;
-    } else {
-        area.draw(&Text::new(
+    if !any {
+        plot.draw(&Text::new(
             "no assessed frame",
             (
-                area.dim_in_pixel().0 as i32 / 2 - 50,
-                area.dim_in_pixel().1 as i32 / 2,
+                plot.dim_in_pixel().0 as i32 / 2 - 50,
+                plot.dim_in_pixel().1 as i32 / 2,
             ),
             (FONT, 14),
         ))
@@ -251,23 +262,23 @@ pub struct DirectionSeries<'a> {
 }
 
 /// Per direction: r and l (left), δr and δl (right) over time.
-pub fn radii(side: &str, dirs: &[DirectionSeries<'_>]) -> Result<String, ReportError> {
+pub fn radii(dirs: &[DirectionSeries<'_>]) -> Result<String, ReportError> {
     let rows = dirs.len().max(1);
     svg((1100, 210 * rows as u32), |root| {
         let areas = root.split_evenly((rows, 2));
         for (k, d) in dirs.iter().enumerate() {
             time_panel(
                 &areas[2 * k],
-                &format!("{side} arm, {}: radius", d.title),
+                &format!("{}: radius", d.title),
                 "radius [m/rad]",
                 &[
                     Line {
-                        label: "r (ellipsoid)",
+                        label: "r ellipsoid",
                         colour: R_COLOUR,
                         series: d.r,
                     },
                     Line {
-                        label: "l (pseudo-ellipsoid)",
+                        label: "l pseudo-ellipsoid",
                         colour: L_COLOUR,
                         series: d.l,
                     },
@@ -282,7 +293,7 @@ pub fn radii(side: &str, dirs: &[DirectionSeries<'_>]) -> Result<String, ReportE
             };
             time_panel(
                 &areas[2 * k + 1],
-                &format!("{side} arm, {}: joint motion for 10 cm", d.title),
+                &format!("{}: joint motion δ", d.title),
                 "δ [deg]",
                 &[
                     Line {
@@ -305,7 +316,7 @@ pub fn radii(side: &str, dirs: &[DirectionSeries<'_>]) -> Result<String, ReportE
 }
 
 /// Per direction: frame-to-frame change |Δr| and |Δl| over time.
-pub fn stability(side: &str, dirs: &[(String, Series, Series)]) -> Result<String, ReportError> {
+pub fn stability(dirs: &[(String, Series, Series)]) -> Result<String, ReportError> {
     let cols = 2;
     let rows = dirs.len().div_ceil(cols).max(1);
     svg((1100, 200 * rows as u32), |root| {
@@ -313,7 +324,7 @@ pub fn stability(side: &str, dirs: &[(String, Series, Series)]) -> Result<String
         for ((title, r, l), area) in dirs.iter().zip(areas.iter()) {
             time_panel(
                 area,
-                &format!("{side} arm, {title}: change per frame"),
+                &format!("{title}: change per frame"),
                 "|Δ| [m/rad]",
                 &[
                     Line {
@@ -405,24 +416,21 @@ pub fn clock(side: &str, dirs: &[DirectionStats]) -> Result<String, ReportError>
             chart
                 .draw_series(std::iter::once(PathElement::new(ring(rho), grey)))
                 .map_err(plot_err)?;
-            let (x, y) = clock_xy(0.0, rho);
+            let (x, y) = clock_xy(1.5, rho);
+            let unit = if rho + step > outer + 1e-12 {
+                " m/rad"
+            } else {
+                ""
+            };
             chart
                 .draw_series(std::iter::once(Text::new(
-                    format!("{}", (rho * 1000.0).round() / 1000.0),
-                    (x + lim * 0.01, y),
+                    format!("{}{unit}", tick(rho)),
+                    (x, y),
                     (FONT, 11).into_font().color(&RGBColor(110, 110, 110)),
                 )))
                 .map_err(plot_err)?;
             rho += step;
         }
-        let (x, y) = clock_xy(0.0, outer);
-        chart
-            .draw_series(std::iter::once(Text::new(
-                "m/rad",
-                (x + lim * 0.01, y + lim * 0.07),
-                (FONT, 11).into_font().color(&RGBColor(110, 110, 110)),
-            )))
-            .map_err(plot_err)?;
         for h in 1..=12 {
             let h = h as f64;
             chart
