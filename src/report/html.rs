@@ -262,13 +262,19 @@ pub fn compare_page(reports: &[SessionReport], names: &[String]) -> Result<Strin
             "d",
         ));
         out.push_str("</div><div class=\"row\">");
+        // One radial scale for all sessions, so the clocks compare at a glance.
+        let extent = reports
+            .iter()
+            .flat_map(|r| r.arms.iter().filter(|a| a.side == side))
+            .map(|a| plots::clock_extent(&a.directions))
+            .fold(0.0f64, f64::max);
         for (r, n) in reports.iter().zip(names) {
             if let Some(a) = r.arms.iter().find(|a| a.side == side) {
                 let _ = write!(
                     out,
                     "<div><p><b>{}</b></p>{}</div>",
                     esc(n),
-                    plots::clock(&format!("{n}: {side}"), &a.directions)?
+                    plots::clock_scaled(&format!("{n}: {side}"), &a.directions, Some(extent))?
                 );
             }
         }

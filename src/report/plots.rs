@@ -371,6 +371,25 @@ fn clock_xy(h: f64, rho: f64) -> (f64, f64) {
 
 /// The polar "clock": median r and l per clock direction with interquartile bands.
 pub fn clock(side: &str, dirs: &[DirectionStats]) -> Result<String, ReportError> {
+    clock_scaled(side, dirs, None)
+}
+
+/// The largest radius a clock of `dirs` shows (the upper quartiles), for a shared scale.
+pub fn clock_extent(dirs: &[DirectionStats]) -> f64 {
+    dirs.iter()
+        .filter(|d| d.hour.is_some())
+        .flat_map(|d| [d.r.map(|s| s.q3), d.l.map(|s| s.q3)])
+        .flatten()
+        .fold(0.0f64, f64::max)
+}
+
+/// [`clock`] with the radial axis reaching at least `extent` (m/rad), so that several
+/// sessions' clocks share one scale.
+pub fn clock_scaled(
+    side: &str,
+    dirs: &[DirectionStats],
+    extent: Option<f64>,
+) -> Result<String, ReportError> {
     let mut hd: Vec<&DirectionStats> = dirs
         .iter()
         .filter(|d| d.hour.is_some() && d.r.is_some() && d.l.is_some())
@@ -380,11 +399,7 @@ pub fn clock(side: &str, dirs: &[DirectionStats]) -> Result<String, ReportError>
             .partial_cmp(&b.hour)
             .unwrap_or(std::cmp::Ordering::Equal)
     });
-    let rmax = hd
-        .iter()
-        .flat_map(|d| [d.r.map(|s| s.q3), d.l.map(|s| s.q3)])
-        .flatten()
-        .fold(0.0f64, f64::max);
+    let rmax = clock_extent(dirs).max(extent.unwrap_or(0.0));
     let rmax = if rmax > 0.0 { rmax } else { 1.0 };
     let step = nice_step(rmax, 4.0);
     let outer = (rmax / step).ceil() * step;
