@@ -210,6 +210,10 @@ pub fn session_page(r: &SessionReport, f: &Figures) -> String {
     out.push_str(&table(&tables::arm_quality(r), "q"));
     for (a, fig) in r.arms.iter().zip(&f.arms) {
         let _ = write!(out, "<h2>{} arm</h2>", esc(&a.side));
+        if a.assessed == 0 {
+            out.push_str("<p>No frame was assessed for this arm: no figures or statistics.</p>");
+            continue;
+        }
         let _ = write!(
             out,
             "<h3>Per direction (over {} assessed frames)</h3>",

@@ -83,6 +83,10 @@ pub fn session(r: &SessionReport) -> String {
     out.push_str(&table(&tables::arm_quality(r)));
     for a in &r.arms {
         let _ = writeln!(out, "\n## {} arm\n", a.side);
+        if a.assessed == 0 {
+            let _ = writeln!(out, "No frame was assessed for this arm.");
+            continue;
+        }
         let _ = writeln!(
             out,
             "Per direction over the {} assessed frames (IQR = interquartile range, 25th–75th percentile):\n",

@@ -529,3 +529,31 @@ pub fn clock_scaled(
         Ok(())
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decimation_keeps_spikes_and_breaks_at_gaps() {
+        // 10,000 frames, one spike, a gap of missing frames in the middle.
+        let s: Series = (0..10_000u64)
+            .filter(|k| !(4000..4010).contains(k))
+            .map(|k| (k as f64 / 30.0, k, if k == 7777 { 5.0 } else { 1.0 }))
+            .collect();
+        let segs = segments(&s, 0.0, 10_000.0 / 30.0, 500);
+        assert_eq!(segs.len(), 2, "split at the gap");
+        let n: usize = segs.iter().map(Vec::len).sum();
+        assert!(n <= 2 * 500 + 8, "decimated to the pixel grid: {n}");
+        assert!(segs[1].iter().any(|p| p.1 == 5.0), "the spike survives");
+    }
+
+    #[test]
+    fn figures_are_svg_with_text() {
+        let s: Series = (0..100u64).map(|k| (k as f64, k, k as f64)).collect();
+        let svg = angles("right", &[("q1 abduction".into(), s)]).unwrap();
+        assert!(
+            svg.starts_with("<svg") && svg.contains("q1 abduction") && svg.contains("time [s]")
+        );
+    }
+}

@@ -262,3 +262,24 @@ pub fn quality(s: &Session) -> Quality {
         duration_s,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_interpolate_linearly() {
+        let s = Spread::of(&[4.0, 1.0, 3.0, 2.0, f64::NAN]).unwrap();
+        assert_eq!((s.n, s.median, s.min, s.max), (4, 2.5, 1.0, 4.0));
+        assert_eq!((s.q1, s.q3), (1.75, 3.25));
+        assert_eq!(Spread::of(&[7.0]).unwrap().iqr(), 0.0);
+        assert!(Spread::of(&[]).is_none());
+    }
+
+    #[test]
+    fn changes_only_between_consecutive_frames() {
+        let s: Series = vec![(0.0, 0, 1.0), (0.1, 1, 1.5), (0.3, 3, 9.0), (0.4, 4, 8.0)];
+        let c = changes(&s);
+        assert_eq!(c, vec![(0.1, 1, 0.5), (0.4, 4, 1.0)]);
+    }
+}
