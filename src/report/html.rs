@@ -121,7 +121,7 @@ const Q_NAMES: [&str; 4] = [
     "q4 elbow",
 ];
 
-const CSS: &str = "body{font-family:sans-serif;max-width:1150px;margin:1.5em auto;padding:0 1em;color:#222;line-height:1.4}
+const CSS: &str = "body{font-family:sans-serif;max-width:1250px;margin:1.5em auto;padding:0 1em;color:#222;line-height:1.4}
 h1{font-size:1.6em;margin-bottom:.2em}h2{border-bottom:2px solid #ccc;padding-bottom:.2em;margin-top:1.8em}
 h3{margin-top:1.4em}
 table{border-collapse:collapse;margin:.6em 0;font-size:.88em}
