@@ -58,11 +58,12 @@ impl Figures {
         let s = &r.session;
         let mut arms = Vec::new();
         for (log, st) in s.arms.iter().zip(&r.arms) {
+            let all = stats::ArmSeries::gather(s, log);
             let q: Vec<(String, Series)> = (1..=4)
                 .map(|i| {
                     (
                         Q_NAMES[i - 1].to_string(),
-                        stats::series(s, log, &format!("q{i}_deg")),
+                        all.get(&format!("q{i}_deg")).clone(),
                     )
                 })
                 .filter(|(_, v)| !v.is_empty())
@@ -73,10 +74,10 @@ impl Figures {
                 .map(|d| {
                     let l = &d.label;
                     [
-                        stats::series(s, log, &format!("r_{l}")),
-                        stats::series(s, log, &format!("l_{l}")),
-                        stats::series(s, log, &format!("delta_r_{l}_deg")),
-                        stats::series(s, log, &format!("delta_l_{l}_deg")),
+                        all.get(&format!("r_{l}")).clone(),
+                        all.get(&format!("l_{l}")).clone(),
+                        all.get(&format!("delta_r_{l}_deg")).clone(),
+                        all.get(&format!("delta_l_{l}_deg")).clone(),
                     ]
                 })
                 .collect();

@@ -287,7 +287,128 @@ enum Item {
     },
 }
 
-type JsonObject = serde_json::Map<String, Value>;
+/// A JSON object flattened to its scalar fields: 3-element numeric arrays (3-D points) become
+/// `<key>_x/_y/_z`, other arrays and objects (matrices) are skipped. Parsed this way rather than
+/// into a `serde_json::Value` tree, which costs a map and an allocation per field.
+#[derive(Debug, Default)]
+struct JsonObject(Vec<(String, Scalar)>);
+
+impl JsonObject {
+    fn get(&self, key: &str) -> Option<&Scalar> {
+        self.0.iter().find(|(k, _)| k == key).map(|(_, v)| v)
+    }
+    fn str(&self, key: &str) -> Option<&str> {
+        match self.get(key)? {
+            Scalar::Str(s) => Some(s),
+            _ => None,
+        }
+    }
+    fn index(&self, key: &str) -> Option<u64> {
+        match self.get(key)? {
+            Scalar::Num(x) if *x >= 0.0 && x.fract() == 0.0 && *x < 9.0e15 => Some(*x as u64),
+            _ => None,
+        }
+    }
+}
+
+/// One JSON value as far as [`JsonObject`] keeps it.
+enum Field {
+    Scalar(Scalar),
+    Triple([f64; 3]),
+    Other,
+}
+
+impl<'de> serde::Deserialize<'de> for Field {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = Field;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("a JSON value")
+            }
+            fn visit_bool<E>(self, v: bool) -> Result<Field, E> {
+                Ok(Field::Scalar(Scalar::Bool(v)))
+            }
+            fn visit_i64<E>(self, v: i64) -> Result<Field, E> {
+                Ok(Field::Scalar(Scalar::Num(v as f64)))
+            }
+            fn visit_u64<E>(self, v: u64) -> Result<Field, E> {
+                Ok(Field::Scalar(Scalar::Num(v as f64)))
+            }
+            fn visit_f64<E>(self, v: f64) -> Result<Field, E> {
+                Ok(Field::Scalar(Scalar::Num(v)))
+            }
+            fn visit_str<E>(self, v: &str) -> Result<Field, E> {
+                Ok(Field::Scalar(Scalar::Str(v.to_string())))
+            }
+            fn visit_string<E>(self, v: String) -> Result<Field, E> {
+                Ok(Field::Scalar(Scalar::Str(v)))
+            }
+            fn visit_unit<E>(self) -> Result<Field, E> {
+                Ok(Field::Other)
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<Field, A::Error> {
+                let mut xs = [0.0; 3];
+                let mut n = 0usize;
+                let mut numeric = true;
+                while let Some(f) = seq.next_element::<Field>()? {
+                    match f {
+                        Field::Scalar(Scalar::Num(x)) if n < 3 => xs[n] = x,
+                        _ => numeric = false,
+                    }
+                    n += 1;
+                }
+                Ok(if numeric && n == 3 {
+                    Field::Triple(xs)
+                } else {
+                    Field::Other
+                })
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, mut m: A) -> Result<Field, A::Error> {
+                while m
+                    .next_entry::<serde::de::IgnoredAny, serde::de::IgnoredAny>()?
+                    .is_some()
+                {}
+                Ok(Field::Other)
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for JsonObject {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = JsonObject;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("a JSON object")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                mut m: A,
+            ) -> Result<JsonObject, A::Error> {
+                let mut out = Vec::with_capacity(m.size_hint().unwrap_or(96));
+                while let Some(k) = m.next_key::<String>()? {
+                    match m.next_value::<Field>()? {
+                        Field::Scalar(v) => out.push((k, v)),
+                        Field::Triple(xs) => {
+                            for (axis, x) in AXES.iter().zip(xs) {
+                                out.push((format!("{k}_{axis}"), Scalar::Num(x)));
+                            }
+                        }
+                        Field::Other => {}
+                    }
+                }
+                Ok(JsonObject(out))
+            }
+        }
+        d.deserialize_map(V)
+    }
+}
 
 /// Feeds every record of the file to `f` (chunks whole), stopping at the first error.
 fn stream_records(mut file: File, mut f: impl FnMut(Record<'_>) -> bool) -> StreamEnd {
@@ -576,7 +697,7 @@ impl ReadState {
             },
             Topic::Arm(i) => {
                 let arm = &mut s.arms[*i];
-                if !value.is_some_and(|v| parse_arm(&v, t, arm)) {
+                if !value.is_some_and(|v| parse_arm(v, t, arm)) {
                     *s.unreadable_messages
                         .entry(format!("/arm/{}/assessment", arm.side))
                         .or_default() += 1;
@@ -589,63 +710,33 @@ impl ReadState {
 
 fn parse_status(v: &JsonObject, time_ns: u64) -> Option<FrameRecord> {
     Some(FrameRecord {
-        frame: v.get("frame")?.as_u64()?,
+        frame: v.index("frame")?,
         time_ns,
-        status: v.get("status")?.as_str()?.to_string(),
-        reason: v
-            .get("reason")
-            .and_then(Value::as_str)
-            .unwrap_or("")
-            .to_string(),
+        status: v.str("status")?.to_string(),
+        reason: v.str("reason").unwrap_or("").to_string(),
     })
 }
 
 /// Axis suffixes of short numeric arrays (3-D points) expanded into scalar columns.
 const AXES: [&str; 3] = ["x", "y", "z"];
 
-fn parse_arm(v: &JsonObject, time_ns: u64, arm: &mut ArmLog) -> bool {
-    let Some(frame) = v.get("frame").and_then(Value::as_u64) else {
+fn parse_arm(v: JsonObject, time_ns: u64, arm: &mut ArmLog) -> bool {
+    let Some(frame) = v.index("frame") else {
         return false;
     };
     let mut rec = ArmRecord {
         frame,
         time_ns,
-        status: v
-            .get("status")
-            .and_then(Value::as_str)
-            .unwrap_or("")
-            .to_string(),
-        reason: v
-            .get("reason")
-            .and_then(Value::as_str)
-            .unwrap_or("")
-            .to_string(),
-        values: Vec::with_capacity(v.len()),
+        status: v.str("status").unwrap_or("").to_string(),
+        reason: v.str("reason").unwrap_or("").to_string(),
+        values: Vec::with_capacity(v.0.len()),
     };
-    for (k, val) in v {
+    for (k, val) in v.0 {
         if matches!(k.as_str(), "frame" | "status" | "reason" | "side") {
             continue;
         }
-        let scalar = match val {
-            Value::Number(n) => n.as_f64().map(Scalar::Num),
-            Value::Bool(b) => Some(Scalar::Bool(*b)),
-            Value::String(s) => Some(Scalar::Str(s.clone())),
-            // 3-D points (keypoint positions): one column per axis. Matrices stay in the log.
-            Value::Array(a) if a.len() == 3 && a.iter().all(Value::is_number) => {
-                for (axis, x) in AXES.iter().zip(a) {
-                    if let Some(x) = x.as_f64() {
-                        let c = arm.column(&format!("{k}_{axis}"));
-                        rec.values.push((c, Scalar::Num(x)));
-                    }
-                }
-                None
-            }
-            _ => None,
-        };
-        if let Some(scalar) = scalar {
-            let c = arm.column(k);
-            rec.values.push((c, scalar));
-        }
+        let c = arm.column(&k);
+        rec.values.push((c, val));
     }
     // Sorted by column for the binary search in `ArmLog::get`.
     rec.values.sort_unstable_by_key(|v| v.0);

@@ -3,7 +3,7 @@
 //! Quantiles are linearly interpolated between order statistics (numpy's default, "type 7"):
 //! the median of an even count is the mean of the two middle values.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 
 use serde::Serialize;
 
@@ -141,6 +141,46 @@ pub fn series(s: &Session, arm: &ArmLog, field: &str) -> Series {
         .collect()
 }
 
+/// The series of every field the report plots (q1…q4 in degrees; r, l, δr, δl per direction)
+/// of one arm, gathered in one pass over the records (one pass per field would walk the
+/// scattered records dozens of times).
+#[derive(Debug, Clone, Default)]
+pub struct ArmSeries(HashMap<String, Series>);
+
+impl ArmSeries {
+    /// Gathers the series of `arm`.
+    pub fn gather(s: &Session, arm: &ArmLog) -> ArmSeries {
+        let mut fields: Vec<String> = (1..=4).map(|i| format!("q{i}_deg")).collect();
+        for d in &s.directions {
+            let l = &d.label;
+            fields.extend([
+                format!("r_{l}"),
+                format!("l_{l}"),
+                format!("delta_r_{l}_deg"),
+                format!("delta_l_{l}_deg"),
+            ]);
+        }
+        let cols: Vec<Option<u32>> = fields.iter().map(|f| arm.column_index(f)).collect();
+        let mut out: Vec<Series> = vec![Vec::new(); fields.len()];
+        let t0 = s.t0_ns();
+        for r in arm.records.iter().filter(|r| r.assessed()) {
+            let t = r.time_ns.saturating_sub(t0) as f64 * 1e-9;
+            for (c, o) in cols.iter().zip(out.iter_mut()) {
+                if let Some(v) = ArmLog::num(r, *c) {
+                    o.push((t, r.frame, v));
+                }
+            }
+        }
+        ArmSeries(fields.into_iter().zip(out).collect())
+    }
+
+    /// The series of `field` (empty when the arm has none).
+    pub fn get(&self, field: &str) -> &Series {
+        static EMPTY: Series = Vec::new();
+        self.0.get(field).unwrap_or(&EMPTY)
+    }
+}
+
 /// |v(k) − v(k−1)| for consecutive frames (frame index k − 1 also assessed).
 pub fn changes(series: &Series) -> Series {
     series
@@ -179,15 +219,16 @@ pub fn arm_stats(s: &Session, arm: &ArmLog) -> ArmStats {
             }
         }
     }
+    let all = ArmSeries::gather(s, arm);
     let directions = s
         .directions
         .iter()
         .map(|d| {
             let l = &d.label;
-            let r = series(s, arm, &format!("r_{l}"));
-            let lv = series(s, arm, &format!("l_{l}"));
-            let dr = series(s, arm, &format!("delta_r_{l}_deg"));
-            let dl = series(s, arm, &format!("delta_l_{l}_deg"));
+            let r = all.get(&format!("r_{l}"));
+            let lv = all.get(&format!("l_{l}"));
+            let dr = all.get(&format!("delta_r_{l}_deg"));
+            let dl = all.get(&format!("delta_l_{l}_deg"));
             let inf_col = arm.column_index(&format!("delta_r_{l}_infinite"));
             let delta_r_infinite = arm
                 .records
@@ -203,13 +244,13 @@ pub fn arm_stats(s: &Session, arm: &ArmLog) -> ArmStats {
             DirectionStats {
                 label: l.clone(),
                 hour: d.hour,
-                r: Spread::of(&values(&r)),
-                l: Spread::of(&values(&lv)),
-                delta_r_deg: Spread::of(&values(&dr)),
-                delta_l_deg: Spread::of(&values(&dl)),
+                r: Spread::of(&values(r)),
+                l: Spread::of(&values(lv)),
+                delta_r_deg: Spread::of(&values(dr)),
+                delta_l_deg: Spread::of(&values(dl)),
                 delta_r_infinite,
-                r_change: Spread::of(&values(&changes(&r))),
-                l_change: Spread::of(&values(&changes(&lv))),
+                r_change: Spread::of(&values(&changes(r))),
+                l_change: Spread::of(&values(&changes(lv))),
                 delta_difference_median_deg: Spread::of(&diff).map(|x| x.median),
             }
         })
@@ -217,7 +258,7 @@ pub fn arm_stats(s: &Session, arm: &ArmLog) -> ArmStats {
     let angles_deg = (1..=4)
         .filter_map(|i| {
             let name = format!("q{i}_deg");
-            Spread::of(&values(&series(s, arm, &name))).map(|sp| (name, sp))
+            Spread::of(&values(all.get(&name))).map(|sp| (name, sp))
         })
         .collect();
     ArmStats {
