@@ -4,6 +4,7 @@
 //! with the ground-truth 2-D keypoints (which isolates the lifting).
 //!
 //! `cargo run --release --example eval_mannequin [capture.bag] [capture.gt.json]`
+//! (`EVAL_GT_ONLY=1`: only the ground-truth-2-D run, for quick iterations on the lifting)
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -47,6 +48,85 @@ impl PoseModel for GroundTruthPose {
     }
 }
 
+/// Records the first person's 2-D keypoints of every frame a pose model sees.
+struct Recorder<'a> {
+    inner: &'a mut dyn PoseModel,
+    frames: Vec<Option<Body25>>,
+}
+
+impl PoseModel for Recorder<'_> {
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+    fn estimate(&mut self, frame: RgbImage<'_>) -> Result<Vec<Person>, PoseError> {
+        let persons = self.inner.estimate(frame)?;
+        self.frames.push(persons.first().map(|p| p.body.clone()));
+        Ok(persons)
+    }
+}
+
+/// 2-D keypoint error of the pose model against the ground-truth projections, in pixels and
+/// in per cent of the image height, over all frames and split by the ground truth's occlusion
+/// flag.
+fn pixel_errors(recorded: &[Option<Body25>], gt: &serde_json::Value) {
+    let image_h = gt["camera"]["color_intrinsics"]["height"].as_f64().unwrap();
+    println!("2-D keypoint error        median px  p95 px  median %H  p95 %H  detected");
+    let names = [
+        "Neck",
+        "RShoulder",
+        "RElbow",
+        "RWrist",
+        "LShoulder",
+        "LElbow",
+        "LWrist",
+        "MidHip",
+    ];
+    for (name, occluded) in names
+        .iter()
+        .flat_map(|n| [(*n, None), (*n, Some(false)), (*n, Some(true))])
+    {
+        let i = BODY25_NAMES.iter().position(|n| *n == name).unwrap();
+        let (mut px, mut pct, mut seen) = (Vec::new(), Vec::new(), 0);
+        for (f, body) in gt["frames"].as_array().unwrap().iter().zip(recorded) {
+            let Some(t) = f["keypoints_2d_color_px"][name].as_array() else {
+                continue;
+            };
+            if occluded.is_some_and(|o| f["occluded_color"][name].as_bool() != Some(o)) {
+                continue;
+            }
+            let Some(k) = body
+                .as_ref()
+                .map(|b| b.keypoints[i])
+                .filter(|k| k.is_present())
+            else {
+                continue;
+            };
+            seen += 1;
+            let e =
+                (k.x as f64 - t[0].as_f64().unwrap()).hypot(k.y as f64 - t[1].as_f64().unwrap());
+            px.push(e);
+            pct.push(100.0 * e / image_h);
+        }
+        // The split rows only where the joint is occluded in some frames but not all.
+        if px.is_empty() || (occluded.is_some() && seen == recorded.len()) {
+            continue;
+        }
+        let label = match occluded {
+            None => name.to_string(),
+            Some(true) => format!("{name} (occluded)"),
+            Some(false) => format!("{name} (visible)"),
+        };
+        println!(
+            "  {label:<22} {:>9.2} {:>7.2} {:>9.2} {:>7.2} {seen:>6}/{}",
+            percentile(&mut px, 0.5),
+            percentile(&mut px, 0.95),
+            percentile(&mut pct, 0.5),
+            percentile(&mut pct, 0.95),
+            recorded.len()
+        );
+    }
+}
+
 fn percentile(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(f64::total_cmp);
     v[((v.len() - 1) as f64 * p).round() as usize]
@@ -72,6 +152,7 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         lengths: Lengths::Session,
         crash_safe: false,
         pose_backend: label.into(),
+        smoothing: None,
     };
     let summary = pipeline::run_assess(&config, pose, &StopFlag::default()).expect("assess");
     let bytes = std::fs::read(&out).unwrap();
@@ -86,11 +167,47 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         }
     }
     let frames = gt["frames"].as_array().unwrap();
+    let true_lengths = {
+        let k = &frames[0]["keypoints_3d_color_m"];
+        let p = |n: &str| -> Vec<f64> {
+            k[n].as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        };
+        let d = |a: &[f64], b: &[f64]| (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt();
+        let (s, e, w) = (p("RShoulder"), p("RElbow"), p("RWrist"));
+        (d(&s, &e), d(&e, &w))
+    };
     let mut err: [Vec<f64>; 3] = Default::default();
+    // 3-D position error of the lifted arm keypoints, split by how their depth was obtained.
+    let mut pos_err: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     for (i, f) in frames.iter().enumerate() {
         let Some(v) = per_frame.get(&(i as u64)) else {
             continue;
         };
+        for (name, gt_name) in [
+            ("shoulder", "RShoulder"),
+            ("elbow", "RElbow"),
+            ("wrist", "RWrist"),
+        ] {
+            let (Some(got), Some(truth)) = (
+                v[format!("{name}_camera_m")].as_array(),
+                f["keypoints_3d_color_m"][gt_name].as_array(),
+            ) else {
+                continue;
+            };
+            let d: f64 = (0..3)
+                .map(|k| (got[k].as_f64().unwrap() - truth[k].as_f64().unwrap()).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            let how = v[format!("{name}_depth")].as_str().unwrap_or("?");
+            pos_err
+                .entry(format!("{name} ({how})"))
+                .or_default()
+                .push(d * 100.0);
+        }
         for (slot, k) in [0usize, 1, 3].iter().enumerate() {
             let truth = f["q_right_rad"][*k].as_f64().unwrap().to_degrees();
             let got = v[format!("q{}_deg", k + 1)].as_f64().unwrap();
@@ -104,6 +221,12 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         summary.fps,
         summary.status_counts
     );
+    if let Some(a) = summary.arms.first() {
+        println!(
+            "session lengths: upper arm {:?} m, forearm {:?} m (truth {:.3}, {:.3})",
+            a.upper_arm_m, a.forearm_m, true_lengths.0, true_lengths.1
+        );
+    }
     println!("joint-angle error [deg]   median    p95");
     for (slot, name) in ["q1", "q2", "q4"].iter().enumerate() {
         let mut e = err[slot].clone();
@@ -114,6 +237,15 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
             "  {name:<22} {:>7.2} {:>7.2}",
             percentile(&mut e, 0.5),
             percentile(&mut e, 0.95)
+        );
+    }
+    println!("3-D keypoint error [cm]   median    p95   frames");
+    for (k, e) in pos_err.iter_mut() {
+        let n = e.len();
+        println!(
+            "  {k:<22} {:>7.2} {:>7.2} {n:>6}",
+            percentile(e, 0.5),
+            percentile(e, 0.95)
         );
     }
     println!("segment (hour, phase)   true‖Δq‖   δr      δl    [deg]");
@@ -169,6 +301,14 @@ fn main() {
         next: 0,
     };
     run("ground-truth-2d", &mut gt_pose, &bag, &gt);
+    if std::env::var_os("EVAL_GT_ONLY").is_some() {
+        return;
+    }
     let mut blaze = BlazePose::new(BlazePoseConfig::default()).expect("bundled model");
-    run("blazepose", &mut blaze, &bag, &gt);
+    let mut recorder = Recorder {
+        inner: &mut blaze,
+        frames: Vec::new(),
+    };
+    run("blazepose", &mut recorder, &bag, &gt);
+    pixel_errors(&recorder.frames, &gt);
 }

@@ -6,11 +6,13 @@
 
 pub mod assess;
 pub mod camera;
+pub mod experiment;
 pub mod kinematics;
 pub mod lift;
 pub mod manipulability;
 pub mod pipeline;
 pub mod pose;
+pub mod progress;
 pub mod report;
 pub mod runtime;
 pub mod simulate;

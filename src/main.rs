@@ -13,7 +13,8 @@ use manipulens::assess::{AssessOptions, Direction};
 use manipulens::kinematics::{ArmModelKind, Side};
 use manipulens::pipeline::{self, AssessConfig, ImageLogging, Lengths, StopFlag, WorldUp};
 use manipulens::pose::{
-    BlazePose, BlazePoseConfig, OpenPose, OpenPoseConfig, OpenPoseJsonSource, PoseModel,
+    BlazePose, BlazePoseConfig, OneEuroParams, OpenPose, OpenPoseConfig, OpenPoseJsonSource,
+    PoseModel,
 };
 use manipulens::simulate::{heatmap, planar};
 use manipulens::source;
@@ -40,9 +41,44 @@ enum Command {
     /// Simulation studies of the paper.
     #[command(subcommand)]
     Simulate(Simulate),
+    /// The paper's clock-face experiment on captures with ground truth: δr, δl against the
+    /// true ‖Δq‖ with the bundled model and with exact keypoints, plus a noise sweep.
+    Experiment(ExperimentArgs),
     /// Turn a session log (MCAP from `assess`) into a report: HTML page with figures, Markdown
     /// summary, summary.json, optional per-frame CSV; `--compare` for several sessions.
     Report(ReportArgs),
+}
+
+#[derive(Args)]
+struct ExperimentArgs {
+    /// Output folder (experiment.md, experiment.json, session logs under logs/).
+    #[arg(short, long, default_value = "out/experiment")]
+    output: PathBuf,
+    /// A capture with ground truth (repeatable); its ground truth is `<capture>.gt.json` with
+    /// the extension replaced, unless `--gt` gives it (same order).
+    #[arg(long = "capture", required = true)]
+    captures: Vec<PathBuf>,
+    /// Ground-truth JSON of each `--capture`, in the same order.
+    #[arg(long = "gt")]
+    gts: Vec<PathBuf>,
+    /// Arm model: `reduced` (q1, q2, q4; the paper) or `full`.
+    #[arg(long, value_enum, default_value_t = ArmModelKind::Reduced)]
+    model: ArmModelKind,
+    /// Pixel noise levels of the sweep (px, comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "0,0.5,1,2,4")]
+    noise_px: Vec<f64>,
+    /// Depth noise added at every sweep level (mm).
+    #[arg(long, default_value_t = 0.0)]
+    noise_depth_mm: f64,
+    /// Noise draws per level.
+    #[arg(long, default_value_t = 3)]
+    repeats: u32,
+    /// Seed of the noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Skip the bundled pose model (the slow part).
+    #[arg(long)]
+    no_bundled: bool,
 }
 
 #[derive(Args)]
@@ -182,6 +218,16 @@ struct AssessArgs {
     /// Write a faster, seekable log instead of the crash-safe one.
     #[arg(long)]
     no_crash_safe: bool,
+    /// Smooth the subject's 2-D keypoints over time with a One Euro filter (off by default, as
+    /// in the paper).
+    #[arg(long)]
+    smooth: bool,
+    /// One Euro cutoff at rest (Hz); lower = smoother when still.
+    #[arg(long, default_value_t = OneEuroParams::default().min_cutoff_hz, requires = "smooth")]
+    smooth_min_cutoff: f64,
+    /// One Euro speed coefficient (per px/s); higher = less lag when moving.
+    #[arg(long, default_value_t = OneEuroParams::default().beta, requires = "smooth")]
+    smooth_beta: f64,
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -319,8 +365,55 @@ fn run(cli: Cli) -> Result<()> {
         Command::Inspect(args) => inspect(args),
         Command::Assess(args) => assess(args),
         Command::Pose(args) => pose(args),
+        Command::Experiment(args) => experiment(args),
         Command::Report(args) => report(args),
     }
+}
+
+fn experiment(args: ExperimentArgs) -> Result<()> {
+    use manipulens::experiment::{run_experiment, ExperimentPlan};
+    if !args.gts.is_empty() && args.gts.len() != args.captures.len() {
+        bail!(
+            "{} --gt for {} --capture: give one per capture or none",
+            args.gts.len(),
+            args.captures.len()
+        );
+    }
+    if args.noise_px.iter().any(|s| !(s.is_finite() && *s >= 0.0))
+        || !(args.noise_depth_mm.is_finite() && args.noise_depth_mm >= 0.0)
+    {
+        bail!("noise levels must be finite and non-negative");
+    }
+    let captures = args
+        .captures
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let gt = args
+                .gts
+                .get(i)
+                .cloned()
+                .unwrap_or_else(|| c.with_extension("gt.json"));
+            (c.clone(), gt)
+        })
+        .collect();
+    let plan = ExperimentPlan {
+        captures,
+        model: args.model,
+        bundled: !args.no_bundled,
+        pixel_sigmas: args.noise_px.clone(),
+        depth_sigma_m: args.noise_depth_mm / 1000.0,
+        repeats: args.repeats,
+        seed: args.seed,
+        work_dir: args.output.join("logs"),
+    };
+    let result = run_experiment(&plan, &mut |line| info!("{line}"))?;
+    result
+        .write(&args.output)
+        .with_context(|| format!("cannot write {}", args.output.display()))?;
+    println!("{}", result.markdown());
+    println!("written: {}", args.output.join("experiment.md").display());
+    Ok(())
 }
 
 fn report(args: ReportArgs) -> Result<()> {
@@ -404,7 +497,17 @@ fn assess(args: AssessArgs) -> Result<()> {
         lengths: args.lengths,
         crash_safe: !args.no_crash_safe,
         pose_backend: String::new(),
+        smoothing: args.smooth.then_some(OneEuroParams {
+            min_cutoff_hz: args.smooth_min_cutoff,
+            beta: args.smooth_beta,
+            ..OneEuroParams::default()
+        }),
     };
+    if let Some(p) = &config.smoothing {
+        if !(p.min_cutoff_hz > 0.0 && p.min_cutoff_hz.is_finite() && p.beta >= 0.0) {
+            bail!("--smooth-min-cutoff must be positive and --smooth-beta non-negative");
+        }
+    }
     let (mut pose, backend_name): (Box<dyn PoseModel>, String) = match &args.keypoints_json {
         Some(dir) => (
             Box::new(OpenPoseJsonSource::open(dir)?),

@@ -8,7 +8,7 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{mpsc, Arc};
 use std::time::Instant;
 
@@ -23,8 +23,10 @@ use crate::kinematics::{ArmAngles, ArmModel, AssessmentFrame, BodyPoints, Side, 
 use crate::lift::{self, AlignedDepth, DepthSource, Keypoint3d, LiftOptions, SegmentLength};
 use crate::manipulability::{Ellipsoid, Tolerance};
 use crate::pose::{
-    Body25, PoseModel, RgbImage, SelectionPolicy, SubjectSelector, BODY25_LEN, BODY25_NAMES,
+    Body25, KeypointSmoother, OneEuroParams, PoseModel, RgbImage, SelectionPolicy, SubjectSelector,
+    BODY25_LEN, BODY25_NAMES,
 };
+use crate::progress::Progress;
 use crate::sink::foxglove_msgs as fm;
 use crate::sink::{topics, McapSession, SinkError, SinkOptions};
 use crate::source::{self, RgbdFrame, SourceError};
@@ -39,6 +41,8 @@ pub const DEFAULT_FOREARM: f64 = 0.26;
 /// A measured joint more than this (m) in front of its length-constrained placement is taken
 /// to be occluded (the camera saw something in front of it).
 const OCCLUSION_M: f64 = 0.04;
+/// Depth probes per arm segment for the model-based elbow/wrist fit.
+const PROBES_PER_SEGMENT: usize = 4;
 
 /// Failures that end a run (per-frame problems are recorded as statuses instead).
 #[derive(Debug, Error)]
@@ -116,6 +120,8 @@ pub struct AssessConfig {
     pub crash_safe: bool,
     /// Name of the pose backend (for the metadata).
     pub pose_backend: String,
+    /// One Euro smoothing of the subject's 2-D keypoints; `None` = raw detections (the paper).
+    pub smoothing: Option<OneEuroParams>,
 }
 
 /// Set from a signal handler to stop reading and finish the log.
@@ -261,6 +267,8 @@ struct ArmState {
     previous: Option<ArmAngles>,
     /// Distance of last frame's elbow from the camera (m), for temporal continuity.
     previous_elbow_range: Option<f64>,
+    /// Last frame's fitted elbow and wrist ranges (m), for temporal continuity.
+    previous_ranges: Option<(f64, f64)>,
     assessed: u64,
     elbow_constrained: u64,
     per_direction: Vec<DirectionSamples>,
@@ -336,15 +344,21 @@ pub fn run_assess(
     // Built on the first frame, which carries the depth scale.
     let mut align: Option<AlignContext> = None;
 
-    // Reader thread ahead of the pose model.
+    // Reader thread ahead of the pose model; it publishes how much of the input it has read
+    // (f64 bits; NaN when the format cannot tell) for the ETA.
     let (frame_tx, frame_rx) = mpsc::sync_channel::<Result<RgbdFrame, SourceError>>(4);
     let reader_stop = stop.clone();
+    let read_share = Arc::new(AtomicU64::new(f64::NAN.to_bits()));
+    let reader_share = read_share.clone();
     let reader = std::thread::spawn(move || {
         loop {
             if reader_stop.is_set() {
                 break;
             }
-            match src.next_frame() {
+            let next = src.next_frame();
+            let share = src.progress().unwrap_or(f64::NAN);
+            reader_share.store(share.to_bits(), Ordering::Relaxed);
+            match next {
                 Ok(Some(f)) => {
                     if frame_tx.send(Ok(f)).is_err() {
                         break;
@@ -399,6 +413,7 @@ pub fn run_assess(
     });
 
     let mut selector = SubjectSelector::new(SelectionPolicy::default());
+    let mut smoother = config.smoothing.map(KeypointSmoother::new);
     let lift_opts = LiftOptions::default();
     let mut arms: Vec<ArmState> = config
         .arms
@@ -409,6 +424,7 @@ pub fn run_assess(
             fore: SegmentLength::default(),
             previous: None,
             previous_elbow_range: None,
+            previous_ranges: None,
             assessed: 0,
             elbow_constrained: 0,
             per_direction: vec![DirectionSamples::default(); config.assess.directions.len()],
@@ -481,17 +497,27 @@ pub fn run_assess(
             &lift_opts,
             &mut arms,
             &up,
+            smoother.as_mut(),
         )?;
         *counts.entry(out.status.name().to_string()).or_default() += 1;
         if out_tx.send(out).is_err() {
             break;
         }
         if last_progress.elapsed().as_secs_f64() > if is_tty { 0.5 } else { 10.0 } {
-            let fps = frames_in as f64 / started.elapsed().as_secs_f64();
+            let elapsed = started.elapsed().as_secs_f64();
+            let fps = frames_in as f64 / elapsed;
+            let share = f64::from_bits(read_share.load(Ordering::Relaxed));
+            let progress = Progress::new(share, elapsed);
             if is_tty {
-                eprint!("\r  frame {frames_in}  {fps:.1} frames/s   ");
+                eprint!("\r{}", progress.bar(frames_in, fps));
             } else {
-                info!(frames = frames_in, fps = format!("{fps:.1}"), "progress");
+                info!(
+                    frames = frames_in,
+                    fps = format!("{fps:.1}"),
+                    done = progress.percent(),
+                    eta = progress.eta(),
+                    "progress"
+                );
             }
             last_progress = Instant::now();
         }
@@ -593,6 +619,7 @@ fn process_frame(
     lift_opts: &LiftOptions,
     arms: &mut [ArmState],
     up: &Vector3<f64>,
+    mut smoother: Option<&mut KeypointSmoother>,
 ) -> Result<FrameOutput, PipelineError> {
     let ns = (frame.color_timestamp_ms.max(0.0) * 1e6).round() as u64;
     let cal = &frame.calibration;
@@ -638,6 +665,9 @@ fn process_frame(
     let persons = pose.estimate(image)?;
     let bodies: Vec<Body25> = persons.into_iter().map(|p| p.body).collect();
     let Some((subject, _id)) = selector.select(&bodies, w, h) else {
+        if let Some(s) = smoother.as_deref_mut() {
+            s.reset();
+        }
         out.status = Status::NoPerson;
         out.reason = "the pose model found nobody".into();
         for arm in arms.iter() {
@@ -651,7 +681,8 @@ fn process_frame(
         }
         return Ok(out);
     };
-    let body = &bodies[subject];
+    let smoothed = smoother.map(|s| s.smooth(frame.color_timestamp_ms / 1000.0, &bodies[subject]));
+    let body = smoothed.as_ref().unwrap_or(&bodies[subject]);
     out.keypoints2d = Some(
         body.keypoints
             .iter()
@@ -706,7 +737,18 @@ fn process_frame(
     let mut frame_reason = String::new();
     let mut assessed_any = false;
     for arm in arms.iter_mut() {
-        let record = assess_one_arm(frame.index, body, &mut k3, arm, config, &intr, up, &mut out);
+        let record = assess_one_arm(
+            frame.index,
+            body,
+            &mut k3,
+            arm,
+            config,
+            &intr,
+            up,
+            &depth,
+            lift_opts,
+            &mut out,
+        );
         match record {
             Ok(()) => assessed_any = true,
             Err((status, reason)) => {
@@ -742,6 +784,8 @@ fn assess_one_arm(
     config: &AssessConfig,
     intr: &Intrinsics,
     up: &Vector3<f64>,
+    depth: &AlignedDepth,
+    lift_opts: &LiftOptions,
     out: &mut FrameOutput,
 ) -> Result<(), (Status, String)> {
     let (s_i, e_i, w_i) = match arm.side {
@@ -789,7 +833,67 @@ fn assess_one_arm(
     let fore = arm.fore.median(5).unwrap_or(DEFAULT_FOREARM);
     // Keypoints measured in 3D by the pose backend are used as they are.
     let given = k3[e_i].source == DepthSource::Given;
-    if !given {
+    let ray_of = |px: [f64; 2]| {
+        let r = deproject_pixel_to_point(intr, [px[0] as f32, px[1] as f32], 1.0);
+        Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64).normalize()
+    };
+    let pixel = |i: usize| [body.keypoints[i].x as f64, body.keypoints[i].y as f64];
+    let fitted = if given {
+        None
+    } else {
+        // Probes along the 2-D arm: shoulder → elbow → wrist.
+        let (ps, pe, pw) = (pixel(s_i), pixel(e_i), pixel(w_i));
+        let mut probes = Vec::with_capacity(2 * PROBES_PER_SEGMENT + 1);
+        for (a, b, first) in [(ps, pe, 1), (pe, pw, 0)] {
+            for k in first..=PROBES_PER_SEGMENT {
+                let f = k as f64 / PROBES_PER_SEGMENT as f64;
+                let px = [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])];
+                let ray = ray_of(px);
+                let range = lift::depth_at(depth, px[0], px[1], lift_opts).map(|(z, _)| z / ray.z);
+                probes.push(lift::Probe { ray, range });
+            }
+        }
+        let sigma = |a: &SegmentLength| if a.median(5).is_some() { 0.01 } else { 0.03 };
+        let priors = lift::ArmPriors {
+            upper: (upper, sigma(&arm.upper)),
+            fore: (fore, sigma(&arm.fore)),
+            previous: arm.previous_ranges.map(|p| (p, 0.05)),
+            depth_sigma: 0.015,
+        };
+        let obs = lift::ArmObservation {
+            shoulder: s,
+            elbow_ray: ray_of(pe),
+            wrist_ray: ray_of(pw),
+            probes,
+        };
+        lift::fit_arm(&obs, &priors, &lift::ArmShape::default()).map(|f| (obs, f))
+    };
+    if let Some((obs, fit)) = &fitted {
+        // A fitted joint is `measured` when it sits where its own depth put it, else
+        // `constrained` (hidden behind the hand or forearm).
+        for (i, ray, t) in [
+            (e_i, obs.elbow_ray, fit.elbow_range),
+            (w_i, obs.wrist_ray, fit.wrist_range),
+        ] {
+            let p = ray * t;
+            let agrees = k3[i]
+                .vector()
+                .is_some_and(|m| (m.norm() - t).abs() <= OCCLUSION_M);
+            if !agrees && i == e_i {
+                arm.elbow_constrained += 1;
+            }
+            k3[i] = Keypoint3d {
+                position: Some([p.x, p.y, p.z]),
+                source: if agrees {
+                    DepthSource::Measured
+                } else {
+                    DepthSource::Constrained
+                },
+                samples: k3[i].samples,
+            };
+        }
+        arm.previous_ranges = Some((fit.elbow_range, fit.wrist_range));
+    } else if !given {
         // Elbow, then wrist, each on its viewing ray at segment length from its parent; measured
         // depths are lower bounds (see `lift::resolve_on_ray`).
         let ray_of = |i: usize| {
