@@ -13,6 +13,7 @@ pub mod manipulability;
 pub mod pipeline;
 pub mod pose;
 pub mod progress;
+pub mod report;
 pub mod runtime;
 pub mod simulate;
 pub mod sink;

@@ -44,6 +44,9 @@ enum Command {
     /// The paper's clock-face experiment on captures with ground truth: δr, δl against the
     /// true ‖Δq‖ with the bundled model and with exact keypoints, plus a noise sweep.
     Experiment(ExperimentArgs),
+    /// Turn a session log (MCAP from `assess`) into a report: HTML page with figures, Markdown
+    /// summary, summary.json, optional per-frame CSV; `--compare` for several sessions.
+    Report(ReportArgs),
 }
 
 #[derive(Args)]
@@ -76,6 +79,22 @@ struct ExperimentArgs {
     /// Skip the bundled pose model (the slow part).
     #[arg(long)]
     no_bundled: bool,
+}
+
+#[derive(Args)]
+struct ReportArgs {
+    /// The session log (MCAP written by `assess`); may be cut short by a crash.
+    #[arg(required_unless_present = "compare")]
+    session: Option<PathBuf>,
+    /// Output folder (created if missing).
+    #[arg(short, long, default_value = "report")]
+    output: PathBuf,
+    /// Also write the per-frame CSV (one row per frame and arm) and its column documentation.
+    #[arg(long)]
+    csv: bool,
+    /// Compare several session logs side by side (with SESSION, if given, as the first).
+    #[arg(long, num_args = 1.., value_name = "MCAP")]
+    compare: Vec<PathBuf>,
 }
 
 #[derive(Args)]
@@ -347,6 +366,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Assess(args) => assess(args),
         Command::Pose(args) => pose(args),
         Command::Experiment(args) => experiment(args),
+        Command::Report(args) => report(args),
     }
 }
 
@@ -393,6 +413,30 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
         .with_context(|| format!("cannot write {}", args.output.display()))?;
     println!("{}", result.markdown());
     println!("written: {}", args.output.join("experiment.md").display());
+    Ok(())
+}
+
+fn report(args: ReportArgs) -> Result<()> {
+    use manipulens::report;
+    let options = report::ReportOptions { csv: args.csv };
+    let out = if args.compare.is_empty() {
+        let log = args.session.context("a session log is required")?;
+        report::write_report(&log, &args.output, options)?
+    } else {
+        let logs: Vec<PathBuf> = args.session.into_iter().chain(args.compare).collect();
+        report::write_comparison(&logs, &args.output, options)?
+    };
+    for (log, complete, assessed) in &out.sessions {
+        println!(
+            "{}: {} frames assessed{}",
+            log.display(),
+            assessed,
+            if *complete { "" } else { "; INCOMPLETE log" }
+        );
+    }
+    for f in &out.files {
+        println!("wrote {}", f.display());
+    }
     Ok(())
 }
 
