@@ -41,6 +41,9 @@ pub const DEFAULT_FOREARM: f64 = 0.26;
 /// A measured joint more than this (m) in front of its length-constrained placement is taken
 /// to be occluded (the camera saw something in front of it).
 const OCCLUSION_M: f64 = 0.04;
+/// Latitude bands of the logged pseudo-ellipsoid mesh (264 vertices, 528 triangles): smooth
+/// enough on screen at about 14 kB a frame and arm.
+const PSEUDO_MESH_BANDS: usize = 12;
 /// Depth probes per arm segment for the model-based elbow/wrist fit.
 const PROBES_PER_SEGMENT: usize = 4;
 
@@ -996,7 +999,7 @@ fn assess_one_arm(
     let wrist_a = frame_a.rotation.inverse() * (pw - ps);
     let axes_cols = nalgebra::DMatrix::from_fn(3, 3, |r, c| a.axes_a[c][r]);
     if let Ok(ell_a) = Ellipsoid::from_principal(&axes_cols, &a.radii, Tolerance::default()) {
-        if let Ok(mesh) = ell_a.pseudo_mesh(16, [wrist_a.x, wrist_a.y, wrist_a.z]) {
+        if let Ok(mesh) = ell_a.pseudo_mesh(PSEUDO_MESH_BANDS, [wrist_a.x, wrist_a.y, wrist_a.z]) {
             let view = fm::EllipsoidView {
                 id: side,
                 frame_id: &topics::assessment_frame(side),

@@ -242,18 +242,19 @@ pub fn ellipsoid_scene(ns: u64, view: &EllipsoidView) -> SceneUpdate {
         y: 2.0 * view.radii[1],
         z: 2.0 * view.radii[2],
     };
+    // Indexed: each vertex once (a triangle soup would repeat it ~6 times and make the mesh
+    // most of a log's bytes).
     let mesh = view.pseudo_mesh;
-    let mut tri_points = Vec::with_capacity(mesh.triangles.len() * 3);
-    for t in &mesh.triangles {
-        for &i in t {
-            let v = mesh.vertices[i as usize];
-            tri_points.push(Point3 {
-                x: v[0],
-                y: v[1],
-                z: v[2],
-            });
-        }
-    }
+    let tri_points: Vec<Point3> = mesh
+        .vertices
+        .iter()
+        .map(|v| Point3 {
+            x: v[0],
+            y: v[1],
+            z: v[2],
+        })
+        .collect();
+    let tri_indices: Vec<u32> = mesh.triangles.iter().flatten().copied().collect();
     let arrow = |dir: [f64; 3], len: f64, diameter: f64, c: Color| {
         let d = Vector3::from(dir);
         let orient = UnitQuaternion::rotation_between(&Vector3::x(), &d).unwrap_or_else(|| {
@@ -301,6 +302,7 @@ pub fn ellipsoid_scene(ns: u64, view: &EllipsoidView) -> SceneUpdate {
                 triangles: vec![TriangleListPrimitive {
                     pose: Some(pose(Vector3::zeros(), &Rotation3::identity())),
                     points: tri_points,
+                    indices: tri_indices,
                     color: Some(l_color()),
                     ..Default::default()
                 }],
@@ -358,5 +360,44 @@ pub fn log_line(ns: u64, level: LogLevel, message: &str) -> fg::Log {
         message: message.into(),
         name: "manipulens".into(),
         ..Default::default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::manipulability::Ellipsoid;
+
+    #[test]
+    fn the_logged_pseudo_ellipsoid_is_the_mesh_indexed() {
+        let j = Matrix3::new(0.3, 0.1, 0.0, 0.0, 0.25, 0.05, 0.02, 0.0, 0.1);
+        let ell = Ellipsoid::from_jacobian3(&j).unwrap();
+        let mesh = ell.pseudo_mesh(12, [0.1, 0.2, 0.3]).unwrap();
+        let view = EllipsoidView {
+            id: "right",
+            frame_id: "assessment_right",
+            wrist: Vector3::new(0.1, 0.2, 0.3),
+            radii: [0.3, 0.2, 0.1],
+            axes: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            pseudo_mesh: &mesh,
+            directions: vec![],
+        };
+        let scene = ellipsoid_scene(5, &view);
+        let tri = &scene.entities[1].triangles[0];
+        assert_eq!(tri.points.len(), mesh.vertices.len());
+        assert_eq!(tri.indices.len(), 3 * mesh.triangles.len());
+        for (t, idx) in mesh.triangles.iter().zip(tri.indices.chunks(3)) {
+            for (&vi, &li) in t.iter().zip(idx) {
+                let (v, p) = (mesh.vertices[vi as usize], &tri.points[li as usize]);
+                assert_eq!([p.x, p.y, p.z], v);
+            }
+        }
+        let mut bytes = Vec::new();
+        foxglove::Encode::encode(&scene, &mut bytes).unwrap();
+        assert!(
+            bytes.len() < 20_000,
+            "{} bytes per arm and frame",
+            bytes.len()
+        );
     }
 }
