@@ -18,6 +18,8 @@ use manipulens::pose::{
 use manipulens::simulate::{heatmap, planar};
 use manipulens::source;
 
+mod cli_synth;
+
 /// Robust manipulability assessment of human arms from RGB-D captures
 /// (ellipsoid radius r vs pseudo-ellipsoid radius l, Shahriari et al., IROS 2024).
 #[derive(Parser)]
@@ -40,6 +42,9 @@ enum Command {
     /// Simulation studies of the paper.
     #[command(subcommand)]
     Simulate(Simulate),
+    /// Render a synthetic RealSense capture of a humanoid performing a protocol, with ground
+    /// truth (`<output>.gt.json`).
+    Synth(cli_synth::SynthArgs),
 }
 
 #[derive(Args)]
@@ -300,6 +305,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Inspect(args) => inspect(args),
         Command::Assess(args) => assess(args),
         Command::Pose(args) => pose(args),
+        Command::Synth(args) => cli_synth::run(args),
     }
 }
 

@@ -25,7 +25,9 @@ pub mod pairing;
 pub mod pixels;
 pub mod pngdec;
 pub mod realsense_bag;
+pub mod realsense_writer;
 pub mod rosbag1;
+pub mod rosbag1_writer;
 pub mod rosbag2;
 pub mod rosmsg;
 
