@@ -47,7 +47,7 @@ impl StartConfig {
     /// Joint angles (rad) of the configuration.
     pub fn q(self) -> [f64; 4] {
         let d = match self {
-            StartConfig::One => [15.0, 55.0, 0.0, 10.0],
+            StartConfig::One => [0.0, 60.0, 0.0, 25.0],
             StartConfig::Two => [12.0, 5.0, 0.0, 85.0],
         };
         d.map(f64::to_radians)
@@ -218,22 +218,20 @@ pub fn minimum_jerk(tau: f64) -> f64 {
 }
 
 /// Solves the wrist position `target` (B) from `q0`; returns the angles and the final error.
-pub fn solve_ik(
-    arm: &ArmModel,
-    ik: IkModel,
-    q0: &[f64; 4],
-    target: &Vector3<f64>,
-) -> ([f64; 4], f64) {
+///
+/// Newton steps (3×3 solve or minimum-norm), each limited to 0.1 rad and halved until the
+/// error decreases, so the solver stays on the branch it starts on near the singularity.
+pub fn solve_ik(arm: &ArmModel, ik: IkModel, q0: &[f64; 4], target: &Vector3<f64>) -> ([f64; 4], f64) {
+    let error = |q: &[f64; 4]| (target - arm.forward(q).1).norm();
     let mut q = *q0;
-    let mut err = f64::INFINITY;
-    for _ in 0..100 {
-        let (_, w) = arm.forward(&q);
-        let e = target - w;
-        err = e.norm();
+    let mut err = error(&q);
+    for _ in 0..200 {
         if err < 1e-13 {
             break;
         }
+        let e = target - arm.forward(&q).1;
         let j = arm.jacobian_full(&q);
+        let mut dq = [0.0; 4];
         match ik {
             IkModel::Reduced => {
                 let jr = Matrix3::from_columns(&[
@@ -241,23 +239,36 @@ pub fn solve_ik(
                     j.column(1).into_owned(),
                     j.column(3).into_owned(),
                 ]);
-                let dq = jr.lu().solve(&e).unwrap_or_else(|| {
+                let d = jr.lu().solve(&e).unwrap_or_else(|| {
                     // Damped least squares where the 3×3 solve fails (exact singularity).
                     let a = jr * jr.transpose() + Matrix3::identity() * 1e-8;
                     jr.transpose() * a.lu().solve(&e).unwrap_or_default()
                 });
-                q[0] += dq[0];
-                q[1] += dq[1];
-                q[3] += dq[2];
+                dq = [d[0], d[1], 0.0, d[2]];
             }
             IkModel::Full => {
                 let jjt = j * j.transpose() + Matrix3::identity() * 1e-14;
                 let y = jjt.lu().solve(&e).unwrap_or_default();
-                let dq: Vector4<f64> = j.transpose() * y;
-                for (qi, d) in q.iter_mut().zip(dq.iter()) {
-                    *qi += d;
-                }
+                let d: Vector4<f64> = j.transpose() * y;
+                dq.copy_from_slice(d.as_slice());
             }
+        }
+        let big = dq.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let mut alpha = if big > 0.1 { 0.1 / big } else { 1.0 };
+        let mut improved = false;
+        for _ in 0..30 {
+            let cand: [f64; 4] = std::array::from_fn(|k| q[k] + alpha * dq[k]);
+            let ce = error(&cand);
+            if ce < err {
+                q = cand;
+                err = ce;
+                improved = true;
+                break;
+            }
+            alpha *= 0.5;
+        }
+        if !improved {
+            break;
         }
     }
     (q, err)
