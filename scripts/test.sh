@@ -19,3 +19,20 @@ LOG="$(mktemp -d)/sample.mcap"
     --arm both --frames 0:12 --images jpeg >/dev/null
 "$VENV/bin/python" tests/python/validate_mcap.py "$LOG"
 echo "mcap-validation: 1 passed, 0 failed"
+
+# Synthetic captures played back by librealsense itself (pyrealsense2 2.57.7, sensor level and
+# pipeline): frame counts, numbers, timestamps, intrinsics, extrinsics, depth scale, pixels,
+# accelerometer, against the ground truth written next to each capture.
+RSVENV="$MANIPULENS_ROOT/.cache/venv-rs"
+if [[ ! -x "$RSVENV/bin/python" ]]; then
+    python3 -m venv "$RSVENV"
+    "$RSVENV/bin/python" -m pip install --quiet --disable-pip-version-check \
+        pyrealsense2==2.57.7.10387 numpy==2.2.6
+fi
+SYN="$(mktemp -d)"
+./target/release/manipulens synth -o "$SYN/c2.bag" --config 2 --hours 3,9 --frames 16 \
+    --width 320 --height 240 --noise realsense --tilt 8 --seed 7 >/dev/null
+"$RSVENV/bin/python" tests/python/playback_synth.py "$SYN/c2.bag"
+./target/release/manipulens synth -o "$SYN/c1.bag" --config 1 --ik full --hours 6 --frames 12 \
+    --width 424 --height 240 --no-compression --seed 8 >/dev/null
+"$RSVENV/bin/python" tests/python/playback_synth.py "$SYN/c1.bag"

@@ -221,7 +221,12 @@ pub fn minimum_jerk(tau: f64) -> f64 {
 ///
 /// Newton steps (3×3 solve or minimum-norm), each limited to 0.1 rad and halved until the
 /// error decreases, so the solver stays on the branch it starts on near the singularity.
-pub fn solve_ik(arm: &ArmModel, ik: IkModel, q0: &[f64; 4], target: &Vector3<f64>) -> ([f64; 4], f64) {
+pub fn solve_ik(
+    arm: &ArmModel,
+    ik: IkModel,
+    q0: &[f64; 4],
+    target: &Vector3<f64>,
+) -> ([f64; 4], f64) {
     let error = |q: &[f64; 4]| (target - arm.forward(q).1).norm();
     let mut q = *q0;
     let mut err = error(&q);
