@@ -78,6 +78,9 @@ fn main() {
         started.elapsed().as_secs_f64()
     );
     for (cfg, (n, ok)) in per_config {
-        println!("  config {cfg}: {ok}/{n} correct ({:.1} %)", 100.0 * ok as f64 / n.max(1) as f64);
+        println!(
+            "  config {cfg}: {ok}/{n} correct ({:.1} %)",
+            100.0 * ok as f64 / n.max(1) as f64
+        );
     }
 }

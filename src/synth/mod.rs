@@ -272,8 +272,8 @@ pub const LEFT_ARM_REST: [f64; 4] = [
     12.0 * std::f64::consts::PI / 180.0,
 ];
 
-/// Room and light around the subject.
-fn scene_for(dims: &BodyDims, k: &body::Keypoints) -> Scene {
+/// The subject for the given joint centres in its room (floor, back wall), lit.
+pub fn scene_for(dims: &BodyDims, k: &body::Keypoints) -> Scene {
     let mut primitives = body::primitives(dims, k);
     use render::{Material, Primitive};
     primitives.push(Primitive::plane(

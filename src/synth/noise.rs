@@ -2,7 +2,8 @@
 //! of its seed.
 //!
 //! * depth noise: Gaussian with the stereo model `σ(z) = z² · s / (f · B)` (subpixel disparity
-//!   error `s`, depth focal length `f` in pixels, baseline `B`), so it grows with z²;
+//!   error `s`, depth focal length `f` in pixels, baseline `B`), so it grows with z² (drawn as
+//!   an Irwin–Hall approximation of the normal, see [`Rng::normal_fast`]);
 //! * invalid depth at silhouettes: pixels at a depth discontinuity drop out with probability
 //!   `edge_dropout`, and the far surface just left of a near object is lost over the occlusion
 //!   band the stereo baseline implies (`f·B·(1/z_near − 1/z_far)` pixels), as on D4xx cameras
@@ -41,6 +42,13 @@ impl Rng {
     /// Uniform in [0, 1).
     pub fn uniform(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+    /// Approximately standard normal: the Irwin–Hall sum of four 16-bit uniforms, scaled
+    /// (bounded at ±3.46σ; an order of magnitude cheaper than Box–Muller, for pixel noise).
+    pub fn normal_fast(&mut self) -> f64 {
+        let b = self.next_u64();
+        let sum = (b & 0xffff) + ((b >> 16) & 0xffff) + ((b >> 32) & 0xffff) + (b >> 48);
+        (sum as f64 / 65536.0 - 2.0) * 3f64.sqrt()
     }
     /// Standard normal (Box–Muller).
     pub fn normal(&mut self) -> f64 {
@@ -105,32 +113,58 @@ impl Degradations {
     }
 }
 
+/// Runs `f(row_index, row)` over the rows of `data` on a few threads (bands of rows).
+pub(crate) fn par_rows<T: Send>(
+    data: &mut [T],
+    row_len: usize,
+    f: impl Fn(usize, &mut [T]) + Sync,
+) {
+    let rows = data.len() / row_len.max(1);
+    let threads = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+        .clamp(1, 8);
+    let per = rows.div_ceil(threads).max(1);
+    std::thread::scope(|s| {
+        for (b, band) in data.chunks_mut(per * row_len).enumerate() {
+            let f = &f;
+            s.spawn(move || {
+                for (k, row) in band.chunks_mut(row_len).enumerate() {
+                    f(b * per + k, row);
+                }
+            });
+        }
+    });
+}
+
 /// Degrades a depth image in metres in place (0 = invalid). `fx` is the depth focal length.
 pub fn degrade_depth(z: &mut [f32], width: usize, fx: f64, d: &Degradations, seed: u64) {
     let height = z.len() / width;
     let clean = z.to_vec();
+    let clean = &clean;
     let fb = fx * d.baseline_m;
-    for y in 0..height {
+    par_rows(z, width, |y, out| {
         let mut rng = Rng::derive(seed, y as u64 + 1);
         let row = &clean[y * width..(y + 1) * width];
-        let out = &mut z[y * width..(y + 1) * width];
         if d.disparity_subpixel > 0.0 {
             for v in out.iter_mut() {
                 if *v > 0.0 {
                     let zz = f64::from(*v);
                     let sigma = zz * zz * d.disparity_subpixel / fb;
-                    *v = (zz + sigma * rng.normal()).max(0.0) as f32;
+                    *v = (zz + sigma * rng.normal_fast()).max(0.0) as f32;
                 }
             }
         }
         if d.edge_dropout > 0.0 {
+            let up = (y > 0).then(|| &clean[(y - 1) * width..y * width]);
+            let down = (y + 1 < height).then(|| &clean[(y + 1) * width..(y + 2) * width]);
             for x in 0..width {
                 let c = row[x];
                 let disc = |o: f32| (o - c).abs() > 0.04 * c.max(o) || (o == 0.0) != (c == 0.0);
                 let edge = (x > 0 && disc(row[x - 1]))
                     || (x + 1 < width && disc(row[x + 1]))
-                    || (y > 0 && disc(clean[(y - 1) * width + x]))
-                    || (y + 1 < height && disc(clean[(y + 1) * width + x]));
+                    || up.is_some_and(|r| disc(r[x]))
+                    || down.is_some_and(|r| disc(r[x]));
                 if edge && rng.uniform() < d.edge_dropout {
                     out[x] = 0.0;
                 }
@@ -148,7 +182,7 @@ pub fn degrade_depth(z: &mut [f32], width: usize, fx: f64, d: &Degradations, see
                 }
             }
         }
-    }
+    });
     if d.holes_per_frame > 0.0 {
         let mut rng = Rng::derive(seed, 0);
         // Poisson count by inversion.
@@ -185,41 +219,54 @@ pub fn degrade_depth(z: &mut [f32], width: usize, fx: f64, d: &Degradations, see
 /// Degrades an RGB8 image in place.
 pub fn degrade_color(rgb: &mut [u8], width: usize, d: &Degradations, seed: u64) {
     let height = rgb.len() / (3 * width);
-    if d.color_blur && width >= 3 && height >= 3 {
-        let src = rgb.to_vec();
-        let mut tmp = vec![0u16; src.len()];
-        let stride = 3 * width;
-        for y in 0..height {
-            for x in 0..width {
-                let xl = x.saturating_sub(1);
-                let xr = (x + 1).min(width - 1);
-                for c in 0..3 {
-                    let at = |xx: usize| u16::from(src[y * stride + 3 * xx + c]);
-                    tmp[y * stride + 3 * x + c] = at(xl) + 2 * at(x) + at(xr);
-                }
-            }
+    let stride = 3 * width;
+    // Triangular noise (sum of two uniforms, σ = a/√6): cheap and bounded.
+    let a = d.color_noise * 6f64.sqrt();
+    let noise = |y: usize, line: &mut [u8]| {
+        if d.color_noise <= 0.0 {
+            return;
         }
-        for y in 0..height {
+        let mut rng = Rng::derive(seed, 1_000_000 + y as u64);
+        for v in line.iter_mut() {
+            let bits = rng.next_u64();
+            let u1 = (bits & 0xffff_ffff) as f64 / 4_294_967_296.0;
+            let u2 = (bits >> 32) as f64 / 4_294_967_296.0;
+            let n = (u1 + u2 - 1.0) * a;
+            *v = (f64::from(*v) + n + 0.5).clamp(0.0, 255.0) as u8;
+        }
+    };
+    if d.color_blur && width >= 3 && height >= 3 {
+        let mut tmp = vec![0u16; rgb.len()];
+        {
+            let src: &[u8] = rgb;
+            par_rows(&mut tmp, stride, |y, out| {
+                let line = &src[y * stride..(y + 1) * stride];
+                for x in 0..width {
+                    let xl = x.saturating_sub(1);
+                    let xr = (x + 1).min(width - 1);
+                    for c in 0..3 {
+                        out[3 * x + c] = u16::from(line[3 * xl + c])
+                            + 2 * u16::from(line[3 * x + c])
+                            + u16::from(line[3 * xr + c]);
+                    }
+                }
+            });
+        }
+        let tmp = &tmp;
+        par_rows(rgb, stride, |y, out| {
             let yu = y.saturating_sub(1);
             let yd = (y + 1).min(height - 1);
+            let (ru, rc, rd) = (
+                &tmp[yu * stride..(yu + 1) * stride],
+                &tmp[y * stride..(y + 1) * stride],
+                &tmp[yd * stride..(yd + 1) * stride],
+            );
             for i in 0..stride {
-                let s = tmp[yu * stride + i] + 2 * tmp[y * stride + i] + tmp[yd * stride + i];
-                rgb[y * stride + i] = ((s + 8) / 16) as u8;
+                out[i] = ((ru[i] + 2 * rc[i] + rd[i] + 8) / 16) as u8;
             }
-        }
-    }
-    if d.color_noise > 0.0 {
-        // Sum of two uniforms (triangular, σ = a/√6): cheap and bounded.
-        let a = d.color_noise * 6f64.sqrt();
-        for (y, line) in rgb.chunks_mut(3 * width).enumerate() {
-            let mut rng = Rng::derive(seed, 1_000_000 + y as u64);
-            for v in line.iter_mut() {
-                let bits = rng.next_u64();
-                let u1 = (bits & 0xffff_ffff) as f64 / 4_294_967_296.0;
-                let u2 = (bits >> 32) as f64 / 4_294_967_296.0;
-                let n = (u1 + u2 - 1.0) * a;
-                *v = (f64::from(*v) + n).round().clamp(0.0, 255.0) as u8;
-            }
-        }
+            noise(y, out);
+        });
+    } else {
+        par_rows(rgb, stride, noise);
     }
 }

@@ -116,84 +116,174 @@ impl Primitive {
     }
 }
 
-/// Ray `o + t·d`; returns the nearest `t > t_min` and the unit outward normal.
-fn intersect(shape: &Shape, o: &Vector3<f64>, d: &Vector3<f64>) -> Option<(f64, Vector3<f64>)> {
-    const T_MIN: f64 = 1e-4;
-    match *shape {
-        Shape::Sphere { c, r } => {
-            let oc = o - c;
-            let a = d.norm_squared();
-            let b = oc.dot(d);
-            let cc = oc.norm_squared() - r * r;
-            let disc = b * b - a * cc;
-            if disc < 0.0 {
-                return None;
-            }
-            let t = (-b - disc.sqrt()) / a;
-            (t > T_MIN).then(|| (t, (o + d * t - c) / r))
-        }
-        Shape::Capsule { a: pa, b: pb, r } => {
-            // Inigo Quilez's capsule intersection.
-            let ba = pb - pa;
-            let oa = o - pa;
-            let baba = ba.norm_squared();
-            let bard = ba.dot(d);
-            let baoa = ba.dot(&oa);
-            let rdoa = d.dot(&oa);
-            let oaoa = oa.norm_squared();
-            let dd = d.norm_squared();
-            let a = baba * dd - bard * bard;
-            let b = baba * rdoa - baoa * bard;
-            let c = baba * oaoa - baoa * baoa - r * r * baba;
-            let h = b * b - a * c;
-            if h >= 0.0 && a > 1e-18 {
-                let t = (-b - h.sqrt()) / a;
-                let y = baoa + t * bard;
-                if y > 0.0 && y < baba && t > T_MIN {
-                    let p = o + d * t;
-                    let q = pa + ba * (y / baba);
-                    return Some((t, (p - q) / r));
+/// Smallest accepted ray parameter (m of depth).
+const T_MIN: f64 = 1e-4;
+
+/// A primitive with everything that depends only on the ray origin (the camera centre)
+/// precomputed, so a ray costs a few dot products.
+#[derive(Debug, Clone, Copy)]
+enum Prepared {
+    Sphere {
+        oc: Vector3<f64>,
+        cc: f64,
+    },
+    Capsule {
+        ba: Vector3<f64>,
+        oa: Vector3<f64>,
+        baba: f64,
+        baoa: f64,
+        c: f64,
+        /// End caps: (o − centre, |o − centre|² − r²).
+        caps: [(Vector3<f64>, f64); 2],
+    },
+    Ellipsoid {
+        /// diag(1/radii)·Rᵀ.
+        m: Matrix3<f64>,
+        ol: Vector3<f64>,
+        cc: f64,
+    },
+    Plane {
+        n: Vector3<f64>,
+        num: f64,
+    },
+}
+
+/// First root of `a t² + 2 b t + c = 0` beyond T_MIN (∞ if none), the sphere-like case.
+#[inline]
+fn first_root(a: f64, b: f64, c: f64) -> f64 {
+    let disc = b * b - a * c;
+    if disc < 0.0 {
+        return f64::INFINITY;
+    }
+    let t = (-b - disc.sqrt()) / a;
+    if t > T_MIN {
+        t
+    } else {
+        f64::INFINITY
+    }
+}
+
+impl Prepared {
+    fn new(shape: &Shape, o: &Vector3<f64>) -> Self {
+        match *shape {
+            Shape::Sphere { c, r } => {
+                let oc = o - c;
+                Prepared::Sphere {
+                    oc,
+                    cc: oc.norm_squared() - r * r,
                 }
             }
-            // End caps.
-            let mut best: Option<(f64, Vector3<f64>)> = None;
-            for cap in [pa, pb] {
-                if let Some(hit) = intersect(&Shape::Sphere { c: cap, r }, o, d) {
-                    if best.is_none_or(|b| hit.0 < b.0) {
-                        best = Some(hit);
+            Shape::Capsule { a, b, r } => {
+                let ba = b - a;
+                let oa = o - a;
+                let baba = ba.norm_squared();
+                let baoa = ba.dot(&oa);
+                let cap = |p: Vector3<f64>| {
+                    let oc = o - p;
+                    (oc, oc.norm_squared() - r * r)
+                };
+                Prepared::Capsule {
+                    ba,
+                    oa,
+                    baba,
+                    baoa,
+                    c: baba * oa.norm_squared() - baoa * baoa - r * r * baba,
+                    caps: [cap(a), cap(b)],
+                }
+            }
+            Shape::Ellipsoid { c, axes, radii } => {
+                let inv = Matrix3::from_diagonal(&Vector3::new(
+                    1.0 / radii.x,
+                    1.0 / radii.y,
+                    1.0 / radii.z,
+                ));
+                let m = inv * axes.transpose();
+                let ol = m * (o - c);
+                Prepared::Ellipsoid {
+                    m,
+                    ol,
+                    cc: ol.norm_squared() - 1.0,
+                }
+            }
+            Shape::Plane { n, d } => Prepared::Plane {
+                n,
+                num: d - n.dot(o),
+            },
+        }
+    }
+
+    /// Ray parameter of the first hit along `d` (∞ if none).
+    #[inline]
+    fn hit(&self, d: &Vector3<f64>, dd: f64) -> f64 {
+        match self {
+            Prepared::Sphere { oc, cc } => first_root(dd, oc.dot(d), *cc),
+            Prepared::Capsule {
+                ba,
+                oa,
+                baba,
+                baoa,
+                c,
+                caps,
+            } => {
+                // Inigo Quilez's capsule intersection: the cylinder, else the nearer cap.
+                let bard = ba.dot(d);
+                let rdoa = d.dot(oa);
+                let a = baba * dd - bard * bard;
+                let b = baba * rdoa - baoa * bard;
+                let h = b * b - a * c;
+                if h < 0.0 {
+                    return f64::INFINITY;
+                }
+                if a > 1e-18 {
+                    let t = (-b - h.sqrt()) / a;
+                    let y = baoa + t * bard;
+                    if y > 0.0 && y < *baba {
+                        return if t > T_MIN { t } else { f64::INFINITY };
                     }
                 }
+                let t0 = first_root(dd, caps[0].0.dot(d), caps[0].1);
+                let t1 = first_root(dd, caps[1].0.dot(d), caps[1].1);
+                t0.min(t1)
             }
-            best
+            Prepared::Ellipsoid { m, ol, cc } => {
+                let dl = m * d;
+                first_root(dl.norm_squared(), ol.dot(&dl), *cc)
+            }
+            Prepared::Plane { n, num } => {
+                let den = n.dot(d);
+                if den.abs() < 1e-12 {
+                    return f64::INFINITY;
+                }
+                let t = num / den;
+                if t > T_MIN {
+                    t
+                } else {
+                    f64::INFINITY
+                }
+            }
+        }
+    }
+}
+
+/// Unit outward normal of `shape` at its surface point `p`.
+fn normal(shape: &Shape, p: &Vector3<f64>) -> Vector3<f64> {
+    match *shape {
+        Shape::Sphere { c, r } => (p - c) / r,
+        Shape::Capsule { a, b, r } => {
+            let ba = b - a;
+            let h = ((p - a).dot(&ba) / ba.norm_squared()).clamp(0.0, 1.0);
+            (p - (a + ba * h)) / r
         }
         Shape::Ellipsoid { c, axes, radii } => {
-            let rt = axes.transpose();
-            let inv = Vector3::new(1.0 / radii.x, 1.0 / radii.y, 1.0 / radii.z);
-            let ol = (rt * (o - c)).component_mul(&inv);
-            let dl = (rt * d).component_mul(&inv);
-            let a = dl.norm_squared();
-            let b = ol.dot(&dl);
-            let cc = ol.norm_squared() - 1.0;
-            let disc = b * b - a * cc;
-            if disc < 0.0 {
-                return None;
-            }
-            let t = (-b - disc.sqrt()) / a;
-            if t <= T_MIN {
-                return None;
-            }
-            let pl = ol + dl * t;
-            let n = axes * pl.component_mul(&inv);
-            Some((t, n.normalize()))
+            let l = axes.transpose() * (p - c);
+            let g = Vector3::new(
+                l.x / (radii.x * radii.x),
+                l.y / (radii.y * radii.y),
+                l.z / (radii.z * radii.z),
+            );
+            (axes * g).normalize()
         }
-        Shape::Plane { n, d: off } => {
-            let den = n.dot(d);
-            if den.abs() < 1e-12 {
-                return None;
-            }
-            let t = (off - n.dot(o)) / den;
-            (t > T_MIN).then_some((t, n))
-        }
+        Shape::Plane { n, .. } => n,
     }
 }
 
@@ -314,9 +404,14 @@ struct Hit {
     rgb: [f32; 3],
 }
 
-/// Casts every pixel of a camera; `f(row, pixels)` receives finished rows in order per band.
+/// Casts every pixel of a camera into `out` (row-major), bands of rows on parallel threads.
 fn cast(scene: &Scene, cam: &PlacedCamera, shade: bool, out: &mut [Hit]) {
     let tiles = build_tiles(scene, cam);
+    let prepared: Vec<Prepared> = scene
+        .primitives
+        .iter()
+        .map(|p| Prepared::new(&p.shape, &cam.centre))
+        .collect();
     let i = &cam.intrinsics;
     let (w, h) = (i.width as usize, i.height as usize);
     let rot = *cam.rotation.matrix();
@@ -342,6 +437,7 @@ fn cast(scene: &Scene, cam: &PlacedCamera, shade: bool, out: &mut [Hit]) {
             let (band, tail) = rest.split_at_mut(rows * w);
             rest = tail;
             let tiles = &tiles;
+            let prepared = &prepared;
             let start = row0;
             s.spawn(move || {
                 for (ry, line) in band.chunks_mut(w).enumerate() {
@@ -351,35 +447,35 @@ fn cast(scene: &Scene, cam: &PlacedCamera, shade: bool, out: &mut [Hit]) {
                     for (x, px_out) in line.iter_mut().enumerate() {
                         let list = &tiles.lists[trow + x / TILE];
                         let d = rot * Vector3::new((x as f64 - px) / fx, yc, 1.0);
+                        let dd = d.norm_squared();
                         let mut best_t = f64::INFINITY;
-                        let mut best: Option<(usize, Vector3<f64>)> = None;
+                        let mut best = usize::MAX;
                         for &pi in list {
-                            let prim = &scene.primitives[pi as usize];
-                            if let Some((t, n)) = intersect(&prim.shape, &o, &d) {
-                                if t < best_t {
-                                    best_t = t;
-                                    best = Some((pi as usize, n));
-                                }
+                            let t = prepared[pi as usize].hit(&d, dd);
+                            if t < best_t {
+                                best_t = t;
+                                best = pi as usize;
                             }
                         }
-                        *px_out = match best {
-                            None => Hit {
+                        *px_out = if best == usize::MAX {
+                            Hit {
                                 z: 0.0,
                                 rgb: scene.background,
-                            },
-                            Some((pi, n)) => {
-                                let rgb = if shade {
-                                    let n = if n.dot(&d) > 0.0 { -n } else { n };
-                                    let lam = n.dot(&scene.light).max(0.0) as f32;
-                                    let k = scene.ambient + (1.0 - scene.ambient) * lam;
-                                    scene.primitives[pi].material.albedo.map(|a| a * k)
-                                } else {
-                                    [0.0; 3]
-                                };
-                                Hit {
-                                    z: best_t as f32,
-                                    rgb,
-                                }
+                            }
+                        } else {
+                            let rgb = if shade {
+                                let prim = &scene.primitives[best];
+                                let n = normal(&prim.shape, &(o + d * best_t));
+                                let n = if n.dot(&d) > 0.0 { -n } else { n };
+                                let lam = n.dot(&scene.light).max(0.0) as f32;
+                                let k = scene.ambient + (1.0 - scene.ambient) * lam;
+                                prim.material.albedo.map(|a| a * k)
+                            } else {
+                                [0.0; 3]
+                            };
+                            Hit {
+                                z: best_t as f32,
+                                rgb,
                             }
                         };
                     }
@@ -416,7 +512,7 @@ pub fn render_depth_m(scene: &Scene, cam: &PlacedCamera) -> Vec<f32> {
 pub fn quantize_depth(z_m: &[f32], units: f32) -> Vec<u16> {
     z_m.iter()
         .map(|&z| {
-            let raw = (z / units).round();
+            let raw = z / units + 0.5;
             if z > 0.0 && raw < 65535.0 {
                 raw as u16
             } else {
