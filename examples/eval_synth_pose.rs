@@ -31,7 +31,7 @@ fn main() {
     let started = std::time::Instant::now();
     while let Some(f) = src.next_frame().expect("frame") {
         let i = f.index as usize;
-        if i % step != 0 {
+        if !i.is_multiple_of(step) {
             continue;
         }
         let g = &frames[i]["keypoints_2d_color_px"];

@@ -139,8 +139,8 @@ fn true_keypoints_give_back_the_true_angles() {
             );
         }
         let l = angles_from_keypoints(&k, &up, Side::Left).expect("left angles");
-        for j in 0..4 {
-            assert!((l.q[j] - LEFT_ARM_REST[j]).abs() < 1e-9, "left q{}", j + 1);
+        for (j, (got, want)) in l.q.iter().zip(LEFT_ARM_REST).enumerate() {
+            assert!((got - want).abs() < 1e-9, "left q{}", j + 1);
         }
     }
 }

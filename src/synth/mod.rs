@@ -405,7 +405,7 @@ pub fn render_capture(
         let fr = &mut gt.frames[i];
         fr.color_sha256 = hex(&Sha256::digest(&pair.color));
         fr.depth_sha256 = hex(&Sha256::digest(&depth_bytes));
-        if i % 30 == 0 {
+        if i.is_multiple_of(30) {
             tracing::debug!(frame = i, of = n, "rendered");
         }
     }

@@ -377,7 +377,7 @@ pub fn plan(protocol: &Protocol, arm: &ArmModel, fps: u32) -> Result<Motion, Syn
                         let s = minimum_jerk(i as f64 / moves as f64);
                         let target = w0 + nu * (displacement * s);
                         let (qs, err) = solve_ik(arm, *ik, &q, &target);
-                        if !(err < 1e-9) {
+                        if err.is_nan() || err >= 1e-9 {
                             return Err(SynthError::Protocol(format!(
                                 "IK did not converge at hour {h}, s = {s:.3} (error {err:.2e} m): \
                                  the target is out of reach"
