@@ -2,14 +2,13 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::Args;
 use tracing::info;
 
-use manipulens::source::realsense_writer::RealSenseBagWriter;
 use manipulens::source::rosbag1_writer::Compression;
 use manipulens::synth::{
-    self, Degradations, FolderSink, GroundTruth, IkModel, Protocol, Rig, StartConfig, SynthOptions,
+    self, Degradations, GroundTruth, IkModel, Protocol, StartConfig, SynthOptions,
 };
 
 /// Starting configuration(s).
@@ -161,28 +160,16 @@ pub fn run(a: SynthArgs) -> Result<()> {
         seed: a.seed,
         max_frames: a.frames,
     };
-    let rig = Rig::new(&opts);
     let gt = match a.format {
-        FormatArg::Bag => {
-            let mut spec = rig.bag_spec(&opts);
-            if a.no_compression {
-                spec.compression = Compression::None;
-            }
-            let mut w = RealSenseBagWriter::create(&a.output, spec)?;
-            let gt = synth::render_capture(&protocol, &opts, &mut w)?;
-            w.finish()?;
-            gt
-        }
-        FormatArg::Folder => {
-            let mut w = FolderSink::create(&a.output, &rig)?;
-            let gt = synth::render_capture(&protocol, &opts, &mut w)?;
-            w.finish()?;
-            gt
-        }
+        FormatArg::Bag => synth::write_bag(
+            &a.output,
+            &protocol,
+            &opts,
+            a.no_compression.then_some(Compression::None),
+        )?,
+        FormatArg::Folder => synth::write_folder(&a.output, &protocol, &opts)?,
     };
     let gt_path = GroundTruth::path_for(&a.output);
-    gt.write_json(&gt_path)
-        .with_context(|| format!("writing {}", gt_path.display()))?;
     info!(
         frames = gt.n_frames,
         seconds = format!("{:.2}", gt.render_seconds),

@@ -332,3 +332,78 @@ fn image_folder_round_trips_through_the_source_reader() {
     }
     assert_eq!(n, 5);
 }
+
+#[test]
+fn written_extrinsic_is_the_intended_rotation() {
+    // The quaternion written to the bag must describe R itself (not Rᵀ): read back through the
+    // SDK's formula it matches the rig's f64 rotation to f32 precision.
+    let rig = Rig::new(&SynthOptions::default());
+    let back = rig.depth_to_color.rotation_row_major();
+    let want = rig.depth_to_color_rotation;
+    let off = want - want.transpose();
+    assert!(off.amax() > 1e-3, "test needs a non-symmetric rotation");
+    for i in 0..3 {
+        for j in 0..3 {
+            assert!(
+                (f64::from(back[i][j]) - want[(i, j)]).abs() < 1e-6,
+                "R[{i}][{j}]: {} vs {}",
+                back[i][j],
+                want[(i, j)]
+            );
+        }
+    }
+    for (got, want) in rig
+        .depth_to_color
+        .translation
+        .iter()
+        .zip(rig.depth_to_color_translation)
+    {
+        assert!((f64::from(*got) - want).abs() < 1e-7);
+    }
+}
+
+#[test]
+fn cli_writes_the_same_bag_for_the_same_seed() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let run = |name: &str, seed: &str| {
+        let out = dir.path().join(name);
+        let st = std::process::Command::new(env!("CARGO_BIN_EXE_manipulens"))
+            .args(["synth", "--config", "1", "--hours", "6", "--frames", "6"])
+            .args([
+                "--width",
+                "96",
+                "--height",
+                "72",
+                "--noise",
+                "realsense",
+                "--seed",
+                seed,
+            ])
+            .arg("-o")
+            .arg(&out)
+            .output()
+            .expect("run manipulens synth");
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        let gt: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(GroundTruth::path_for(&out)).expect("gt written"),
+        )
+        .expect("gt json");
+        assert_eq!(gt["n_frames"], 6);
+        assert_eq!(
+            gt["frames"][0]["keypoints_2d_color_px"]
+                .as_array()
+                .map(Vec::len),
+            Some(25)
+        );
+        std::fs::read(&out).expect("bag written")
+    };
+    let a = run("a.bag", "5");
+    let b = run("b.bag", "5");
+    let c = run("c.bag", "6");
+    assert!(a == b, "same seed, different bags");
+    assert!(a != c, "different seeds, same bag");
+}

@@ -5,7 +5,8 @@
 //! depth→colour extrinsic watch it ([`Rig`]); a ray caster ([`render`]) produces colour (rgb8)
 //! and depth (z16) frames, optionally degraded like a RealSense ([`noise`]); an accelerometer
 //! stream reports gravity in the depth camera's axes. [`render_capture`] writes everything to a
-//! [`CaptureSink`] (a RealSense ROS1 bag or an image folder) and returns the [`GroundTruth`].
+//! [`CaptureSink`] (a RealSense ROS1 bag or an image folder) and returns the [`GroundTruth`];
+//! [`write_bag`] and [`write_folder`] do that and also write `<capture>.gt.json`.
 //!
 //! The subject stands upright, so its torso frame B and the gravity-aligned assessment frame A
 //! have the same axes (those of the world W, see [`body`]); clock directions are therefore
@@ -412,6 +413,40 @@ pub fn render_capture(
     let secs = started.elapsed().as_secs_f64();
     gt.render_seconds = secs;
     gt.frame_pairs_per_second = if secs > 0.0 { n as f64 / secs } else { 0.0 };
+    Ok(gt)
+}
+
+/// Renders `protocol` into a RealSense bag at `path` and writes `<path>.gt.json`; returns the
+/// ground truth. `compression` overrides the bag's default (LZ4) chunk compression.
+pub fn write_bag(
+    path: &std::path::Path,
+    protocol: &Protocol,
+    opts: &SynthOptions,
+    compression: Option<crate::source::rosbag1_writer::Compression>,
+) -> Result<GroundTruth, SynthError> {
+    let rig = Rig::new(opts);
+    let mut spec = rig.bag_spec(opts);
+    if let Some(c) = compression {
+        spec.compression = c;
+    }
+    let mut w = realsense_writer::RealSenseBagWriter::create(path, spec)?;
+    let gt = render_capture(protocol, opts, &mut w)?;
+    w.finish()?;
+    gt.write_json(&GroundTruth::path_for(path))?;
+    Ok(gt)
+}
+
+/// Renders `protocol` into an image folder at `dir` and writes `<dir>.gt.json`.
+pub fn write_folder(
+    dir: &std::path::Path,
+    protocol: &Protocol,
+    opts: &SynthOptions,
+) -> Result<GroundTruth, SynthError> {
+    let rig = Rig::new(opts);
+    let mut w = FolderSink::create(dir, &rig)?;
+    let gt = render_capture(protocol, opts, &mut w)?;
+    w.finish()?;
+    gt.write_json(&GroundTruth::path_for(dir))?;
     Ok(gt)
 }
 
