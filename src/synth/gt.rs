@@ -14,7 +14,7 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 use super::body::{self, BodyDims};
-use super::protocol::{Motion, Phase, Protocol};
+use super::protocol::{IkModel, Motion, Phase, Protocol};
 use super::{frame_stamp_ns, sdk_timestamp_ms, Rig, SynthError, SynthOptions, COLOR_FRAME0};
 use super::{DEPTH_FRAME0, GRAVITY, LEFT_ARM_REST};
 use crate::assess::{assess_arm, AssessOptions, Direction};
@@ -157,6 +157,69 @@ pub struct SegmentGt {
     pub displacement_m: f64,
 }
 
+/// The protocol as recorded in the ground truth.
+#[derive(Debug, Clone, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum ProtocolGt {
+    /// The paper's clock-face strokes.
+    Paper {
+        /// Configurations in order, with their start angles (degrees).
+        configs: Vec<(u8, [f64; 4])>,
+        /// IK model.
+        ik: IkModel,
+        /// Clock hours.
+        hours: Vec<f64>,
+        /// Hand displacement (m).
+        displacement_m: f64,
+        /// Stroke duration (s).
+        move_s: f64,
+        /// Hold duration (s).
+        hold_s: f64,
+        /// Stroke profile.
+        profile: &'static str,
+        /// How the return stroke is made.
+        return_stroke: &'static str,
+    },
+    /// Joint angles from CSV, linearly interpolated.
+    Csv {
+        /// Number of CSV rows.
+        rows: usize,
+        /// Time span of the rows (s).
+        duration_s: f64,
+    },
+}
+
+impl From<&Protocol> for ProtocolGt {
+    fn from(p: &Protocol) -> Self {
+        match p {
+            Protocol::Paper {
+                configs,
+                ik,
+                hours,
+                displacement,
+                move_s,
+                hold_s,
+            } => ProtocolGt::Paper {
+                configs: configs
+                    .iter()
+                    .map(|c| (c.number(), c.q().map(f64::to_degrees)))
+                    .collect(),
+                ik: *ik,
+                hours: hours.clone(),
+                displacement_m: *displacement,
+                move_s: *move_s,
+                hold_s: *hold_s,
+                profile: "minimum jerk 10t^3 - 15t^4 + 6t^5",
+                return_stroke: "exact time reversal of the outgoing stroke",
+            },
+            Protocol::Joints(rows) => ProtocolGt::Csv {
+                rows: rows.len(),
+                duration_s: rows[rows.len() - 1].0 - rows[0].0,
+            },
+        }
+    }
+}
+
 /// Everything true about a synthetic capture.
 #[derive(Debug, Clone, Serialize)]
 pub struct GroundTruth {
@@ -166,8 +229,8 @@ pub struct GroundTruth {
     pub conventions: std::collections::BTreeMap<&'static str, &'static str>,
     /// Options the capture was made with.
     pub options: SynthOptions,
-    /// Protocol description.
-    pub protocol: String,
+    /// The protocol.
+    pub protocol: ProtocolGt,
     /// Subject dimensions.
     pub subject: BodyDims,
     /// Camera parameters.
@@ -369,7 +432,7 @@ impl GroundTruth {
             .into_iter()
             .collect(),
             options: opts.clone(),
-            protocol: format!("{protocol:?}").chars().take(400).collect(),
+            protocol: ProtocolGt::from(protocol),
             subject: *dims,
             camera: CameraGt {
                 color_intrinsics: rig.color.intrinsics,
