@@ -36,7 +36,7 @@ fn main() {
         }
         let g = &frames[i]["keypoints_2d_color_px"];
         let at = |k: usize| {
-            let p = g[k].as_array().expect("kp");
+            let p = g[manipulens::pose::BODY25_NAMES[k]].as_array().expect("kp");
             (p[0].as_f64().unwrap(), p[1].as_f64().unwrap())
         };
         let img = RgbImage::new(f.color.width, f.color.height, &f.color.data).expect("image");

@@ -395,10 +395,11 @@ fn cli_writes_the_same_bag_for_the_same_seed() {
         assert_eq!(gt["n_frames"], 6);
         assert_eq!(
             gt["frames"][0]["keypoints_2d_color_px"]
-                .as_array()
-                .map(Vec::len),
+                .as_object()
+                .map(|m| m.len()),
             Some(25)
         );
+        assert!(gt["frames"][0]["keypoints_2d_color_px"]["RWrist"].is_array());
         std::fs::read(&out).expect("bag written")
     };
     let a = run("a.bag", "5");

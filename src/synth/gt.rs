@@ -8,6 +8,7 @@
 //! (q1, q2, q4) and over all joints with the true r, l, δr, δl at the stroke's start for the
 //! reduced and the full model (computed by [`crate::assess::assess_arm`] on the true keypoints).
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use nalgebra::Vector3;
@@ -97,10 +98,10 @@ pub struct FrameGt {
     pub q_left_rad: [f64; 4],
     /// IK wrist error (m).
     pub wrist_error_m: f64,
-    /// BODY-25 joint centres in the colour frame (m), in `keypoint_names` order.
-    pub keypoints_3d_color_m: Vec<[f64; 3]>,
-    /// Their colour-image projections (px).
-    pub keypoints_2d_color_px: Vec<[f64; 2]>,
+    /// BODY-25 joint centres in the colour frame (m), by name (as the mannequin fixtures).
+    pub keypoints_3d_color_m: BTreeMap<&'static str, [f64; 3]>,
+    /// Their colour-image projections (px), by name.
+    pub keypoints_2d_color_px: BTreeMap<&'static str, [f64; 2]>,
     /// sha256 of the RGB8 buffer (row-major H×W×3).
     pub color_sha256: String,
     /// sha256 of the Z16 buffer (little-endian H×W).
@@ -129,10 +130,12 @@ pub struct ReferenceGt {
 pub struct SegmentGt {
     /// Configuration.
     pub config: u8,
-    /// Clock hour.
+    /// Clock hour of the stroke pair.
     pub hour: f64,
     /// `out` or `back`.
     pub phase: Phase,
+    /// Clock hour the hand actually moves towards (`hour` out, `hour + 6` back, mod 12).
+    pub direction_hour: f64,
     /// Last frame before the motion.
     pub start_frame: usize,
     /// First frame at the end.
@@ -149,6 +152,10 @@ pub struct SegmentGt {
     pub dq_norm_reduced_rad: f64,
     /// ‖Δq‖ over q1..q4 (rad).
     pub dq_norm_all_rad: f64,
+    /// ‖Δq‖ over q1, q2, q4 (degrees).
+    pub dq_norm_reduced_deg: f64,
+    /// ‖Δq‖ over q1..q4 (degrees).
+    pub dq_norm_all_deg: f64,
     /// Metrics of the reduced model (q1, q2, q4; q3 = 0 as the model defines) at the start.
     pub reference_reduced: Option<ReferenceGt>,
     /// Metrics of the full model at the start.
@@ -226,7 +233,7 @@ pub struct GroundTruth {
     /// [`FORMAT`].
     pub format: &'static str,
     /// Frame and axis conventions.
-    pub conventions: std::collections::BTreeMap<&'static str, &'static str>,
+    pub conventions: BTreeMap<&'static str, &'static str>,
     /// Options the capture was made with.
     pub options: SynthOptions,
     /// The protocol.
@@ -369,8 +376,16 @@ impl GroundTruth {
                     q_right_rad: f.q_right,
                     q_left_rad: LEFT_ARM_REST,
                     wrist_error_m: f.wrist_error_m,
-                    keypoints_2d_color_px: k.iter().map(|p| rig.color.project(p)).collect(),
-                    keypoints_3d_color_m: k.iter().map(arr3).collect(),
+                    keypoints_2d_color_px: BODY25_NAMES
+                        .iter()
+                        .zip(&k)
+                        .map(|(n, p)| (*n, rig.color.project(p)))
+                        .collect(),
+                    keypoints_3d_color_m: BODY25_NAMES
+                        .iter()
+                        .zip(&k)
+                        .map(|(n, p)| (*n, arr3(p)))
+                        .collect(),
                     color_sha256: String::new(),
                     depth_sha256: String::new(),
                 }
@@ -387,6 +402,8 @@ impl GroundTruth {
                 let q0 = motion.frames[s.start_frame].q_right;
                 let q1 = motion.frames[s.end_frame].q_right;
                 let dq: Vec<f64> = (0..4).map(|i| q1[i] - q0[i]).collect();
+                let dq_red = (dq[0].powi(2) + dq[1].powi(2) + dq[3].powi(2)).sqrt();
+                let dq_all = dq.iter().map(|v| v * v).sum::<f64>().sqrt();
                 let k = keypoints_color(rig, dims, &q0, &LEFT_ARM_REST);
                 let nu_b = Vector3::from(s.nu_b);
                 let nu_c = rig.color.rotation.inverse() * nu_b;
@@ -400,8 +417,14 @@ impl GroundTruth {
                     nu_color: arr3(&nu_c),
                     q_start_rad: q0,
                     q_end_rad: q1,
-                    dq_norm_reduced_rad: (dq[0].powi(2) + dq[1].powi(2) + dq[3].powi(2)).sqrt(),
-                    dq_norm_all_rad: dq.iter().map(|v| v * v).sum::<f64>().sqrt(),
+                    dq_norm_reduced_rad: dq_red,
+                    dq_norm_all_rad: dq_all,
+                    dq_norm_reduced_deg: dq_red.to_degrees(),
+                    dq_norm_all_deg: dq_all.to_degrees(),
+                    direction_hour: match s.phase {
+                        Phase::Back => (s.hour + 6.0) % 12.0,
+                        _ => s.hour,
+                    },
                     reference_reduced: reference(
                         &k,
                         &up_c,
