@@ -108,6 +108,15 @@ pub struct FrameGt {
     pub depth_sha256: String,
 }
 
+/// Whole hours as integers (as the mannequin fixtures and the `h3` direction labels have them).
+fn hour_ser<S: serde::Serializer>(h: &f64, s: S) -> Result<S::Ok, S::Error> {
+    if h.fract() == 0.0 && h.abs() < 1e6 {
+        s.serialize_i64(*h as i64)
+    } else {
+        s.serialize_f64(*h)
+    }
+}
+
 /// Reference metrics at a stroke's start.
 #[derive(Debug, Clone, Serialize)]
 pub struct ReferenceGt {
@@ -131,10 +140,12 @@ pub struct SegmentGt {
     /// Configuration.
     pub config: u8,
     /// Clock hour of the stroke pair.
+    #[serde(serialize_with = "hour_ser")]
     pub hour: f64,
     /// `out` or `back`.
     pub phase: Phase,
     /// Clock hour the hand actually moves towards (`hour` out, `hour + 6` back, mod 12).
+    #[serde(serialize_with = "hour_ser")]
     pub direction_hour: f64,
     /// Last frame before the motion.
     pub start_frame: usize,
