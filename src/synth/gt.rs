@@ -144,7 +144,7 @@ pub struct SegmentGt {
     pub hour: f64,
     /// `out` or `back`.
     pub phase: Phase,
-    /// Clock hour the hand actually moves towards (`hour` out, `hour + 6` back, mod 12).
+    /// Clock hour the hand actually moves towards: `hour` out, the opposite hour back (1..=12).
     #[serde(serialize_with = "hour_ser")]
     pub direction_hour: f64,
     /// Last frame before the motion.
@@ -433,7 +433,7 @@ impl GroundTruth {
                     dq_norm_reduced_deg: dq_red.to_degrees(),
                     dq_norm_all_deg: dq_all.to_degrees(),
                     direction_hour: match s.phase {
-                        Phase::Back => (s.hour + 6.0) % 12.0,
+                        Phase::Back => (s.hour + 5.0).rem_euclid(12.0) + 1.0,
                         _ => s.hour,
                     },
                     reference_reduced: reference(
