@@ -18,3 +18,4 @@ pub mod runtime;
 pub mod simulate;
 pub mod sink;
 pub mod source;
+pub mod synth;

@@ -19,6 +19,8 @@ use manipulens::pose::{
 use manipulens::simulate::{heatmap, planar};
 use manipulens::source;
 
+mod cli_synth;
+
 /// Robust manipulability assessment of human arms from RGB-D captures
 /// (ellipsoid radius r vs pseudo-ellipsoid radius l, Shahriari et al., IROS 2024).
 #[derive(Parser)]
@@ -47,6 +49,9 @@ enum Command {
     /// Turn a session log (MCAP from `assess`) into a report: HTML page with figures, Markdown
     /// summary, summary.json, optional per-frame CSV; `--compare` for several sessions.
     Report(ReportArgs),
+    /// Render a synthetic RealSense capture of a humanoid performing a protocol, with ground
+    /// truth (`<output>.gt.json`).
+    Synth(cli_synth::SynthArgs),
 }
 
 #[derive(Args)]
@@ -367,6 +372,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Pose(args) => pose(args),
         Command::Experiment(args) => experiment(args),
         Command::Report(args) => report(args),
+        Command::Synth(args) => cli_synth::run(args),
     }
 }
 

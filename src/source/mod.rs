@@ -28,7 +28,9 @@ pub mod pixels;
 pub mod pngdec;
 pub mod realsense_bag;
 pub mod ros2_driver;
+pub mod realsense_writer;
 pub mod rosbag1;
+pub mod rosbag1_writer;
 pub mod rosbag2;
 pub mod rosmsg;
 
