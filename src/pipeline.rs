@@ -868,12 +868,23 @@ fn assess_one_arm(
             elbow_ray: ray_of(pe),
             wrist_ray: ray_of(pw),
             probes,
+            shoulder_surface: Some(s.norm() - lift::surface_offset_m(s_i)),
         };
         lift::fit_arm(&obs, &priors, &lift::ArmShape::default()).map(|f| (obs, f))
     };
     if let Some((obs, fit)) = &fitted {
         // A fitted joint is `measured` when it sits where its own depth put it, else
-        // `constrained` (hidden behind the hand or forearm).
+        // `constrained` (hidden behind the hand, forearm or raised upper arm).
+        let moved = (fit.shoulder.norm() - s.norm()).abs();
+        k3[s_i] = Keypoint3d {
+            position: Some(fit.shoulder.into()),
+            source: if moved <= OCCLUSION_M {
+                DepthSource::Measured
+            } else {
+                DepthSource::Constrained
+            },
+            samples: k3[s_i].samples,
+        };
         for (i, ray, t) in [
             (e_i, obs.elbow_ray, fit.elbow_range),
             (w_i, obs.wrist_ray, fit.wrist_range),

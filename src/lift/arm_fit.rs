@@ -54,8 +54,12 @@ pub struct Probe {
 /// What the fit knows about one arm in one frame.
 #[derive(Debug, Clone)]
 pub struct ArmObservation {
-    /// Shoulder centre (camera frame, m), held fixed.
+    /// Shoulder centre (camera frame, m): its own depth pushed to the joint centre.
     pub shoulder: Vector3<f64>,
+    /// When set, the shoulder may slide along its ray: the measured surface range at its pixel.
+    /// It cannot be nearer than its surface plus its offset (tight), but may be farther (loose:
+    /// the raised upper arm in front of it hides it).
+    pub shoulder_surface: Option<f64>,
     /// Unit ray through the elbow's pixel.
     pub elbow_ray: Vector3<f64>,
     /// Unit ray through the wrist's pixel.
@@ -77,9 +81,11 @@ pub struct ArmPriors {
     pub depth_sigma: f64,
 }
 
-/// The fitted ranges along the elbow and wrist rays, and the cost reached.
+/// The fitted shoulder, the ranges along the elbow and wrist rays, and the cost reached.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ArmFit {
+    /// Shoulder centre (m): the observation's, or moved along its ray.
+    pub shoulder: Vector3<f64>,
     /// Elbow range (m).
     pub elbow_range: f64,
     /// Wrist range (m).
@@ -148,10 +154,16 @@ fn model_range(
 }
 
 /// Cost of one hypothesis `(te, tw)`.
-fn cost(obs: &ArmObservation, priors: &ArmPriors, shape: &ArmShape, te: f64, tw: f64) -> f64 {
+fn cost(
+    obs: &ArmObservation,
+    priors: &ArmPriors,
+    shape: &ArmShape,
+    s: &Vector3<f64>,
+    te: f64,
+    tw: f64,
+) -> f64 {
     let e = obs.elbow_ray * te;
     let w = obs.wrist_ray * tw;
-    let s = &obs.shoulder;
     let mut c = (((e - s).norm() - priors.upper.0) / priors.upper.1).powi(2)
         + (((w - e).norm() - priors.fore.0) / priors.fore.1).powi(2);
     if let Some(((pe, pw), sigma)) = priors.previous {
@@ -181,10 +193,12 @@ const SPAN: f64 = 1.25;
 
 /// Exhaustive search over `te` in `te_span` and `tw` in `tw_span` (default: the forearm's reach
 /// around each elbow hypothesis), keeping the lowest `(cost, te, tw)` in `best`.
+#[allow(clippy::too_many_arguments)]
 fn grid(
     obs: &ArmObservation,
     priors: &ArmPriors,
     shape: &ArmShape,
+    s: &Vector3<f64>,
     te_span: (f64, f64),
     tw_span: Option<(f64, f64)>,
     step: f64,
@@ -199,7 +213,7 @@ fn grid(
         });
         let mut tw = tw_lo.max(0.1);
         while tw <= tw_hi {
-            let c = cost(obs, priors, shape, te, tw);
+            let c = cost(obs, priors, shape, s, te, tw);
             if c < best.0 {
                 *best = (c, te, tw);
             }
@@ -216,42 +230,116 @@ pub fn fit_arm(obs: &ArmObservation, priors: &ArmPriors, shape: &ArmShape) -> Op
     if !(finite(&obs.shoulder) && finite(&obs.elbow_ray) && finite(&obs.wrist_ray)) {
         return None;
     }
-    let te_mid = obs.elbow_ray.dot(&obs.shoulder);
-    let reach = SPAN * priors.upper.0;
+    let s0 = obs.shoulder;
+    let (te, tw, mut c) = search_elbow_wrist(obs, priors, shape, &s0, None)?;
+    let mut fit = ArmFit {
+        shoulder: s0,
+        elbow_range: te,
+        wrist_range: tw,
+        cost: c,
+    };
+    let Some(surface) = obs.shoulder_surface else {
+        return Some(fit);
+    };
+    // The shoulder may hide behind the raised upper arm: alternate a line search of its range
+    // with the elbow/wrist search until the cost stops falling. Along the line the elbow and
+    // wrist follow on their rays at the segment lengths (the strong priors), else the length
+    // terms would pin the shoulder where it started.
+    let ray = s0.try_normalize(1e-12)?;
+    let ts0 = s0.norm();
+    let shoulder_prior = |ts: f64| {
+        let d = ts - ts0;
+        let sigma = if d < 0.0 { 0.01 } else { 0.08 };
+        (d / sigma).powi(2)
+    };
+    for _ in 0..3 {
+        let (mut best_ts, mut best_c) = (fit.shoulder.norm(), c);
+        let mut near = (fit.elbow_range, fit.wrist_range);
+        let mut ts = (surface - 0.01).max(0.1);
+        while ts <= ts0 + 0.25 {
+            let s = ray * ts;
+            // Candidates: the elbow and wrist where they are, and moved onto their length
+            // spheres (either root).
+            let mut cands = vec![(fit.elbow_range, fit.wrist_range)];
+            for te in super::ray_sphere(&obs.elbow_ray, &s, priors.upper.0) {
+                let e = obs.elbow_ray * te;
+                for tw in super::ray_sphere(&obs.wrist_ray, &e, priors.fore.0) {
+                    cands.push((te, tw));
+                }
+            }
+            for (te, tw) in cands {
+                let cs = cost(obs, priors, shape, &s, te, tw) + shoulder_prior(ts);
+                if cs < best_c {
+                    (best_ts, best_c, near) = (ts, cs, (te, tw));
+                }
+            }
+            ts += 0.005;
+        }
+        if best_c >= c - 1e-9 {
+            break;
+        }
+        // The line's best point, or better nearby off the length spheres.
+        let s = ray * best_ts;
+        let (mut te, mut tw, mut total) = (near.0, near.1, best_c);
+        if let Some((e2, w2, ce)) = search_elbow_wrist(obs, priors, shape, &s, Some(near)) {
+            if ce + shoulder_prior(best_ts) < total {
+                (te, tw, total) = (e2, w2, ce + shoulder_prior(best_ts));
+            }
+        }
+        c = total;
+        fit = ArmFit {
+            shoulder: s,
+            elbow_range: te,
+            wrist_range: tw,
+            cost: c,
+        };
+    }
+    Some(fit)
+}
+
+/// Elbow and wrist ranges for a given shoulder: a coarse grid (over the whole reach, or ±10 cm
+/// around `near`), then finer ones around the best cell. Returns `(te, tw, cost)`.
+fn search_elbow_wrist(
+    obs: &ArmObservation,
+    priors: &ArmPriors,
+    shape: &ArmShape,
+    s: &Vector3<f64>,
+    near: Option<(f64, f64)>,
+) -> Option<(f64, f64, f64)> {
     let mut best = (f64::INFINITY, 0.0, 0.0);
     // 2 cm is fine enough for the coarse pass: the depth residuals vary on the scale of the
     // probes' noise (1.5 cm) and the refinements below reach ±12 mm around the best cell.
-    grid(
-        obs,
-        priors,
-        shape,
-        (te_mid - reach, te_mid + reach),
-        None,
-        0.02,
-        &mut best,
-    );
+    match near {
+        None => {
+            let te_mid = obs.elbow_ray.dot(s);
+            let reach = SPAN * priors.upper.0;
+            let span = (te_mid - reach, te_mid + reach);
+            grid(obs, priors, shape, s, span, None, 0.02, &mut best);
+        }
+        Some((te, tw)) => {
+            let (span, tw_span) = ((te - 0.1, te + 0.1), Some((tw - 0.1, tw + 0.1)));
+            grid(obs, priors, shape, s, span, tw_span, 0.02, &mut best);
+        }
+    }
     if !best.0.is_finite() {
         return None;
     }
     for step in [0.004, 0.001, 0.00025] {
         let (_, te, tw) = best;
         let h = 6.0 * step;
-        let tw_span = Some((tw - h, tw + h));
+        let span = (te - h, te + h);
         grid(
             obs,
             priors,
             shape,
-            (te - h, te + h),
-            tw_span,
+            s,
+            span,
+            Some((tw - h, tw + h)),
             step,
             &mut best,
         );
     }
-    Some(ArmFit {
-        elbow_range: best.1,
-        wrist_range: best.2,
-        cost: best.0,
-    })
+    Some((best.1, best.2, best.0))
 }
 
 #[cfg(test)]
@@ -291,6 +379,7 @@ mod tests {
             elbow_ray: e.normalize(),
             wrist_ray: w.normalize(),
             probes,
+            shoulder_surface: None,
         };
         let priors = ArmPriors {
             upper: ((e - s).norm(), 0.01),
@@ -309,6 +398,55 @@ mod tests {
             "{fit:?} vs {}",
             w.norm()
         );
+    }
+
+    /// Upper arm raised towards the camera: the shoulder's pixel sees the upper arm, so its own
+    /// depth puts it 8 cm too near; the fit must slide it back along its ray.
+    #[test]
+    fn slides_a_shoulder_hidden_by_the_raised_upper_arm() {
+        let shape = ArmShape::default();
+        let s = Vector3::new(-0.17, -0.19, 2.06);
+        let e = Vector3::new(-0.20, -0.05, 1.78);
+        let w = Vector3::new(-0.22, 0.05, 1.58);
+        let probes = probes_between(&s, &e, &w, &shape);
+        let surface = probes[0].range.unwrap();
+        // The pipeline's first guess: the shoulder pixel's surface plus the typical offset.
+        let guess = s.normalize() * (surface + 0.045);
+        assert!(
+            (guess - s).norm() > 0.06,
+            "the test must start from an occluded shoulder"
+        );
+        let obs = ArmObservation {
+            shoulder: guess,
+            elbow_ray: e.normalize(),
+            wrist_ray: w.normalize(),
+            probes: probes[1..].to_vec(),
+            shoulder_surface: Some(surface),
+        };
+        let priors = ArmPriors {
+            upper: ((e - s).norm(), 0.01),
+            fore: ((w - e).norm(), 0.02),
+            previous: None,
+            depth_sigma: 0.015,
+        };
+        let fit = fit_arm(&obs, &priors, &shape).unwrap();
+        assert!(
+            (fit.shoulder - s).norm() < 0.01,
+            "{:?} vs {s:?}",
+            fit.shoulder
+        );
+        assert!((fit.elbow_range - e.norm()).abs() < 0.01, "{fit:?}");
+        // Held fixed, the same observation leaves the shoulder where it was.
+        let fixed = fit_arm(
+            &ArmObservation {
+                shoulder_surface: None,
+                ..obs.clone()
+            },
+            &priors,
+            &shape,
+        )
+        .unwrap();
+        assert_eq!(fixed.shoulder, guess);
     }
 
     fn probes_between(
