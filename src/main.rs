@@ -56,13 +56,27 @@ enum Command {
 
 #[derive(Args)]
 struct ExperimentArgs {
-    /// Output folder (experiment.md, experiment.json, session logs under logs/).
+    /// Output folder (experiment.md, experiment.json, noise_sweep.svg, session logs under
+    /// logs/, synthesised captures under captures/).
     #[arg(short, long, default_value = "out/experiment")]
     output: PathBuf,
-    /// A capture with ground truth (repeatable); its ground truth is `<capture>.gt.json` with
-    /// the extension replaced, unless `--gt` gives it (same order).
-    #[arg(long = "capture", required = true)]
+    /// An existing capture with ground truth (repeatable) instead of synthesising: its ground
+    /// truth is `<capture>.gt.json`, else the name with the extension replaced, unless `--gt`
+    /// gives it (same order).
+    #[arg(long = "capture")]
     captures: Vec<PathBuf>,
+    /// Start configurations to synthesise (each its own capture), when no --capture is given.
+    #[arg(long, value_delimiter = ',', default_value = "1,2")]
+    config: Vec<u8>,
+    /// Inverse kinematics of the synthesised protocol.
+    #[arg(long, value_enum, default_value_t = cli_synth::IkArg::Reduced)]
+    ik: cli_synth::IkArg,
+    /// Synthesised image size "WxH".
+    #[arg(long, default_value = "640x480")]
+    resolution: String,
+    /// RealSense-like degradations of the synthesised images.
+    #[arg(long, value_enum, default_value_t = cli_synth::NoiseArg::Realsense)]
+    render_noise: cli_synth::NoiseArg,
     /// Ground-truth JSON of each `--capture`, in the same order.
     #[arg(long = "gt")]
     gts: Vec<PathBuf>,
@@ -390,19 +404,54 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
     {
         bail!("noise levels must be finite and non-negative");
     }
-    let captures = args
-        .captures
-        .iter()
-        .enumerate()
-        .map(|(i, c)| {
-            let gt = args
-                .gts
-                .get(i)
-                .cloned()
-                .unwrap_or_else(|| c.with_extension("gt.json"));
-            (c.clone(), gt)
-        })
-        .collect();
+    let captures = if args.captures.is_empty() {
+        use manipulens::synth::{Degradations, IkModel, StartConfig, SynthOptions};
+        let configs = args
+            .config
+            .iter()
+            .map(|c| match c {
+                1 => Ok(StartConfig::One),
+                2 => Ok(StartConfig::Two),
+                _ => Err(anyhow::anyhow!("--config takes 1 and/or 2, got {c}")),
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let (w, h) = args
+            .resolution
+            .split_once('x')
+            .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
+            .ok_or_else(|| {
+                anyhow::anyhow!("--resolution must be WxH, got {:?}", args.resolution)
+            })?;
+        let opts = SynthOptions {
+            width: w,
+            height: h,
+            degradations: match args.render_noise {
+                cli_synth::NoiseArg::None => Degradations::none(),
+                cli_synth::NoiseArg::Realsense => Degradations::realsense(),
+            },
+            seed: args.seed,
+            ..SynthOptions::default()
+        };
+        let ik = match args.ik {
+            cli_synth::IkArg::Reduced => IkModel::Reduced,
+            cli_synth::IkArg::Full => IkModel::Full,
+        };
+        info!("synthesising {} capture(s) at {w}x{h}", configs.len());
+        manipulens::experiment::synthesize(&args.output.join("captures"), &configs, ik, &opts)?
+    } else {
+        args.captures
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let gt = args
+                    .gts
+                    .get(i)
+                    .cloned()
+                    .unwrap_or_else(|| manipulens::experiment::ground_truth_path(c));
+                (c.clone(), gt)
+            })
+            .collect()
+    };
     let plan = ExperimentPlan {
         captures,
         model: args.model,

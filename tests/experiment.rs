@@ -92,3 +92,75 @@ fn deviations_grow_with_the_injected_noise() {
         "deviations must grow with the noise"
     );
 }
+
+/// A small synthetic capture of configuration 1 (near the reduced model's singularity).
+fn synth_config1(dir: &Path) -> (std::path::PathBuf, Truth) {
+    use manipulens::synth::{
+        write_bag, Degradations, IkModel, Protocol, StartConfig, SynthOptions,
+    };
+    let mut protocol = Protocol::paper(vec![StartConfig::One], IkModel::Reduced);
+    if let Protocol::Paper { hours, .. } = &mut protocol {
+        *hours = vec![3.0, 6.0, 9.0];
+    }
+    let opts = SynthOptions {
+        width: 320,
+        height: 240,
+        degradations: Degradations::none(),
+        seed: 5,
+        ..SynthOptions::default()
+    };
+    let bag = dir.join("c1.bag");
+    write_bag(&bag, &protocol, &opts, None).unwrap();
+    let truth = Truth::read(&manipulens::experiment::ground_truth_path(&bag)).unwrap();
+    (bag, truth)
+}
+
+#[test]
+fn synthetic_configuration_1_exact_keypoints_recover_delta_r_and_noise_hits_r_harder() {
+    let dir = tempfile::tempdir().unwrap();
+    let (bag, truth) = synth_config1(dir.path());
+    let run = |noise: KeypointNoise, seed: u64, name: &str| {
+        run_capture(
+            &bag,
+            &truth,
+            KeypointChoice::Truth {
+                noise,
+                seed,
+                lift: false,
+            },
+            ArmModelKind::Reduced,
+            &dir.path().join(name),
+        )
+        .unwrap()
+    };
+    let exact = run(KeypointNoise::default(), 1, "exact.mcap");
+    assert_eq!(exact.assessed.0, exact.assessed.1);
+    assert_eq!(exact.segments.len(), 6);
+    for s in &exact.segments {
+        let (got, want) = (s.delta_r_deg.unwrap(), s.delta_r_true_deg.unwrap());
+        assert!(
+            ((got - want) / want).abs() < 1e-6,
+            "hour {} {}: δr {got} vs true {want}",
+            s.hour,
+            s.phase
+        );
+    }
+    // The paper's claim near the singularity: the same keypoint noise moves δr more than δl.
+    let (mut dr, mut dl) = (0.0, 0.0);
+    for seed in 2..5 {
+        let noisy = run(
+            KeypointNoise {
+                pixel_sigma: 2.0,
+                depth_sigma_m: 0.0,
+            },
+            seed,
+            "noisy.mcap",
+        );
+        for (a, b) in exact.segments.iter().zip(&noisy.segments) {
+            dr += (a.delta_r_deg.unwrap() - b.delta_r_deg.unwrap()).abs();
+            dl += (a.delta_l_deg.unwrap() - b.delta_l_deg.unwrap()).abs();
+        }
+    }
+    println!("configuration 1, 2 px: summed |Δδr| {dr:.2}°, |Δδl| {dl:.2}°");
+    assert!(dr > 1.5 * dl, "δr moved {dr:.2}°, δl {dl:.2}°");
+}

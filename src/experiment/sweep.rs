@@ -266,9 +266,26 @@ impl ExperimentResult {
         s
     }
 
-    /// Writes `experiment.md` and `experiment.json` into `dir`.
+    /// Writes `experiment.md`, `experiment.json` and the sweep figure `noise_sweep.svg` into
+    /// `dir`.
     pub fn write(&self, dir: &Path) -> std::io::Result<()> {
         std::fs::create_dir_all(dir)?;
+        let titles: Vec<String> = self
+            .captures
+            .iter()
+            .map(|c| {
+                let name = c.capture.file_name().map_or_else(
+                    || c.capture.display().to_string(),
+                    |n| n.to_string_lossy().into_owned(),
+                );
+                match c.configs.as_slice() {
+                    [one] => format!("configuration {one} ({name})"),
+                    _ => name,
+                }
+            })
+            .collect();
+        let svg = super::plot::sweep_svg(&self.captures, &titles).map_err(std::io::Error::other)?;
+        std::fs::write(dir.join("noise_sweep.svg"), svg)?;
         std::fs::write(dir.join("experiment.md"), self.markdown())?;
         let json = serde_json::to_vec_pretty(self).map_err(std::io::Error::other)?;
         std::fs::write(dir.join("experiment.json"), json)
