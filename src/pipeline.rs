@@ -863,12 +863,15 @@ fn assess_one_arm(
             previous: arm.previous_ranges.map(|p| (p, 0.05)),
             depth_sigma: 0.015,
         };
+        // The last probe sits on the wrist's pixel.
+        let wrist_surface = probes.last().and_then(|p| p.range);
         let obs = lift::ArmObservation {
             shoulder: s,
             elbow_ray: ray_of(pe),
             wrist_ray: ray_of(pw),
             probes,
             shoulder_surface: Some(s.norm() - lift::surface_offset_m(s_i)),
+            wrist_surface,
         };
         lift::fit_arm(&obs, &priors, &lift::ArmShape::default()).map(|f| (obs, f))
     };

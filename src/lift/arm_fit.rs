@@ -60,6 +60,9 @@ pub struct ArmObservation {
     /// It cannot be nearer than its surface plus its offset (tight), but may be farther (loose:
     /// the raised upper arm in front of it hides it).
     pub shoulder_surface: Option<f64>,
+    /// Measured surface range at the wrist's pixel: the wrist can hide behind its own hand,
+    /// but not by more than a hand's length ([`MAX_BEHIND_HAND_M`]).
+    pub wrist_surface: Option<f64>,
     /// Unit ray through the elbow's pixel.
     pub elbow_ray: Vector3<f64>,
     /// Unit ray through the wrist's pixel.
@@ -169,6 +172,12 @@ fn cost(
     if let Some(((pe, pw), sigma)) = priors.previous {
         c += ((te - pe) / sigma).powi(2) + ((tw - pw) / sigma).powi(2);
     }
+    if let Some(m) = obs.wrist_surface {
+        let hidden = tw - m - MAX_BEHIND_HAND_M;
+        if hidden > 0.0 {
+            c += (hidden / 0.02).powi(2);
+        }
+    }
     // An occluder in front of the model is plausible (low cap); the model hiding a surface is
     // not (higher cap), but a probe a few pixels off a thin limb sees what is behind it, so
     // neither may dominate.
@@ -187,6 +196,11 @@ fn cost(
     }
     c
 }
+
+/// How far (m) a wrist may lie behind the surface seen at its pixel: a hand's length (wrist to
+/// fingertips, ~0.19 m for adults) plus its thickness. Without it, a pose model's misplaced
+/// keypoints can make "wrist far behind, hand unexplained" the cheaper hypothesis.
+pub const MAX_BEHIND_HAND_M: f64 = 0.25;
 
 /// The searched ranges reach this many segment lengths either side of the closest approach.
 const SPAN: f64 = 1.25;
@@ -380,6 +394,7 @@ mod tests {
             wrist_ray: w.normalize(),
             probes,
             shoulder_surface: None,
+            wrist_surface: None,
         };
         let priors = ArmPriors {
             upper: ((e - s).norm(), 0.01),
@@ -422,6 +437,7 @@ mod tests {
             wrist_ray: w.normalize(),
             probes: probes[1..].to_vec(),
             shoulder_surface: Some(surface),
+            wrist_surface: None,
         };
         let priors = ArmPriors {
             upper: ((e - s).norm(), 0.01),
@@ -447,6 +463,30 @@ mod tests {
         )
         .unwrap();
         assert_eq!(fixed.shoulder, guess);
+    }
+
+    #[test]
+    fn a_wrist_may_hide_behind_its_hand_but_not_farther() {
+        let obs = ArmObservation {
+            shoulder: Vector3::new(0.0, -0.2, 2.0),
+            shoulder_surface: None,
+            wrist_surface: Some(1.5),
+            elbow_ray: Vector3::new(0.0, 0.0, 1.0),
+            wrist_ray: Vector3::new(0.0, 0.0, 1.0),
+            probes: Vec::new(),
+        };
+        let priors = ArmPriors {
+            upper: (0.3, 1e9),
+            fore: (0.3, 1e9),
+            previous: None,
+            depth_sigma: 0.015,
+        };
+        let shape = ArmShape::default();
+        let s = obs.shoulder;
+        let at = |tw: f64| cost(&obs, &priors, &shape, &s, 2.0, tw);
+        // Within a hand's length behind the surface: free; beyond: (excess / 2 cm)².
+        assert!(at(1.5 + MAX_BEHIND_HAND_M) < 1e-9);
+        assert!((at(1.5 + MAX_BEHIND_HAND_M + 0.04) - 4.0).abs() < 1e-6);
     }
 
     fn probes_between(
