@@ -235,7 +235,7 @@ pub fn describe(col: &str) -> String {
         return format!("joint angle q{i} (rad)");
     }
     if let Some(j) = num("", "_depth") {
-        return format!("where the {j}'s depth came from: measured, constrained (placed at segment length on its viewing ray), given (3-D pose backend)");
+        return format!("where the {j}'s depth came from: measured, constrained (placed on its viewing ray by the arm-model fit, > 4 cm from its own depth), given (3-D pose backend)");
     }
     for a in ["x", "y", "z"] {
         if let Some(j) = num("", &format!("_camera_m_{a}")) {

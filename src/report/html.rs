@@ -207,7 +207,7 @@ pub fn session_page(r: &SessionReport, f: &Figures) -> String {
     if !reasons.rows.is_empty() {
         out.push_str(&table(&reasons, "q"));
     }
-    out.push_str("</div><p class=\"note\">Depth of the arm keypoints in the assessed frames: <i>measured</i> = from the depth image, <i>constrained</i> = placed on the camera ray at the segment length from its parent joint (depth missing or the joint occluded), <i>given</i> = 3-D pose backend.</p>");
+    out.push_str("</div><p class=\"note\">Depth of the arm keypoints in the assessed frames: <i>measured</i> = from the depth image, <i>constrained</i> = placed on its camera ray by the arm-model fit, more than 4 cm from its own depth (the joint hidden behind the hand, forearm or raised upper arm), <i>given</i> = 3-D pose backend.</p>");
     out.push_str(&table(&tables::arm_quality(r), "q"));
     for (a, fig) in r.arms.iter().zip(&f.arms) {
         let _ = write!(out, "<h2>{} arm</h2>", esc(&a.side));
