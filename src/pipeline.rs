@@ -878,24 +878,14 @@ fn assess_one_arm(
     if let Some((obs, fit)) = &fitted {
         // A fitted joint is `measured` when it sits where its own depth put it, else
         // `constrained` (hidden behind the hand, forearm or raised upper arm).
-        let moved = (fit.shoulder.norm() - s.norm()).abs();
-        k3[s_i] = Keypoint3d {
-            position: Some(fit.shoulder.into()),
-            source: if moved <= OCCLUSION_M {
-                DepthSource::Measured
-            } else {
-                DepthSource::Constrained
-            },
-            samples: k3[s_i].samples,
-        };
-        for (i, ray, t) in [
-            (e_i, obs.elbow_ray, fit.elbow_range),
-            (w_i, obs.wrist_ray, fit.wrist_range),
+        for (i, p) in [
+            (s_i, fit.shoulder),
+            (e_i, obs.elbow_ray * fit.elbow_range),
+            (w_i, obs.wrist_ray * fit.wrist_range),
         ] {
-            let p = ray * t;
             let agrees = k3[i]
                 .vector()
-                .is_some_and(|m| (m.norm() - t).abs() <= OCCLUSION_M);
+                .is_some_and(|m| (m.norm() - p.norm()).abs() <= OCCLUSION_M);
             if !agrees && i == e_i {
                 arm.elbow_constrained += 1;
             }
@@ -913,12 +903,7 @@ fn assess_one_arm(
     } else if !given {
         // Elbow, then wrist, each on its viewing ray at segment length from its parent; measured
         // depths are lower bounds (see `lift::resolve_on_ray`).
-        let ray_of = |i: usize| {
-            let kp = &body.keypoints[i];
-            let r = deproject_pixel_to_point(intr, [kp.x, kp.y], 1.0);
-            Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64).normalize()
-        };
-        let (ray_e, ray_w) = (ray_of(e_i), ray_of(w_i));
+        let (ray_e, ray_w) = (ray_of(pixel(e_i)), ray_of(pixel(w_i)));
         let prefer_e = arm.previous_elbow_range.or(Some(s.norm()));
         let elbow = lift::resolve_on_ray(
             &ray_e,
