@@ -9,6 +9,7 @@ use crate::assess::{AssessOptions, Direction};
 use crate::kinematics::{ArmModelKind, Side};
 use crate::pipeline::{self, AssessConfig, ImageLogging, Lengths, StopFlag, WorldUp};
 use crate::pose::PoseModel;
+use crate::report::read::{ArmLog, ArmRecord};
 
 use super::{ExperimentError, KeypointNoise, NoisyTruthPose, Truth};
 
@@ -150,14 +151,29 @@ pub fn run_capture(
     };
     let summary = pipeline::run_assess(&config, pose.as_mut(), &StopFlag::default())
         .map_err(ExperimentError::Assess)?;
-    let records = read_right_arm(log)?;
+    // Read back with the report's reader: the log, not internal structures, is the record.
+    let session = crate::report::read::read_session(log).map_err(|e| ExperimentError::Log {
+        path: log.to_path_buf(),
+        what: e.to_string(),
+    })?;
+    let arm = session.arm("right");
+    let records: BTreeMap<u64, &ArmRecord> = arm
+        .map(|a| {
+            a.records
+                .iter()
+                .filter(|r| r.assessed())
+                .map(|r| (r.frame, r))
+                .collect()
+        })
+        .unwrap_or_default();
+    let num = |rec: &ArmRecord, key: &str| arm.and_then(|a| ArmLog::num(rec, a.column_index(key)));
     let mut errors: [Vec<f64>; 4] = Default::default();
-    for (frame, v) in &records {
+    for (frame, rec) in &records {
         let Some(Some(q)) = truth.q_right.get(*frame as usize) else {
             continue;
         };
         for (k, e) in errors.iter_mut().enumerate() {
-            if let Some(got) = v[format!("q{}_deg", k + 1)].as_f64() {
+            if let Some(got) = num(rec, &format!("q{}_deg", k + 1)) {
                 e.push((got - q[k].to_degrees()).abs());
             }
         }
@@ -173,10 +189,7 @@ pub fn run_capture(
         .map(|s| {
             let label = Direction::hour(s.hour).label;
             let rec = records.get(&s.start_frame);
-            let deg = |key: String| {
-                rec.and_then(|v| v.get(&key))
-                    .and_then(serde_json::Value::as_f64)
-            };
+            let deg = |key: String| rec.and_then(|r| num(r, &key));
             let (dq, true_r) = match model {
                 ArmModelKind::Reduced => (s.dq_reduced_rad, s.delta_r_reduced_rad),
                 ArmModelKind::Full => (s.dq_all_rad, s.delta_r_full_rad),
@@ -205,29 +218,4 @@ pub fn run_capture(
         ),
         angle_errors_deg,
     })
-}
-
-/// The assessed right-arm records of a session log, by frame.
-fn read_right_arm(log: &Path) -> Result<BTreeMap<u64, serde_json::Value>, ExperimentError> {
-    let bad = |what: String| ExperimentError::Log {
-        path: log.to_path_buf(),
-        what,
-    };
-    let bytes = std::fs::read(log).map_err(|e| bad(e.to_string()))?;
-    let topic = crate::sink::topics::arm_topic("right", "assessment");
-    let mut out = BTreeMap::new();
-    for m in mcap::MessageStream::new(&bytes).map_err(|e| bad(e.to_string()))? {
-        let m = m.map_err(|e| bad(e.to_string()))?;
-        if m.channel.topic != topic {
-            continue;
-        }
-        let v: serde_json::Value =
-            serde_json::from_slice(&m.data).map_err(|e| bad(e.to_string()))?;
-        if v["status"] == "assessed" {
-            if let Some(f) = v["frame"].as_u64() {
-                out.insert(f, v);
-            }
-        }
-    }
-    Ok(out)
 }
