@@ -8,8 +8,11 @@
 # 2. builds a Python 3.11 virtualenv (WORKDIR/venv, or $VENV if set) with pinned
 #    tensorflow-cpu / tf2onnx / onnx / onnxruntime;
 # 3. converts the TFLite model with tf2onnx (opset 17);
-# 4. checks the ONNX model against the TFLite interpreter on a real photo crop
-#    (models/verify_blazepose.py) and prints the SHA-256 of the result.
+# 4. keeps only the landmark and presence outputs (models/prune_blazepose.py): ONNX Runtime
+#    would otherwise compute the unused segmentation and heatmap decoders on every frame;
+# 5. checks the ONNX model against the TFLite interpreter on a real photo crop
+#    (models/verify_blazepose.py) and prints the SHA-256 of the result, plain and canonical
+#    (models/canonical_sha256.py).
 #
 # WORKDIR defaults to .work/blazepose-convert in the repository (git-ignored).
 set -euo pipefail
@@ -46,5 +49,15 @@ fi
 "$VENV/bin/python" "$HERE/verify_blazepose.py" package/pose_landmark_full.tflite \
   blazepose_landmark_full.onnx "$PHOTO"
 
-cp blazepose_landmark_full.onnx "$OUT"
-sha256sum package/pose_landmark_full.tflite "$OUT"
+# The converter's own output (blazepose_landmark_full.onnx here, SHA-256 in models/README.md),
+# then the pruned model that is committed.
+"$VENV/bin/python" "$HERE/prune_blazepose.py" blazepose_landmark_full.onnx pruned.onnx
+
+"$VENV/bin/python" "$HERE/verify_blazepose.py" package/pose_landmark_full.tflite \
+  pruned.onnx "$PHOTO"
+
+cp pruned.onnx "$OUT"
+sha256sum package/pose_landmark_full.tflite blazepose_landmark_full.onnx "$OUT"
+# tf2onnx's constant names change from run to run; this hash does not (models/README.md).
+echo "canonical (weights renamed by first use):"
+"$VENV/bin/python" "$HERE/canonical_sha256.py" blazepose_landmark_full.onnx "$OUT"

@@ -3,7 +3,8 @@
 usage: verify_blazepose.py MODEL.tflite MODEL.onnx PHOTO.jpg [x0,y0,side]
 
 Runs both on the same 256x256 RGB crop (float in [0, 1]) of a real photo and prints the
-maximum absolute difference per output; exits non-zero if the landmark or presence outputs
+maximum absolute difference for every output the ONNX model has (the pruned model keeps only
+`Identity` and `Identity_1`); exits non-zero if the landmark or presence outputs
 differ by more than 1e-2 (crop pixels) / 1e-4.
 """
 import sys
@@ -31,7 +32,7 @@ def main() -> int:
     names = [o.name for o in sess.get_outputs()]
     got = dict(zip(names, sess.run(None, {"input_1": x})))
     worst = {}
-    for name in sorted(ref):
+    for name in sorted(got):
         diff = float(np.abs(ref[name] - got[name]).max())
         worst[name] = diff
         print(f"{name}: shape {tuple(got[name].shape)} max|tflite-onnx| = {diff:.3g} "

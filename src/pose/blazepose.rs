@@ -528,6 +528,22 @@ fn check_interface(session: &Session, path: &Path) -> Result<(), PoseError> {
             )));
         }
     }
+    // ONNX Runtime computes every output on every call; an unpruned conversion still works
+    // but pays for the segmentation and heatmap decoders (about 3x the inference time).
+    let unused: Vec<&str> = session
+        .outputs()
+        .iter()
+        .map(|o| o.name())
+        .filter(|n| *n != LANDMARKS_OUTPUT && *n != PRESENCE_OUTPUT)
+        .collect();
+    if !unused.is_empty() {
+        tracing::warn!(
+            model = %path.display(),
+            ?unused,
+            "the model computes outputs manipulens does not read; prune it with \
+             models/prune_blazepose.py for about 3x faster inference"
+        );
+    }
     Ok(())
 }
 
