@@ -11,7 +11,9 @@ use std::time::Instant;
 
 use manipulens::assess::{AssessOptions, Direction};
 use manipulens::kinematics::Side;
-use manipulens::pipeline::{self, AssessConfig, ImageLogging, Lengths, StopFlag, WorldUp};
+use manipulens::pipeline::{
+    self, AssessConfig, DepthImage, ImageLogging, Lengths, StopFlag, WorldUp,
+};
 use manipulens::pose::{BlazePose, PoseModel, RgbImage};
 use manipulens::source;
 
@@ -51,6 +53,7 @@ fn main() {
         frames: None,
         world_up: WorldUp::Auto,
         images: ImageLogging::Jpeg,
+        depth_image: DepthImage::Raw,
         lengths: Lengths::Session,
         crash_safe: true,
         pose_backend: "blazepose-full".into(),

@@ -11,7 +11,9 @@ use std::path::PathBuf;
 
 use manipulens::assess::{AssessOptions, Direction};
 use manipulens::kinematics::Side;
-use manipulens::pipeline::{self, AssessConfig, ImageLogging, Lengths, StopFlag, WorldUp};
+use manipulens::pipeline::{
+    self, AssessConfig, DepthImage, ImageLogging, Lengths, StopFlag, WorldUp,
+};
 use manipulens::pose::{
     BlazePose, BlazePoseConfig, Body25, Keypoint, Person, PoseError, PoseModel, RgbImage,
     BODY25_NAMES,
@@ -149,6 +151,7 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         frames: None,
         world_up: WorldUp::Auto,
         images: ImageLogging::None,
+        depth_image: DepthImage::Raw,
         lengths: Lengths::Session,
         crash_safe: false,
         pose_backend: label.into(),

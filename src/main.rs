@@ -11,7 +11,9 @@ use tracing::info;
 
 use manipulens::assess::{AssessOptions, Direction};
 use manipulens::kinematics::{ArmModelKind, Side};
-use manipulens::pipeline::{self, AssessConfig, ImageLogging, Lengths, StopFlag, WorldUp};
+use manipulens::pipeline::{
+    self, AssessConfig, DepthImage, ImageLogging, Lengths, StopFlag, WorldUp,
+};
 use manipulens::pose::{
     BlazePose, BlazePoseConfig, OneEuroParams, OpenPose, OpenPoseConfig, OpenPoseJsonSource,
     PoseModel,
@@ -225,6 +227,10 @@ struct AssessArgs {
     /// How colour/depth images are logged.
     #[arg(long, value_enum, default_value_t = ImageLogging::Jpeg)]
     images: ImageLogging,
+    /// Depth image in the log: as recorded in the depth camera's frame (the lifting then
+    /// aligns only around the subject), or aligned to colour for the whole frame (slower).
+    #[arg(long, value_enum, default_value_t = DepthImage::Raw)]
+    depth_image: DepthImage,
     /// Segment lengths in the Jacobian: per-session medians or this frame's measurement.
     #[arg(long, value_enum, default_value_t = Lengths::Session)]
     lengths: Lengths,
@@ -549,6 +555,7 @@ fn assess(args: AssessArgs) -> Result<()> {
         frames: args.frames,
         world_up: args.world_up,
         images: args.images,
+        depth_image: args.depth_image,
         lengths: args.lengths,
         crash_safe: !args.no_crash_safe,
         pose_backend: String::new(),

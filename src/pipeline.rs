@@ -18,7 +18,7 @@ use thiserror::Error;
 use tracing::{info, warn};
 
 use crate::assess::{assess_arm, ArmAssessment, AssessOptions};
-use crate::camera::{deproject_pixel_to_point, AlignContext, AlignMethod, Intrinsics};
+use crate::camera::{deproject_pixel_to_point, AlignContext, AlignMethod, Intrinsics, PixelRect};
 use crate::kinematics::{ArmAngles, ArmModel, AssessmentFrame, BodyPoints, Side, TorsoFrame};
 use crate::lift::{self, AlignedDepth, DepthSource, Keypoint3d, LiftOptions, SegmentLength};
 use crate::manipulability::{Ellipsoid, Tolerance};
@@ -90,6 +90,17 @@ pub enum ImageLogging {
     None,
 }
 
+/// Which depth image goes into the log (when images are logged).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum DepthImage {
+    /// As recorded, in the depth camera's own frame (`camera_depth`, with its calibration and
+    /// transform). The lifting then aligns depth to colour only around the subject.
+    Raw,
+    /// Aligned to the colour camera like `rs2::align`, the whole frame every frame (slower).
+    Aligned,
+}
+
 /// Which segment lengths the Jacobian uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
@@ -117,6 +128,8 @@ pub struct AssessConfig {
     pub world_up: WorldUp,
     /// Image logging.
     pub images: ImageLogging,
+    /// Which depth image is logged (ignored for a capture whose depth is already aligned).
+    pub depth_image: DepthImage,
     /// Segment lengths for the Jacobian.
     pub lengths: Lengths,
     /// Crash-safe log (never seeks; chunks closed every second of frames).
@@ -250,7 +263,7 @@ struct FrameOutput {
     ns: u64,
     index: u64,
     color: Option<(u32, u32, Vec<u8>)>,
-    depth_mm: Option<(u32, u32, Vec<u16>)>,
+    depth: Option<DepthOut>,
     intrinsics: Intrinsics,
     keypoints2d: Option<Vec<[f64; 3]>>,
     keypoints3d: Option<Vec<Option<Vector3<f64>>>>,
@@ -260,6 +273,24 @@ struct FrameOutput {
     status: Status,
     reason: String,
     log: Vec<(fm::LogLevel, String)>,
+}
+
+/// A depth image for the log, millimetres, in `frame_id`.
+struct DepthOut {
+    frame_id: &'static str,
+    intrinsics: Intrinsics,
+    mm: Vec<u16>,
+}
+
+/// Raw depth units → millimetres (a copy when the scale is 1 mm, as on RealSense D400).
+fn depth_to_mm(raw: &[u16], scale: f32) -> Vec<u16> {
+    let scale_mm = scale as f64 * 1000.0;
+    if (scale_mm - 1.0).abs() * 65535.0 < 0.5 {
+        return raw.to_vec();
+    }
+    raw.iter()
+        .map(|&v| (v as f64 * scale_mm).round().clamp(0.0, 65535.0) as u16)
+        .collect()
 }
 
 /// Per-arm session state.
@@ -612,6 +643,28 @@ fn file_sha256(path: &std::path::Path) -> std::io::Result<String> {
     Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
 }
 
+/// Colour pixels the lifting may read for this subject: the bounding box of its keypoints
+/// (every depth lookup is a window around a keypoint or a point between two of them), grown
+/// by `margin`.
+fn subject_region(body: &Body25, margin: i32) -> Option<PixelRect> {
+    let present = || body.keypoints.iter().filter(|k| k.is_present());
+    let xs = present().map(|k| k.x);
+    let x0 = xs.clone().fold(f32::INFINITY, f32::min);
+    let x1 = xs.fold(f32::NEG_INFINITY, f32::max);
+    let ys = present().map(|k| k.y);
+    let y0 = ys.clone().fold(f32::INFINITY, f32::min);
+    let y1 = ys.fold(f32::NEG_INFINITY, f32::max);
+    if !(x0.is_finite() && x1.is_finite() && y0.is_finite() && y1.is_finite()) {
+        return None;
+    }
+    Some(PixelRect {
+        x0: x0.floor() as i32 - margin,
+        y0: y0.floor() as i32 - margin,
+        x1: x1.ceil() as i32 + margin,
+        y1: y1.ceil() as i32 + margin,
+    })
+}
+
 #[allow(clippy::too_many_arguments)]
 fn process_frame(
     frame: &RgbdFrame,
@@ -631,7 +684,7 @@ fn process_frame(
         ns,
         index: frame.index,
         color: (config.images != ImageLogging::None).then(|| (w, h, frame.color.data.clone())),
-        depth_mm: None,
+        depth: None,
         intrinsics: cal.color,
         keypoints2d: None,
         keypoints3d: None,
@@ -649,19 +702,42 @@ fn process_frame(
             return Ok(out);
         }
     }
-    let aligned: Vec<u16> = match align {
-        Some(ctx) => ctx
-            .align(&frame.depth.data)
-            .map_err(|e| PipelineError::Config(e.to_string()))?,
-        None => frame.depth.data.clone(),
+    // Depth in the colour camera for the whole frame when it is recorded aligned or an
+    // aligned image is logged; otherwise aligned below, only around the subject.
+    let mut aligned: Option<Vec<u16>> = match align {
+        None => Some(frame.depth.data.clone()),
+        Some(ctx)
+            if config.images != ImageLogging::None && config.depth_image == DepthImage::Aligned =>
+        {
+            Some(
+                ctx.align(&frame.depth.data)
+                    .map_err(|e| PipelineError::Config(e.to_string()))?,
+            )
+        }
+        Some(_) => None,
     };
     if config.images != ImageLogging::None {
-        let scale_mm = frame.depth.scale as f64 * 1000.0;
-        let mm = aligned
-            .iter()
-            .map(|&v| (v as f64 * scale_mm).round().clamp(0.0, 65535.0) as u16)
-            .collect();
-        out.depth_mm = Some((w, h, mm));
+        out.depth = Some(match &aligned {
+            Some(a) => DepthOut {
+                frame_id: topics::CAMERA_FRAME,
+                intrinsics: cal.color,
+                mm: depth_to_mm(a, frame.depth.scale),
+            },
+            None => {
+                let e = &cal.depth_to_color;
+                let r = Matrix3::from_column_slice(&e.rotation.map(|v| v as f64));
+                out.transforms.push((
+                    topics::DEPTH_FRAME.to_string(),
+                    Vector3::from(e.translation.map(|v| v as f64)),
+                    Rotation3::from_matrix_unchecked(r),
+                ));
+                DepthOut {
+                    frame_id: topics::DEPTH_FRAME,
+                    intrinsics: cal.depth,
+                    mm: depth_to_mm(&frame.depth.data, frame.depth.scale),
+                }
+            }
+        });
     }
 
     let image = RgbImage::new(w, h, &frame.color.data)?;
@@ -703,11 +779,29 @@ fn process_frame(
             .collect(),
     );
 
+    let whole = PixelRect {
+        x0: 0,
+        y0: 0,
+        x1: w as i32 - 1,
+        y1: h as i32 - 1,
+    };
+    let valid = match (&aligned, align) {
+        (None, Some(ctx)) => {
+            let region = subject_region(body, lift_opts.window_radius + 2).unwrap_or(whole);
+            aligned = Some(
+                ctx.align_region(&frame.depth.data, region)
+                    .map_err(|e| PipelineError::Config(e.to_string()))?,
+            );
+            region
+        }
+        _ => whole,
+    };
     let depth = AlignedDepth {
         width: w,
         height: h,
-        data: &aligned,
+        data: aligned.as_deref().unwrap_or_default(),
         scale: frame.depth.scale,
+        valid,
     };
     let intr = cal.color;
     let deproject = move |px: [f64; 2], d: f64| {
@@ -1168,11 +1262,30 @@ fn write_frame(
             d,
         ),
     )?;
-    if let Some((w, h, mm)) = &out.depth_mm {
+    if let Some(d) = &out.depth {
+        let k = &d.intrinsics;
+        if d.frame_id != cam {
+            session.write_foxglove(
+                topics::DEPTH_CALIBRATION,
+                ns,
+                &fm::calibration(
+                    ns,
+                    d.frame_id,
+                    k.width,
+                    k.height,
+                    k.fx as f64,
+                    k.fy as f64,
+                    k.ppx as f64,
+                    k.ppy as f64,
+                    model,
+                    k.coeffs.iter().map(|&c| c as f64).collect(),
+                ),
+            )?;
+        }
         session.write_foxglove(
             topics::DEPTH_IMAGE,
             ns,
-            &fm::depth_mm_image(ns, cam, *w, *h, mm),
+            &fm::depth_mm_image(ns, d.frame_id, k.width, k.height, &d.mm),
         )?;
     }
     if let Some(k) = &out.keypoints2d {

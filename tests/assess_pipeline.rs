@@ -7,7 +7,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use foxglove::messages::{CompressedImage, SceneUpdate};
+use foxglove::messages::{
+    CameraCalibration, CompressedImage, FrameTransforms, RawImage, SceneUpdate,
+};
 use foxglove::Decode;
 
 const SAMPLE: &str = concat!(
@@ -147,6 +149,89 @@ fn every_frame_is_accounted_for_and_channels_agree() {
         images.iter().map(|i| i.0).collect::<Vec<_>>(),
         status.iter().map(|s| s.0).collect::<Vec<_>>()
     );
+}
+
+/// The default log holds depth as recorded, in its own frame, and the lifting aligns depth to
+/// colour only around the subject; `--depth-image aligned` aligns whole frames. Every number
+/// derived from depth must be the same either way (the region alignment is exact there), and
+/// the raw image must be the recording's own pixels with the recording's calibration.
+#[test]
+fn raw_depth_logging_gives_the_same_numbers_as_whole_frame_alignment() {
+    let raw_out = tmp("depth_raw.mcap");
+    let aligned_out = tmp("depth_aligned.mcap");
+    for (out, mode) in [(&raw_out, "raw"), (&aligned_out, "aligned")] {
+        let o = assess(&[
+            SAMPLE,
+            "-o",
+            out.to_str().unwrap(),
+            "--frames",
+            "0:60",
+            "--arm",
+            "both",
+            "--depth-image",
+            mode,
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let (raw, _) = read_log(&raw_out);
+    let (aligned, _) = read_log(&aligned_out);
+    let mut assessed = 0;
+    for topic in [
+        "/arm/right/assessment",
+        "/arm/left/assessment",
+        "/arm/right/ellipsoid",
+        "/body/skeleton",
+        "/frame/status",
+    ] {
+        assert_eq!(raw[topic].len(), aligned[topic].len(), "{topic}");
+        for (a, b) in raw[topic].iter().zip(&aligned[topic]) {
+            assert_eq!(a, b, "{topic} differs at t = {}", a.0);
+            if topic == "/arm/right/assessment" && json(&a.1)["status"] == "assessed" {
+                assessed += 1;
+            }
+        }
+    }
+    assert!(assessed >= 40, "only {assessed} frames assessed");
+
+    // Raw: the recording's depth pixels (1 mm units), frame camera_depth, its calibration and
+    // the depth → colour extrinsic as the camera_color → camera_depth transform.
+    let mut src = manipulens::source::open(Path::new(SAMPLE)).unwrap();
+    let calib = src.calibration().clone();
+    let first = src.next_frame().unwrap().unwrap();
+    let img = RawImage::decode(&raw["/camera/depth/image"][0].1[..]).unwrap();
+    assert_eq!(img.frame_id, "camera_depth");
+    assert_eq!(
+        (img.width, img.height),
+        (calib.depth.width, calib.depth.height)
+    );
+    let px: Vec<u16> = img
+        .data
+        .chunks_exact(2)
+        .map(|b| u16::from_le_bytes([b[0], b[1]]))
+        .collect();
+    assert_eq!(px, first.depth.data);
+    let cal = CameraCalibration::decode(&raw["/camera/depth/calibration"][0].1[..]).unwrap();
+    assert_eq!(cal.frame_id, "camera_depth");
+    assert_eq!(cal.k[0], calib.depth.fx as f64);
+    assert_eq!(cal.k[2], calib.depth.ppx as f64);
+    let tf = FrameTransforms::decode(&raw["/tf"][0].1[..]).unwrap();
+    let t = tf
+        .transforms
+        .iter()
+        .find(|t| t.child_frame_id == "camera_depth")
+        .expect("depth frame transform");
+    assert_eq!(t.parent_frame_id, "camera_color");
+    let tr = t.translation.as_ref().unwrap();
+    let e = calib.depth_to_color.translation;
+    assert_eq!([tr.x, tr.y, tr.z], e.map(|v| v as f64));
+    // Aligned: colour-sized, in the colour frame, no depth calibration.
+    let img = RawImage::decode(&aligned["/camera/depth/image"][0].1[..]).unwrap();
+    assert_eq!(img.frame_id, "camera_color");
+    assert_eq!(
+        (img.width, img.height),
+        (calib.color.width, calib.color.height)
+    );
+    assert!(!aligned.contains_key("/camera/depth/calibration"));
 }
 
 #[test]

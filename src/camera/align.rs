@@ -71,6 +71,37 @@ struct Footprint {
     y1: i32,
 }
 
+/// Inclusive rectangle of pixels, `x0..=x1` × `y0..=y1`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PixelRect {
+    /// First column.
+    pub x0: i32,
+    /// First row.
+    pub y0: i32,
+    /// Last column (inclusive).
+    pub x1: i32,
+    /// Last row (inclusive).
+    pub y1: i32,
+}
+
+impl PixelRect {
+    /// The part inside a `width` × `height` image, or `None` if they do not overlap.
+    pub fn clipped(self, width: u32, height: u32) -> Option<PixelRect> {
+        let r = PixelRect {
+            x0: self.x0.max(0),
+            y0: self.y0.max(0),
+            x1: self.x1.min(width as i32 - 1),
+            y1: self.y1.min(height as i32 - 1),
+        };
+        (r.x0 <= r.x1 && r.y0 <= r.y1).then_some(r)
+    }
+
+    /// Whether pixel `(x, y)` is inside.
+    pub fn contains(&self, x: i64, y: i64) -> bool {
+        x >= self.x0 as i64 && x <= self.x1 as i64 && y >= self.y0 as i64 && y <= self.y1 as i64
+    }
+}
+
 /// `f32 → i32` as `cvtps_epi32`/`cvttps_epi32` do: NaN and out-of-range give `i32::MIN`.
 fn sse_to_int(v: f32, truncate: bool) -> i32 {
     let r = if truncate {
@@ -247,24 +278,156 @@ impl AlignContext {
     /// the colour image's size and holds raw depth units (0 = no depth).
     pub fn align(&self, depth: &[u16]) -> Result<Vec<u16>, CameraError> {
         self.check_depth(depth)?;
-        let cw = self.color.width as usize;
         let mut out = vec![0u16; self.color.pixel_count()];
+        let all = PixelRect {
+            x0: 0,
+            y0: 0,
+            x1: self.color.width as i32 - 1,
+            y1: self.color.height as i32 - 1,
+        };
+        let depth_all = PixelRect {
+            x0: 0,
+            y0: 0,
+            x1: self.depth.width as i32 - 1,
+            y1: self.depth.height as i32 - 1,
+        };
+        self.align_into(depth, &mut out, depth_all, all);
+        Ok(out)
+    }
+
+    /// Like [`AlignContext::align`], but exact only inside `region` (colour pixels): the result
+    /// equals the whole-frame alignment there and is 0 elsewhere. Only the depth pixels that
+    /// can reach `region` are mapped, which for a region around a person is a fraction of the
+    /// frame. The candidates are found from the frame's own depth range: at a fixed depth a
+    /// colour pixel maps to one depth pixel, and between the nearest and farthest depth it
+    /// moves along its epipolar segment, so the bounding box of the region's corners mapped at
+    /// both ends (plus the footprint size and two pixels of slack) holds every depth pixel whose
+    /// footprint can touch the region. Overlaps keep the minimum, so which pixels are visited
+    /// does not change the values inside the region.
+    pub fn align_region(&self, depth: &[u16], region: PixelRect) -> Result<Vec<u16>, CameraError> {
+        self.check_depth(depth)?;
+        let mut out = vec![0u16; self.color.pixel_count()];
+        let Some(region) = region.clipped(self.color.width, self.color.height) else {
+            return Ok(out);
+        };
+        let (mut lo, mut hi) = (u16::MAX, 0u16);
+        for &raw in depth {
+            if raw != 0 {
+                lo = lo.min(raw);
+                hi = hi.max(raw);
+            }
+        }
+        if hi == 0 {
+            return Ok(out);
+        }
+        let candidates = self.depth_candidates(
+            region,
+            lo as f32 * self.depth_scale,
+            hi as f32 * self.depth_scale,
+        );
+        match candidates {
+            Some(c) => self.align_into(depth, &mut out, c, region),
+            None => {
+                // Mapping the corners failed (extreme geometry): visit every depth pixel.
+                let all = PixelRect {
+                    x0: 0,
+                    y0: 0,
+                    x1: self.depth.width as i32 - 1,
+                    y1: self.depth.height as i32 - 1,
+                };
+                self.align_into(depth, &mut out, all, region);
+            }
+        }
+        Ok(out)
+    }
+
+    /// The SSE paths project without colour distortion; searches must use the same model.
+    fn search_color_model(&self) -> Intrinsics {
+        let mut color = self.color;
+        if self.method != AlignMethod::Generic
+            && color.model != DistortionModel::ModifiedBrownConrady
+        {
+            color.model = DistortionModel::None;
+        }
+        color
+    }
+
+    /// Colour pixel `(u, v)` seen at depth `z` (m) → depth image coordinates.
+    fn color_to_depth_pixel(&self, color: &Intrinsics, u: f32, v: f32, z: f32) -> [f32; 2] {
+        let p = deproject_pixel_to_point(color, [u, v], z);
+        let q = transform_point_to_point(&self.color_to_depth, p);
+        project_point_to_pixel(&self.depth, q)
+    }
+
+    /// Depth pixels per colour pixel plus slack for rounding and distortion.
+    fn search_margin(&self) -> f32 {
+        let ratio = (self.depth.fx / self.color.fx)
+            .max(self.depth.fy / self.color.fy)
+            .max(1.0);
+        2.0 + 2.0 * ratio
+    }
+
+    /// Depth pixels whose footprint may touch colour `region` for depths in `[min_m, max_m]`.
+    fn depth_candidates(&self, region: PixelRect, min_m: f32, max_m: f32) -> Option<PixelRect> {
+        let color = self.search_color_model();
+        let (z0, z1) = (min_m.max(1e-3), max_m.max(min_m.max(1e-3)));
+        let (mut x0, mut y0, mut x1, mut y1) = (f32::MAX, f32::MAX, f32::MIN, f32::MIN);
+        for (u, v) in [
+            (region.x0, region.y0),
+            (region.x1, region.y0),
+            (region.x0, region.y1),
+            (region.x1, region.y1),
+        ] {
+            for z in [z0, z1] {
+                let p = self.color_to_depth_pixel(&color, u as f32, v as f32, z);
+                if !(p[0].is_finite() && p[1].is_finite()) {
+                    return None;
+                }
+                x0 = x0.min(p[0]);
+                y0 = y0.min(p[1]);
+                x1 = x1.max(p[0]);
+                y1 = y1.max(p[1]);
+            }
+        }
+        let m = self.search_margin();
+        PixelRect {
+            x0: (x0 - m).floor().max(-1.0) as i32,
+            y0: (y0 - m).floor().max(-1.0) as i32,
+            x1: (x1 + m).ceil().min(self.depth.width as f32) as i32,
+            y1: (y1 + m).ceil().min(self.depth.height as f32) as i32,
+        }
+        .clipped(self.depth.width, self.depth.height)
+        .or(Some(PixelRect {
+            x0: 0,
+            y0: 0,
+            x1: -1,
+            y1: -1,
+        }))
+    }
+
+    /// Maps the depth pixels in `from` and writes their footprints, clipped to `to`, into `out`
+    /// (colour-sized), keeping the minimum where footprints overlap.
+    fn align_into(&self, depth: &[u16], out: &mut [u16], from: PixelRect, to: PixelRect) {
+        let cw = self.color.width as usize;
         let dw = self.depth.width as usize;
-        for (i, &raw) in depth.iter().enumerate() {
-            let Some(fp) = self.footprint((i % dw) as i32, (i / dw) as i32, raw) else {
-                continue;
-            };
-            for y in fp.y0..=fp.y1 {
-                let row = y as usize * cw;
-                for x in fp.x0..=fp.x1 {
-                    let o = &mut out[row + x as usize];
-                    if *o == 0 || raw < *o {
-                        *o = raw;
+        for y in from.y0..=from.y1 {
+            let row = &depth[y as usize * dw..(y as usize + 1) * dw];
+            for x in from.x0..=from.x1 {
+                let raw = row[x as usize];
+                let Some(fp) = self.footprint(x, y, raw) else {
+                    continue;
+                };
+                for cy in fp.y0.max(to.y0)..=fp.y1.min(to.y1) {
+                    let orow = cy as usize * cw;
+                    for cx in fp.x0.max(to.x0)..=fp.x1.min(to.x1) {
+                        let o = &mut out[orow + cx as usize];
+                        if *o == 0 || raw < *o {
+                            *o = raw;
+                        }
                     }
                 }
             }
         }
-        Ok(out)
     }
 
     /// The raw depth that [`AlignContext::align`] would put at colour pixel `(u, v)`
@@ -286,28 +449,14 @@ impl AlignContext {
         if u < 0 || v < 0 || u >= self.color.width as i32 || v >= self.color.height as i32 {
             return Ok(None);
         }
-        // The SSE paths project without colour distortion: search with the same model.
-        let mut color = self.color;
-        if self.method != AlignMethod::Generic
-            && color.model != DistortionModel::ModifiedBrownConrady
-        {
-            color.model = DistortionModel::None;
-        }
-        let end = |z: f32| {
-            let p = deproject_pixel_to_point(&color, [u as f32, v as f32], z);
-            let q = transform_point_to_point(&self.color_to_depth, p);
-            project_point_to_pixel(&self.depth, q)
-        };
+        let color = self.search_color_model();
+        let end = |z: f32| self.color_to_depth_pixel(&color, u as f32, v as f32, z);
         let a = end(min_m.max(1e-3));
         let b = end(max_m.max(min_m.max(1e-3)));
         if !(a.iter().chain(b.iter()).all(|v| v.is_finite())) {
             return Ok(None);
         }
-        // Depth pixels per colour pixel, plus slack for rounding and distortion.
-        let ratio = (self.depth.fx / self.color.fx)
-            .max(self.depth.fy / self.color.fy)
-            .max(1.0);
-        let margin = 2.0 + 2.0 * ratio;
+        let margin = self.search_margin();
         let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
         let len2 = dx * dx + dy * dy;
         let dw = self.depth.width as i32;
@@ -435,6 +584,118 @@ mod tests {
                 );
             }
             assert_eq!(ctx.depth_at_color_pixel(&depth, 5, 4, 0.2, 10.0), Ok(None));
+        }
+    }
+
+    /// D435-like pair at 424×240 (depth) and 424×240 (colour, Inverse Brown-Conrady with
+    /// non-zero coefficients), a 15 mm baseline and a small rotation, with a depth frame of
+    /// random surfaces from 0.3 to 4 m and holes: the region alignment equals the whole-frame
+    /// alignment inside every region and is 0 outside it.
+    #[test]
+    fn region_alignment_equals_whole_frame_inside_the_region() {
+        let depth_k = Intrinsics {
+            width: 424,
+            height: 240,
+            fx: 193.25,
+            fy: 193.0,
+            ppx: 212.625,
+            ppy: 118.875,
+            model: DistortionModel::BrownConrady,
+            coeffs: [0.0; 5],
+        };
+        let mut color_k = depth_k;
+        color_k.fx = 308.125;
+        color_k.fy = 308.125;
+        color_k.ppx = 211.75;
+        color_k.ppy = 121.4375;
+        let e = Extrinsics {
+            rotation: [
+                0.9999908,
+                -0.00042400218,
+                -0.0042583356,
+                0.00042762858,
+                0.9999995,
+                0.0008507242,
+                0.004257973,
+                -0.00085253734,
+                0.9999906,
+            ],
+            translation: [0.0147, 0.00012, 0.00031],
+        };
+        let mut seed = 0x2545_f491_u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let mut depth = vec![0u16; 424 * 240];
+        for (i, d) in depth.iter_mut().enumerate() {
+            let (x, y) = ((i % 424) as f32, (i / 424) as f32);
+            // Smooth background, a near blob and random holes.
+            let mut z = 2500.0 + 1500.0 * (x / 60.0).sin() * (y / 40.0).cos();
+            if (x - 200.0).hypot(y - 120.0) < 50.0 {
+                z = 300.0 + (next() % 400) as f32;
+            }
+            *d = if next() % 10 == 0 { 0 } else { z as u16 };
+        }
+        let regions = [
+            PixelRect {
+                x0: 150,
+                y0: 60,
+                x1: 260,
+                y1: 200,
+            },
+            PixelRect {
+                x0: 0,
+                y0: 0,
+                x1: 30,
+                y1: 20,
+            },
+            PixelRect {
+                x0: 400,
+                y0: 200,
+                x1: 500,
+                y1: 300,
+            },
+            PixelRect {
+                x0: 210,
+                y0: 118,
+                x1: 210,
+                y1: 118,
+            },
+        ];
+        for model in [
+            DistortionModel::InverseBrownConrady,
+            DistortionModel::ModifiedBrownConrady,
+        ] {
+            let mut c = color_k;
+            c.model = model;
+            c.coeffs = [0.12, -0.25, 0.001, -0.0007, 0.1];
+            for m in [
+                AlignMethod::Generic,
+                AlignMethod::SdkX86Rounding,
+                AlignMethod::SdkX86Truncating,
+            ] {
+                let ctx = AlignContext::new(depth_k, c, e, 0.001, m);
+                let full = ctx.align(&depth).unwrap();
+                for r in regions {
+                    let part = ctx.align_region(&depth, r).unwrap();
+                    let mut inside = 0;
+                    for (i, (&a, &b)) in full.iter().zip(&part).enumerate() {
+                        let (x, y) = ((i % 424) as i64, (i / 424) as i64);
+                        if r.contains(x, y) {
+                            assert_eq!(a, b, "{model:?} {m:?} {r:?} at ({x},{y})");
+                            inside += (a != 0) as usize;
+                        } else {
+                            assert_eq!(b, 0, "{model:?} {m:?} {r:?} outside at ({x},{y})");
+                        }
+                    }
+                    if r.x1 - r.x0 > 10 {
+                        assert!(inside > 100, "{model:?} {m:?} {r:?}: only {inside} valid");
+                    }
+                }
+            }
         }
     }
 

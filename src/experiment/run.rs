@@ -144,6 +144,7 @@ pub fn run_capture(
         frames: None,
         world_up,
         images: ImageLogging::None,
+        depth_image: crate::pipeline::DepthImage::Raw,
         lengths,
         crash_safe: false,
         pose_backend: pose.name().to_string(),

@@ -20,6 +20,8 @@
 //! see it in the log.
 
 use nalgebra::Vector3;
+
+use crate::camera::PixelRect;
 use serde::Serialize;
 
 pub mod arm_fit;
@@ -76,6 +78,8 @@ pub struct AlignedDepth<'a> {
     pub data: &'a [u16],
     /// Metres per unit (float32 as the SDK computes depth: `raw * scale` in f32).
     pub scale: f32,
+    /// The pixels `data` holds (it was aligned only there); lookups outside find no depth.
+    pub valid: PixelRect,
 }
 
 /// Parameters of the depth lookup.
@@ -133,7 +137,7 @@ pub fn depth_at(depth: &AlignedDepth, u: f64, v: f64, opts: &LiftOptions) -> Opt
         return None;
     }
     let at = |x: i64, y: i64| -> Option<f64> {
-        if x < 0 || y < 0 || x >= w || y >= h {
+        if x < 0 || y < 0 || x >= w || y >= h || !depth.valid.contains(x, y) {
             return None;
         }
         let raw = *depth.data.get((y * w + x) as usize)?;
