@@ -25,22 +25,20 @@ fn main() {
         .unwrap_or_else(|| {
             PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/sample/dev_D1_c2_h369.bag")
         });
-    // Bare model: frames decoded up front, only `estimate` timed.
+    // Bare model: colour frames decoded up front, only `estimate` timed.
     let mut src = source::open(&capture).expect("capture");
     let mut frames = Vec::new();
     while let Some(f) = src.next_frame().expect("frame") {
-        frames.push(f);
+        frames.push((f.color.width, f.color.height, f.color.data));
     }
-    let (w, h) = (frames[0].color.width, frames[0].color.height);
-    let mut model = BlazePose::bundled().expect("bundled model");
-    let t = Instant::now();
-    for f in &frames {
-        let image = RgbImage::new(f.color.width, f.color.height, &f.color.data).unwrap();
-        model.estimate(image).unwrap();
-    }
-    let bare = frames.len() as f64 / t.elapsed().as_secs_f64();
-    drop(frames);
-
+    let (w, h) = (frames[0].0, frames[0].1);
+    // The machine may be shared (a VM with stolen time): alternate the two measurements and
+    // report every round and the best of each.
+    let rounds: usize = std::env::var("MANIPULENS_BENCH_ROUNDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(3);
+    let (mut best_bare, mut best_whole) = (0.0f64, 0.0f64);
     let out = std::env::temp_dir().join("manipulens-bench-pipeline.mcap");
     let config = AssessConfig {
         input: capture.clone(),
@@ -59,17 +57,39 @@ fn main() {
         pose_backend: "blazepose-full".into(),
         smoothing: None,
     };
-    let mut model = BlazePose::bundled().expect("bundled model");
-    let t = Instant::now();
-    let summary = pipeline::run_assess(&config, &mut model, &StopFlag::default()).expect("assess");
-    let whole = summary.frames_in as f64 / t.elapsed().as_secs_f64();
-    let log_mb = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0) as f64 / 1e6;
-    let _ = std::fs::remove_file(&out);
+    for round in 1..=rounds {
+        // The bare model at its fastest: every core, spinning (`Threads::standalone`).
+        let mut model = BlazePose::bundled().expect("bundled model");
+        let t = Instant::now();
+        for (w, h, rgb) in &frames {
+            model.estimate(RgbImage::new(*w, *h, rgb).unwrap()).unwrap();
+        }
+        let bare = frames.len() as f64 / t.elapsed().as_secs_f64();
+
+        let mut model = BlazePose::new(manipulens::pose::BlazePoseConfig {
+            threads: manipulens::runtime::Threads::pipelined(),
+            ..Default::default()
+        })
+        .expect("bundled model");
+        let t = Instant::now();
+        let summary =
+            pipeline::run_assess(&config, &mut model, &StopFlag::default()).expect("assess");
+        let whole = summary.frames_in as f64 / t.elapsed().as_secs_f64();
+        let log_mb = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0) as f64 / 1e6;
+        let _ = std::fs::remove_file(&out);
+        println!(
+            "round {round}: bare BlazePose {bare:.1} frames/s, whole assess (jpeg images) \
+             {whole:.1} frames/s = {:.0} % of bare; log {log_mb:.1} MB",
+            100.0 * whole / bare
+        );
+        best_bare = best_bare.max(bare);
+        best_whole = best_whole.max(whole);
+    }
     println!(
-        "{} ({w}×{h}, {} frames): bare BlazePose {bare:.1} frames/s, whole assess (jpeg images) \
-         {whole:.1} frames/s = {:.0} % of bare; log {log_mb:.1} MB",
+        "{} ({w}×{h}, {} frames), best of {rounds}: bare BlazePose {best_bare:.1} frames/s, \
+         whole assess (jpeg images) {best_whole:.1} frames/s = {:.0} % of bare",
         capture.display(),
-        summary.frames_in,
-        100.0 * whole / bare
+        frames.len(),
+        100.0 * best_whole / best_bare
     );
 }

@@ -151,11 +151,13 @@ struct PoseSelection {
 }
 
 impl PoseSelection {
-    fn build(&self) -> Result<(Box<dyn PoseModel>, String)> {
+    /// The backend, with `threads` for its inference session.
+    fn build(&self, threads: manipulens::runtime::Threads) -> Result<(Box<dyn PoseModel>, String)> {
         Ok(match self.pose {
             Backend::Blazepose => (
                 Box::new(BlazePose::new(BlazePoseConfig {
                     model_path: self.pose_model.clone(),
+                    threads,
                     ..Default::default()
                 })?),
                 "blazepose-full".into(),
@@ -167,6 +169,7 @@ impl PoseSelection {
                         .net_resolution
                         .parse()
                         .map_err(|e| anyhow::anyhow!("--net-resolution: {e}"))?,
+                    threads,
                     ..Default::default()
                 })?),
                 format!("openpose-body25 {}", self.net_resolution),
@@ -502,7 +505,9 @@ fn report(args: ReportArgs) -> Result<()> {
 }
 
 fn pose(args: PoseArgs) -> Result<()> {
-    let (mut backend, name) = args.backend.build()?;
+    let (mut backend, name) = args
+        .backend
+        .build(manipulens::runtime::Threads::standalone())?;
     let results = manipulens::pose::run_on_images(&args.inputs, backend.as_mut(), &args.output)?;
     for r in &results {
         println!(
@@ -575,7 +580,9 @@ fn assess(args: AssessArgs) -> Result<()> {
             Box::new(OpenPoseJsonSource::open(dir)?),
             format!("openpose-json {}", dir.display()),
         ),
-        None => args.backend.build()?,
+        None => args
+            .backend
+            .build(manipulens::runtime::Threads::pipelined())?,
     };
     let config = AssessConfig {
         pose_backend: backend_name,

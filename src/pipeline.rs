@@ -375,8 +375,6 @@ pub fn run_assess(
     let started = Instant::now();
     let mut src = source::open(&config.input)?;
     let calib = src.calibration().clone();
-    // Built on the first frame, which carries the depth scale.
-    let mut align: Option<AlignContext> = None;
 
     // Reader thread ahead of the pose model; it publishes how much of the input it has read
     // (f64 bits; NaN when the format cannot tell) for the ETA.
@@ -384,29 +382,32 @@ pub fn run_assess(
     let reader_stop = stop.clone();
     let read_share = Arc::new(AtomicU64::new(f64::NAN.to_bits()));
     let reader_share = read_share.clone();
-    let reader = std::thread::spawn(move || {
-        loop {
-            if reader_stop.is_set() {
-                break;
-            }
-            let next = src.next_frame();
-            let share = src.progress().unwrap_or(f64::NAN);
-            reader_share.store(share.to_bits(), Ordering::Relaxed);
-            match next {
-                Ok(Some(f)) => {
-                    if frame_tx.send(Ok(f)).is_err() {
+    let reader = std::thread::Builder::new()
+        .name("reader".into())
+        .spawn(move || {
+            loop {
+                if reader_stop.is_set() {
+                    break;
+                }
+                let next = src.next_frame();
+                let share = src.progress().unwrap_or(f64::NAN);
+                reader_share.store(share.to_bits(), Ordering::Relaxed);
+                match next {
+                    Ok(Some(f)) => {
+                        if frame_tx.send(Ok(f)).is_err() {
+                            break;
+                        }
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        let _ = frame_tx.send(Err(e));
                         break;
                     }
                 }
-                Ok(None) => break,
-                Err(e) => {
-                    let _ = frame_tx.send(Err(e));
-                    break;
-                }
             }
-        }
-        src.stats()
-    });
+            src.stats()
+        })
+        .map_err(|e| PipelineError::Config(format!("cannot start the reader thread: {e}")))?;
 
     // Writer thread behind.
     let mut session = McapSession::create(
@@ -434,136 +435,105 @@ pub fn run_assess(
     let (out_tx, out_rx) = mpsc::sync_channel::<FrameOutput>(8);
     let images = config.images;
     let flush_every = 30;
-    let writer = std::thread::spawn(move || -> Result<McapSession, SinkError> {
-        let mut n = 0u64;
-        for out in out_rx {
-            write_frame(&mut session, &out, images)?;
-            n += 1;
-            if n.is_multiple_of(flush_every) {
-                session.flush()?;
+    let writer = std::thread::Builder::new()
+        .name("writer".into())
+        .spawn(move || -> Result<McapSession, SinkError> {
+            let mut n = 0u64;
+            for out in out_rx {
+                write_frame(&mut session, &out, images)?;
+                n += 1;
+                if n.is_multiple_of(flush_every) {
+                    session.flush()?;
+                }
             }
-        }
-        Ok(session)
-    });
+            Ok(session)
+        })
+        .map_err(|e| PipelineError::Config(format!("cannot start the writer thread: {e}")))?;
+
+    // The input's SHA-256 for the metadata, computed while the frames are processed.
+    let hash_input = config.input.clone();
+    let hasher = std::thread::Builder::new()
+        .name("hash".into())
+        .spawn(move || file_sha256(&hash_input))
+        .map_err(|e| PipelineError::Config(format!("cannot start the hash thread: {e}")))?;
 
     let mut selector = SubjectSelector::new(SelectionPolicy::default());
     let mut smoother = config.smoothing.map(KeypointSmoother::new);
-    let lift_opts = LiftOptions::default();
-    let mut arms: Vec<ArmState> = config
-        .arms
-        .iter()
-        .map(|&side| ArmState {
-            side,
-            upper: SegmentLength::default(),
-            fore: SegmentLength::default(),
-            previous: None,
-            previous_elbow_range: None,
-            previous_ranges: None,
-            assessed: 0,
-            elbow_constrained: 0,
-            per_direction: vec![DirectionSamples::default(); config.assess.directions.len()],
-        })
-        .collect();
-    let mut counts: BTreeMap<String, u64> = BTreeMap::new();
     let mut frames_in = 0u64;
-    let mut accel: Vec<(f64, [f32; 3])> = Vec::new();
-    let mut world_up: Option<(Vector3<f64>, &'static str)> = match config.world_up {
-        WorldUp::CameraUpright => Some((Vector3::new(0.0, -1.0, 0.0), "camera_upright")),
-        WorldUp::Vector(v) => Some((Vector3::from(v).normalize(), "given")),
-        _ => None,
-    };
     let mut input_error = None;
     let mut last_progress = Instant::now();
     let is_tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
 
-    for item in frame_rx.iter() {
-        let frame = match item {
-            Ok(f) => f,
-            Err(e) => {
-                warn!("input ended with an error: {e}");
-                input_error = Some(e.to_string());
+    // Lifting and assessment run on their own thread, behind the pose model, so inference
+    // never waits for them.
+    let (det_tx, det_rx) = mpsc::sync_channel::<(RgbdFrame, Detection)>(2);
+    let lifted = std::thread::scope(|scope| -> Result<Lifted, PipelineError> {
+        let calib = &calib;
+        let lift = std::thread::Builder::new()
+            .name("lift".into())
+            .spawn_scoped(scope, move || lift_stage(config, calib, det_rx, out_tx))
+            .map_err(|e| PipelineError::Config(format!("cannot start the lift thread: {e}")))?;
+        let mut pose_error = None;
+        for item in frame_rx.iter() {
+            let frame = match item {
+                Ok(f) => f,
+                Err(e) => {
+                    warn!("input ended with an error: {e}");
+                    input_error = Some(e.to_string());
+                    break;
+                }
+            };
+            frames_in += 1;
+            let detection = match detect(&frame, config, pose, &mut selector, smoother.as_mut()) {
+                Ok(d) => d,
+                Err(e) => {
+                    pose_error = Some(e);
+                    break;
+                }
+            };
+            if det_tx.send((frame, detection)).is_err() {
                 break;
             }
-        };
-        frames_in += 1;
-        accel.extend(frame.accel.iter().map(|s| (s.timestamp_ms, s.xyz)));
-        if world_up.is_none() {
-            let have_accel = !accel.is_empty();
-            let span = accel.last().map_or(0.0, |l| l.0 - accel[0].0);
-            match (config.world_up, have_accel) {
-                (WorldUp::Accelerometer | WorldUp::Auto, true)
-                    if span >= 1000.0 || frames_in >= 30 =>
-                {
-                    world_up =
-                        accel_up(&accel, &calib.depth_to_color).map(|u| (u, "accelerometer"));
+            if last_progress.elapsed().as_secs_f64() > if is_tty { 0.5 } else { 10.0 } {
+                let elapsed = started.elapsed().as_secs_f64();
+                let fps = frames_in as f64 / elapsed;
+                let share = f64::from_bits(read_share.load(Ordering::Relaxed));
+                let progress = Progress::new(share, elapsed);
+                if is_tty {
+                    eprint!("\r{}", progress.bar(frames_in, fps));
+                } else {
+                    info!(
+                        frames = frames_in,
+                        fps = format!("{fps:.1}"),
+                        done = progress.percent(),
+                        eta = progress.eta(),
+                        "progress"
+                    );
                 }
-                (WorldUp::Auto, false) if frames_in > 1 || frame.accel.is_empty() => {
-                    world_up = Some((Vector3::new(0.0, -1.0, 0.0), "camera_upright"));
-                }
-                _ => {}
+                last_progress = Instant::now();
             }
-            if world_up.is_none()
-                && config.world_up == WorldUp::Accelerometer
-                && frames_in > 1
-                && !have_accel
-            {
-                return Err(PipelineError::Config(
-                    "--world-up accelerometer: the capture has no accelerometer stream".into(),
-                ));
+            if stop.is_set() {
+                break;
             }
         }
-        let (up, _) = world_up.unwrap_or((Vector3::new(0.0, -1.0, 0.0), "camera_upright"));
-        if align.is_none() && !calib.depth_aligned_to_color {
-            align = Some(AlignContext::new(
-                calib.depth,
-                calib.color,
-                calib.depth_to_color,
-                frame.depth.scale,
-                AlignMethod::default(),
-            ));
+        drop(det_tx);
+        let lifted = lift
+            .join()
+            .map_err(|_| PipelineError::Config("lift thread panicked".into()))??;
+        match pose_error {
+            Some(e) => Err(e),
+            None => Ok(lifted),
         }
-        let out = process_frame(
-            &frame,
-            config,
-            pose,
-            &mut selector,
-            align.as_ref(),
-            &lift_opts,
-            &mut arms,
-            &up,
-            smoother.as_mut(),
-        )?;
-        *counts.entry(out.status.name().to_string()).or_default() += 1;
-        if out_tx.send(out).is_err() {
-            break;
-        }
-        if last_progress.elapsed().as_secs_f64() > if is_tty { 0.5 } else { 10.0 } {
-            let elapsed = started.elapsed().as_secs_f64();
-            let fps = frames_in as f64 / elapsed;
-            let share = f64::from_bits(read_share.load(Ordering::Relaxed));
-            let progress = Progress::new(share, elapsed);
-            if is_tty {
-                eprint!("\r{}", progress.bar(frames_in, fps));
-            } else {
-                info!(
-                    frames = frames_in,
-                    fps = format!("{fps:.1}"),
-                    done = progress.percent(),
-                    eta = progress.eta(),
-                    "progress"
-                );
-            }
-            last_progress = Instant::now();
-        }
-        if stop.is_set() {
-            break;
-        }
-    }
+    })?;
+    let Lifted {
+        arms,
+        counts,
+        world_up,
+    } = lifted;
     if is_tty {
         eprintln!();
     }
     drop(frame_rx);
-    drop(out_tx);
     let stats = reader
         .join()
         .map_err(|_| PipelineError::Config("reader thread panicked".into()))?;
@@ -582,10 +552,12 @@ pub fn run_assess(
     if let Some(e) = &input_error {
         end.insert("input_error".into(), e.clone());
     }
-    end.insert(
-        "input_sha256".into(),
-        file_sha256(&config.input).unwrap_or_else(|e| format!("unavailable: {e}")),
-    );
+    let sha = match hasher.join() {
+        Ok(Ok(h)) => h,
+        Ok(Err(e)) => format!("unavailable: {e}"),
+        Err(_) => "unavailable: hash thread panicked".into(),
+    };
+    end.insert("input_sha256".into(), sha);
     session.write_metadata("manipulens.end", end)?;
     session.finish()?;
 
@@ -627,6 +599,106 @@ pub fn run_assess(
     })
 }
 
+/// What the lift stage hands back at the end of a run.
+struct Lifted {
+    arms: Vec<ArmState>,
+    counts: BTreeMap<String, u64>,
+    world_up: Option<(Vector3<f64>, &'static str)>,
+}
+
+/// The lift stage: world up, depth alignment, lifting and assessment of every detected frame,
+/// in order; each frame's output goes to the writer.
+fn lift_stage(
+    config: &AssessConfig,
+    calib: &crate::source::Calibration,
+    frames: mpsc::Receiver<(RgbdFrame, Detection)>,
+    out_tx: mpsc::SyncSender<FrameOutput>,
+) -> Result<Lifted, PipelineError> {
+    let lift_opts = LiftOptions::default();
+    // Built on the first frame, which carries the depth scale.
+    let mut align: Option<AlignContext> = None;
+    let mut arms: Vec<ArmState> = config
+        .arms
+        .iter()
+        .map(|&side| ArmState {
+            side,
+            upper: SegmentLength::default(),
+            fore: SegmentLength::default(),
+            previous: None,
+            previous_elbow_range: None,
+            previous_ranges: None,
+            assessed: 0,
+            elbow_constrained: 0,
+            per_direction: vec![DirectionSamples::default(); config.assess.directions.len()],
+        })
+        .collect();
+    let mut counts: BTreeMap<String, u64> = BTreeMap::new();
+    let mut frames_in = 0u64;
+    let mut accel: Vec<(f64, [f32; 3])> = Vec::new();
+    let mut world_up: Option<(Vector3<f64>, &'static str)> = match config.world_up {
+        WorldUp::CameraUpright => Some((Vector3::new(0.0, -1.0, 0.0), "camera_upright")),
+        WorldUp::Vector(v) => Some((Vector3::from(v).normalize(), "given")),
+        _ => None,
+    };
+    for (frame, detection) in frames {
+        frames_in += 1;
+        accel.extend(frame.accel.iter().map(|s| (s.timestamp_ms, s.xyz)));
+        if world_up.is_none() {
+            let have_accel = !accel.is_empty();
+            let span = accel.last().map_or(0.0, |l| l.0 - accel[0].0);
+            match (config.world_up, have_accel) {
+                (WorldUp::Accelerometer | WorldUp::Auto, true)
+                    if span >= 1000.0 || frames_in >= 30 =>
+                {
+                    world_up =
+                        accel_up(&accel, &calib.depth_to_color).map(|u| (u, "accelerometer"));
+                }
+                (WorldUp::Auto, false) if frames_in > 1 || frame.accel.is_empty() => {
+                    world_up = Some((Vector3::new(0.0, -1.0, 0.0), "camera_upright"));
+                }
+                _ => {}
+            }
+            if world_up.is_none()
+                && config.world_up == WorldUp::Accelerometer
+                && frames_in > 1
+                && !have_accel
+            {
+                return Err(PipelineError::Config(
+                    "--world-up accelerometer: the capture has no accelerometer stream".into(),
+                ));
+            }
+        }
+        let (up, _) = world_up.unwrap_or((Vector3::new(0.0, -1.0, 0.0), "camera_upright"));
+        if align.is_none() && !calib.depth_aligned_to_color {
+            align = Some(AlignContext::new(
+                calib.depth,
+                calib.color,
+                calib.depth_to_color,
+                frame.depth.scale,
+                AlignMethod::default(),
+            ));
+        }
+        let out = process_frame(
+            &frame,
+            detection,
+            config,
+            align.as_ref(),
+            &lift_opts,
+            &mut arms,
+            &up,
+        )?;
+        *counts.entry(out.status.name().to_string()).or_default() += 1;
+        if out_tx.send(out).is_err() {
+            break;
+        }
+    }
+    Ok(Lifted {
+        arms,
+        counts,
+        world_up,
+    })
+}
+
 fn file_sha256(path: &std::path::Path) -> std::io::Result<String> {
     use sha2::Digest;
     use std::io::Read;
@@ -665,17 +737,66 @@ fn subject_region(body: &Body25, margin: i32) -> Option<PixelRect> {
     })
 }
 
-#[allow(clippy::too_many_arguments)]
-fn process_frame(
+/// What the pose stage found in one frame.
+enum Detection {
+    /// Outside `--frames`: not looked at.
+    Skipped,
+    /// The model found nobody (or nobody selectable).
+    NoPerson,
+    /// The subject's (possibly smoothed) 2-D keypoints, and its 3-D keypoints when the backend
+    /// measured them (then no lifting).
+    Subject {
+        body: Box<Body25>,
+        given_3d: Option<Vec<Option<[f64; 3]>>>,
+    },
+}
+
+/// The pose stage of one frame: model, subject selection, smoothing.
+fn detect(
     frame: &RgbdFrame,
     config: &AssessConfig,
     pose: &mut dyn PoseModel,
     selector: &mut SubjectSelector,
+    smoother: Option<&mut KeypointSmoother>,
+) -> Result<Detection, PipelineError> {
+    if let Some((a, b)) = config.frames {
+        if frame.index < a || frame.index >= b {
+            return Ok(Detection::Skipped);
+        }
+    }
+    let (w, h) = (frame.color.width, frame.color.height);
+    let image = RgbImage::new(w, h, &frame.color.data)?;
+    let persons = pose.estimate(image)?;
+    let bodies: Vec<Body25> = persons.into_iter().map(|p| p.body).collect();
+    let Some((subject, _id)) = selector.select(&bodies, w, h) else {
+        if let Some(s) = smoother {
+            s.reset();
+        }
+        return Ok(Detection::NoPerson);
+    };
+    let given_3d = pose.keypoints_3d(subject).map(|g| {
+        (0..BODY25_LEN)
+            .map(|i| g.get(i).copied().flatten())
+            .collect()
+    });
+    let body = match smoother {
+        Some(s) => s.smooth(frame.color_timestamp_ms / 1000.0, &bodies[subject]),
+        None => bodies[subject].clone(),
+    };
+    let body = Box::new(body);
+    Ok(Detection::Subject { body, given_3d })
+}
+
+/// The lifting and assessment of one frame, after [`detect`].
+#[allow(clippy::too_many_arguments)]
+fn process_frame(
+    frame: &RgbdFrame,
+    detection: Detection,
+    config: &AssessConfig,
     align: Option<&AlignContext>,
     lift_opts: &LiftOptions,
     arms: &mut [ArmState],
     up: &Vector3<f64>,
-    mut smoother: Option<&mut KeypointSmoother>,
 ) -> Result<FrameOutput, PipelineError> {
     let ns = (frame.color_timestamp_ms.max(0.0) * 1e6).round() as u64;
     let cal = &frame.calibration;
@@ -695,12 +816,10 @@ fn process_frame(
         reason: String::new(),
         log: Vec::new(),
     };
-    if let Some((a, b)) = config.frames {
-        if frame.index < a || frame.index >= b {
-            out.status = Status::Skipped;
-            out.reason = "outside --frames".into();
-            return Ok(out);
-        }
+    if matches!(detection, Detection::Skipped) {
+        out.status = Status::Skipped;
+        out.reason = "outside --frames".into();
+        return Ok(out);
     }
     // Depth in the colour camera for the whole frame when it is recorded aligned or an
     // aligned image is logged; otherwise aligned below, only around the subject.
@@ -740,28 +859,24 @@ fn process_frame(
         });
     }
 
-    let image = RgbImage::new(w, h, &frame.color.data)?;
-    let persons = pose.estimate(image)?;
-    let bodies: Vec<Body25> = persons.into_iter().map(|p| p.body).collect();
-    let Some((subject, _id)) = selector.select(&bodies, w, h) else {
-        if let Some(s) = smoother.as_deref_mut() {
-            s.reset();
+    let (body, given_3d) = match detection {
+        Detection::Subject { body, given_3d } => (body, given_3d),
+        Detection::Skipped | Detection::NoPerson => {
+            out.status = Status::NoPerson;
+            out.reason = "the pose model found nobody".into();
+            for arm in arms.iter() {
+                out.arms.push(ArmRecord {
+                    frame: frame.index,
+                    side: arm.side,
+                    status: Status::NoPerson.name(),
+                    reason: out.reason.clone(),
+                    numbers: BTreeMap::new(),
+                });
+            }
+            return Ok(out);
         }
-        out.status = Status::NoPerson;
-        out.reason = "the pose model found nobody".into();
-        for arm in arms.iter() {
-            out.arms.push(ArmRecord {
-                frame: frame.index,
-                side: arm.side,
-                status: Status::NoPerson.name(),
-                reason: out.reason.clone(),
-                numbers: BTreeMap::new(),
-            });
-        }
-        return Ok(out);
     };
-    let smoothed = smoother.map(|s| s.smooth(frame.color_timestamp_ms / 1000.0, &bodies[subject]));
-    let body = smoothed.as_ref().unwrap_or(&bodies[subject]);
+    let body = &body;
     out.keypoints2d = Some(
         body.keypoints
             .iter()
@@ -808,10 +923,11 @@ fn process_frame(
         let p = deproject_pixel_to_point(&intr, [px[0] as f32, px[1] as f32], d as f32);
         [p[0] as f64, p[1] as f64, p[2] as f64]
     };
-    let mut k3: Vec<Keypoint3d> = match pose.keypoints_3d(subject) {
+    let mut k3: Vec<Keypoint3d> = match given_3d {
         // Measured in 3D by the backend: no lifting.
-        Some(given) => (0..BODY25_LEN)
-            .map(|i| match given.get(i).copied().flatten() {
+        Some(given) => given
+            .into_iter()
+            .map(|g| match g {
                 Some(p) => Keypoint3d {
                     position: Some(p),
                     source: DepthSource::Given,

@@ -78,9 +78,47 @@ pub fn environment() -> Result<&'static Environment, RuntimeError> {
         })
 }
 
-/// Opens an ONNX model for CPU inference with `threads` intra-op threads and full graph
+/// How an inference session uses the CPU.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct Threads {
+    /// ONNX Runtime intra-op threads (the calling thread is one of them).
+    pub intra: usize,
+    /// Whether idle intra-op workers spin-wait for the next parallel section. Spinning cuts
+    /// latency when inference has the machine to itself, and steals the cores from the other
+    /// stages when it does not.
+    pub spin: bool,
+}
+
+impl Threads {
+    /// Most cores this process may use (at least 1).
+    fn cores() -> usize {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    }
+
+    /// Inference alone (a pose run on images, a benchmark): every core up to 4 (more gain
+    /// little on a 256×256 model), spinning.
+    pub fn standalone() -> Threads {
+        Threads {
+            intra: Self::cores().clamp(1, 4),
+            spin: true,
+        }
+    }
+
+    /// Inference as one stage of `assess`: one core is left to the reader, lifting and writer
+    /// threads, and workers sleep between parallel sections. On 2 cores this is a single
+    /// inference thread, which measured faster overall than two threads fighting the other
+    /// stages for the cores.
+    pub fn pipelined() -> Threads {
+        Threads {
+            intra: (Self::cores() - 1).clamp(1, 4),
+            spin: false,
+        }
+    }
+}
+
+/// Opens an ONNX model for CPU inference with the given threads and full graph
 /// optimisation (level 3, which includes the layout transformations).
-pub fn load_session(model: &Path, threads: usize) -> Result<Session, RuntimeError> {
+pub fn load_session(model: &Path, threads: Threads) -> Result<Session, RuntimeError> {
     if !model.is_file() {
         return Err(RuntimeError::ModelMissing(model.to_path_buf()));
     }
@@ -93,7 +131,9 @@ pub fn load_session(model: &Path, threads: usize) -> Result<Session, RuntimeErro
         .map_err(|e| invalid(e.to_string()))?
         .with_optimization_level(GraphOptimizationLevel::Level3)
         .map_err(|e| invalid(e.to_string()))?
-        .with_intra_threads(threads.max(1))
+        .with_intra_threads(threads.intra.max(1))
+        .map_err(|e| invalid(e.to_string()))?
+        .with_intra_op_spinning(threads.spin)
         .map_err(|e| invalid(e.to_string()))?
         .commit_from_file(model)
         .map_err(|e| invalid(e.to_string()))

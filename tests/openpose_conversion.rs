@@ -121,7 +121,9 @@ fn converted_onnx_matches_opencv_dnn_on_the_caffe_model() {
     let cv_values = cv_out.data_typed::<f32>().unwrap().to_vec();
 
     // ONNX Runtime on the conversion.
-    let mut session = manipulens::runtime::load_session(onnx, 2).unwrap();
+    let mut session =
+        manipulens::runtime::load_session(onnx, manipulens::runtime::Threads::standalone())
+            .unwrap();
     let tensor = TensorRef::from_array_view(([1usize, 3, h, w], &data[..])).unwrap();
     let outputs = session.run(ort::inputs!["image" => tensor]).unwrap();
     let (shape, ort_values) = outputs["net_output"].try_extract_tensor::<f32>().unwrap();

@@ -14,8 +14,8 @@ fn fixture(name: &str) -> std::path::PathBuf {
 
 #[test]
 fn onnxruntime_runs_the_affine_model() {
-    let mut session =
-        runtime::load_session(&fixture("affine.onnx"), 1).expect("ONNX Runtime and model load");
+    let mut session = runtime::load_session(&fixture("affine.onnx"), runtime::Threads::pipelined())
+        .expect("ONNX Runtime and model load");
     let x = Tensor::from_array(([1usize, 4], vec![0.0f32, 1.0, -2.5, 10.0])).unwrap();
     let outputs = session.run(ort::inputs!["x" => x]).unwrap();
     let (shape, y) = outputs["y"].try_extract_tensor::<f32>().unwrap();
@@ -25,9 +25,11 @@ fn onnxruntime_runs_the_affine_model() {
 
 #[test]
 fn a_missing_model_is_a_clear_error() {
-    let err = runtime::load_session(&fixture("nope.onnx"), 1).unwrap_err();
+    let err =
+        runtime::load_session(&fixture("nope.onnx"), runtime::Threads::pipelined()).unwrap_err();
     assert!(err.to_string().contains("nope.onnx"), "{err}");
-    let not_onnx = runtime::load_session(&fixture("gradient.png"), 1).unwrap_err();
+    let not_onnx =
+        runtime::load_session(&fixture("gradient.png"), runtime::Threads::pipelined()).unwrap_err();
     assert!(
         matches!(not_onnx, runtime::RuntimeError::ModelInvalid { .. }),
         "{not_onnx}"

@@ -109,7 +109,13 @@ pub fn run_capture(
     hours.dedup();
     let (mut pose, lengths, world_up): (Box<dyn PoseModel>, _, _) = match keypoints {
         KeypointChoice::Bundled => (
-            Box::new(crate::pose::BlazePose::bundled().map_err(ExperimentError::Pose)?),
+            Box::new(
+                crate::pose::BlazePose::new(crate::pose::BlazePoseConfig {
+                    threads: crate::runtime::Threads::pipelined(),
+                    ..Default::default()
+                })
+                .map_err(ExperimentError::Pose)?,
+            ),
             Lengths::Session,
             WorldUp::Auto,
         ),

@@ -114,8 +114,8 @@ pub struct BlazePoseConfig {
     /// Tile sizes of the acquisition search, as fractions of the shorter image side (after
     /// the whole letterboxed image).
     pub search_fractions: Vec<f32>,
-    /// ONNX Runtime intra-op threads.
-    pub intra_threads: usize,
+    /// ONNX Runtime threads ([`crate::runtime::Threads::standalone`] by default).
+    pub threads: crate::runtime::Threads,
     /// Who is the subject when several people are found.
     pub policy: SelectionPolicy,
     /// Deliberate faults (tests only).
@@ -131,7 +131,7 @@ impl Default for BlazePoseConfig {
             roi_scale: 1.25,
             refine_iterations: 2,
             search_fractions: vec![1.0, 0.6],
-            intra_threads: 2,
+            threads: crate::runtime::Threads::standalone(),
             policy: SelectionPolicy::default(),
             #[cfg(feature = "fault-injection")]
             faults: Faults::default(),
@@ -202,7 +202,7 @@ impl BlazePose {
     /// Loads the model (see [`resolve_model_path`]) and checks its interface.
     pub fn new(config: BlazePoseConfig) -> Result<Self, PoseError> {
         let model_path = resolve_model_path(config.model_path.as_deref());
-        let session = crate::runtime::load_session(&model_path, config.intra_threads)?;
+        let session = crate::runtime::load_session(&model_path, config.threads)?;
         check_interface(&session, &model_path)?;
         tracing::info!(model = %model_path.display(), "BlazePose landmark model loaded");
         Ok(BlazePose {

@@ -143,8 +143,8 @@ pub struct OpenPoseConfig {
     pub net_resolution: NetResolution,
     /// Post-processing thresholds.
     pub decode: DecodeParams,
-    /// ONNX Runtime intra-op threads.
-    pub intra_threads: usize,
+    /// ONNX Runtime threads ([`crate::runtime::Threads::standalone`] by default).
+    pub threads: crate::runtime::Threads,
 }
 
 impl Default for OpenPoseConfig {
@@ -153,7 +153,7 @@ impl Default for OpenPoseConfig {
             model_path: None,
             net_resolution: NetResolution::default(),
             decode: DecodeParams::default(),
-            intra_threads: 2,
+            threads: crate::runtime::Threads::standalone(),
         }
     }
 }
@@ -276,7 +276,7 @@ impl OpenPose {
     /// Loads the model and checks that it has one image input `[1, 3, H, W]` and an output.
     pub fn new(config: OpenPoseConfig) -> Result<Self, PoseError> {
         let model_path = resolve_model_path(config.model_path.as_deref())?;
-        let session = crate::runtime::load_session(&model_path, config.intra_threads)?;
+        let session = crate::runtime::load_session(&model_path, config.threads)?;
         let bad = |detail: String| PoseError::ModelInterface {
             path: model_path.clone(),
             detail,

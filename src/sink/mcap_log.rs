@@ -84,6 +84,9 @@ impl McapSession {
             .profile("")
             .library(concat!("manipulens ", env!("CARGO_PKG_VERSION")))
             .compression(options.compress.then_some(mcap::Compression::Zstd))
+            // Level 1: about a third less CPU than the default (3) for about 10 % more bytes
+            // (depth images dominate), and the writer shares the cores with inference.
+            .compression_level(1)
             .chunk_size(Some(4 << 20))
             .disable_seeking(options.crash_safe);
         let writer = opts
