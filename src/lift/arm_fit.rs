@@ -101,6 +101,14 @@ pub struct ArmFit {
 /// around segment `a`–`b`; `None` when it misses. The capsule is convex, so its entry is the
 /// earliest entry into its cylinder or either end sphere.
 pub fn ray_capsule(d: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>, rho: f64) -> Option<f64> {
+    // Most probe rays miss most capsules: reject those that miss the bounding sphere (which
+    // holds the capsule, slightly inflated against rounding) before the exact tests.
+    let centre = (a + b) * 0.5;
+    let bound = ((b - a).norm() * 0.5 + rho) * (1.0 + 1e-9) + 1e-12;
+    let along = d.dot(&centre);
+    if along + bound < 0.0 || centre.norm_squared() - along * along > bound * bound {
+        return None;
+    }
     let mut best: Option<f64> = None;
     let mut keep = |t: f64| {
         if t > 0.0 && t.is_finite() && best.is_none_or(|b| t < b) {
