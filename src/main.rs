@@ -169,7 +169,12 @@ impl PoseSelection {
                         .net_resolution
                         .parse()
                         .map_err(|e| anyhow::anyhow!("--net-resolution: {e}"))?,
-                    threads,
+                    // The network takes seconds a frame on a CPU, far more than every other
+                    // stage together: it gets every core even inside the pipeline.
+                    threads: manipulens::runtime::Threads {
+                        intra: manipulens::runtime::Threads::standalone().intra,
+                        ..threads
+                    },
                     ..Default::default()
                 })?),
                 format!("openpose-body25 {}", self.net_resolution),
