@@ -17,6 +17,50 @@ use manipulens::pipeline::{
 use manipulens::pose::{BlazePose, PoseModel, RgbImage};
 use manipulens::source;
 
+/// Process CPU time (user + system, s) from `/proc/self/stat`, in clock ticks of 1/100 s (the
+/// Linux `USER_HZ`); `None` off Linux.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which is in parentheses and may hold spaces).
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = f.get(11)?.parse().ok()?;
+    let stime: f64 = f.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
+}
+
+/// (busy, steal) jiffies of the whole machine from `/proc/stat`: a VM's host may take the
+/// cores away ("steal"), which slows a benchmark without showing in its own CPU time.
+fn machine_jiffies() -> Option<(u64, u64)> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let v: Vec<u64> = stat
+        .lines()
+        .next()?
+        .split_whitespace()
+        .skip(1)
+        .filter_map(|x| x.parse().ok())
+        .collect();
+    let total: u64 = v.iter().take(8).sum();
+    Some((total, *v.get(7)?))
+}
+
+/// Runs `f`, returning (wall s, process CPU s, share of the machine's time stolen by the host).
+fn measure(f: impl FnOnce()) -> (f64, f64, f64) {
+    let (c0, m0) = (cpu_seconds(), machine_jiffies());
+    let t = Instant::now();
+    f();
+    let wall = t.elapsed().as_secs_f64();
+    let cpu = match (c0, cpu_seconds()) {
+        (Some(a), Some(b)) => b - a,
+        _ => f64::NAN,
+    };
+    let steal = match (m0, machine_jiffies()) {
+        (Some((t0, s0)), Some((t1, s1))) if t1 > t0 => (s1 - s0) as f64 / (t1 - t0) as f64,
+        _ => f64::NAN,
+    };
+    (wall, cpu, steal)
+}
+
 fn main() {
     let capture = std::env::args()
         .skip(1)
@@ -57,29 +101,39 @@ fn main() {
         pose_backend: "blazepose-full".into(),
         smoothing: None,
     };
+    let n = frames.len() as f64;
     for round in 1..=rounds {
         // The bare model at its fastest: every core, spinning (`Threads::standalone`).
         let mut model = BlazePose::bundled().expect("bundled model");
-        let t = Instant::now();
-        for (w, h, rgb) in &frames {
-            model.estimate(RgbImage::new(*w, *h, rgb).unwrap()).unwrap();
-        }
-        let bare = frames.len() as f64 / t.elapsed().as_secs_f64();
+        let (wall, cpu_bare, steal_bare) = measure(|| {
+            for (w, h, rgb) in &frames {
+                model.estimate(RgbImage::new(*w, *h, rgb).unwrap()).unwrap();
+            }
+        });
+        let bare = n / wall;
 
         let mut model = BlazePose::new(manipulens::pose::BlazePoseConfig {
             threads: manipulens::runtime::Threads::pipelined(),
             ..Default::default()
         })
         .expect("bundled model");
-        let t = Instant::now();
-        let summary =
-            pipeline::run_assess(&config, &mut model, &StopFlag::default()).expect("assess");
-        let whole = summary.frames_in as f64 / t.elapsed().as_secs_f64();
+        let mut frames_in = 0;
+        let (wall, cpu_whole, steal_whole) = measure(|| {
+            let summary =
+                pipeline::run_assess(&config, &mut model, &StopFlag::default()).expect("assess");
+            frames_in = summary.frames_in;
+        });
+        let whole = frames_in as f64 / wall;
         let log_mb = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0) as f64 / 1e6;
         let _ = std::fs::remove_file(&out);
         println!(
-            "round {round}: bare BlazePose {bare:.1} frames/s, whole assess (jpeg images) \
-             {whole:.1} frames/s = {:.0} % of bare; log {log_mb:.1} MB",
+            "round {round}: bare BlazePose {bare:.1} frames/s ({:.1} ms CPU/frame, host steal \
+             {:.0} %), whole assess (jpeg images) {whole:.1} frames/s ({:.1} ms CPU/frame, \
+             steal {:.0} %) = {:.0} % of bare; log {log_mb:.1} MB",
+            1e3 * cpu_bare / n,
+            100.0 * steal_bare,
+            1e3 * cpu_whole / frames_in as f64,
+            100.0 * steal_whole,
             100.0 * whole / bare
         );
         best_bare = best_bare.max(bare);
