@@ -894,12 +894,7 @@ fn process_frame(
             .collect(),
     );
 
-    let whole = PixelRect {
-        x0: 0,
-        y0: 0,
-        x1: w as i32 - 1,
-        y1: h as i32 - 1,
-    };
+    let whole = PixelRect::whole(w, h);
     let valid = match (&aligned, align) {
         (None, Some(ctx)) => {
             let region = subject_region(body, lift_opts.window_radius + 2).unwrap_or(whole);

@@ -85,6 +85,16 @@ pub struct PixelRect {
 }
 
 impl PixelRect {
+    /// Every pixel of a `width` × `height` image.
+    pub fn whole(width: u32, height: u32) -> PixelRect {
+        PixelRect {
+            x0: 0,
+            y0: 0,
+            x1: width as i32 - 1,
+            y1: height as i32 - 1,
+        }
+    }
+
     /// The part inside a `width` × `height` image, or `None` if they do not overlap.
     pub fn clipped(self, width: u32, height: u32) -> Option<PixelRect> {
         let r = PixelRect {
@@ -279,18 +289,8 @@ impl AlignContext {
     pub fn align(&self, depth: &[u16]) -> Result<Vec<u16>, CameraError> {
         self.check_depth(depth)?;
         let mut out = vec![0u16; self.color.pixel_count()];
-        let all = PixelRect {
-            x0: 0,
-            y0: 0,
-            x1: self.color.width as i32 - 1,
-            y1: self.color.height as i32 - 1,
-        };
-        let depth_all = PixelRect {
-            x0: 0,
-            y0: 0,
-            x1: self.depth.width as i32 - 1,
-            y1: self.depth.height as i32 - 1,
-        };
+        let all = PixelRect::whole(self.color.width, self.color.height);
+        let depth_all = PixelRect::whole(self.depth.width, self.depth.height);
         self.align_into(depth, &mut out, depth_all, all);
         Ok(out)
     }
@@ -329,12 +329,7 @@ impl AlignContext {
             Some(c) => self.align_into(depth, &mut out, c, region),
             None => {
                 // Mapping the corners failed (extreme geometry): visit every depth pixel.
-                let all = PixelRect {
-                    x0: 0,
-                    y0: 0,
-                    x1: self.depth.width as i32 - 1,
-                    y1: self.depth.height as i32 - 1,
-                };
+                let all = PixelRect::whole(self.depth.width, self.depth.height);
                 self.align_into(depth, &mut out, all, region);
             }
         }
