@@ -6,6 +6,7 @@
 //! `/frame/status` record, so frames in = frames accounted for. A source error ends the run
 //! after everything before it was written; Ctrl-C (see [`StopFlag`]) finishes the file.
 
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -823,15 +824,16 @@ fn process_frame(
     }
     // Depth in the colour camera for the whole frame when it is recorded aligned or an
     // aligned image is logged; otherwise aligned below, only around the subject.
-    let mut aligned: Option<Vec<u16>> = match align {
-        None => Some(frame.depth.data.clone()),
+    let mut aligned: Option<Cow<[u16]>> = match align {
+        // Recorded aligned: used as it is.
+        None => Some(Cow::Borrowed(&frame.depth.data)),
         Some(ctx)
             if config.images != ImageLogging::None && config.depth_image == DepthImage::Aligned =>
         {
-            Some(
+            Some(Cow::Owned(
                 ctx.align(&frame.depth.data)
                     .map_err(|e| PipelineError::Config(e.to_string()))?,
-            )
+            ))
         }
         Some(_) => None,
     };
@@ -898,10 +900,10 @@ fn process_frame(
     let valid = match (&aligned, align) {
         (None, Some(ctx)) => {
             let region = subject_region(body, lift_opts.window_radius + 2).unwrap_or(whole);
-            aligned = Some(
+            aligned = Some(Cow::Owned(
                 ctx.align_region(&frame.depth.data, region)
                     .map_err(|e| PipelineError::Config(e.to_string()))?,
-            );
+            ));
             region
         }
         _ => whole,
