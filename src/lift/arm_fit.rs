@@ -368,6 +368,16 @@ fn search_elbow_wrist(
 mod tests {
     use super::*;
 
+    /// Priors with the arm's true segment lengths, no previous frame.
+    fn true_length_priors(s: &Vector3<f64>, e: &Vector3<f64>, w: &Vector3<f64>) -> ArmPriors {
+        ArmPriors {
+            upper: ((e - s).norm(), 0.01),
+            fore: ((w - e).norm(), 0.02),
+            previous: None,
+            depth_sigma: 0.015,
+        }
+    }
+
     #[test]
     fn ray_capsule_matches_closed_forms() {
         let d = Vector3::new(0.0, 0.0, 1.0);
@@ -404,12 +414,7 @@ mod tests {
             shoulder_surface: None,
             wrist_surface: None,
         };
-        let priors = ArmPriors {
-            upper: ((e - s).norm(), 0.01),
-            fore: ((w - e).norm(), 0.02),
-            previous: None,
-            depth_sigma: 0.015,
-        };
+        let priors = true_length_priors(&s, &e, &w);
         let fit = fit_arm(&obs, &priors, &shape).unwrap();
         assert!(
             (fit.elbow_range - e.norm()).abs() < 0.005,
@@ -447,12 +452,7 @@ mod tests {
             shoulder_surface: Some(surface),
             wrist_surface: None,
         };
-        let priors = ArmPriors {
-            upper: ((e - s).norm(), 0.01),
-            fore: ((w - e).norm(), 0.02),
-            previous: None,
-            depth_sigma: 0.015,
-        };
+        let priors = true_length_priors(&s, &e, &w);
         let fit = fit_arm(&obs, &priors, &shape).unwrap();
         assert!(
             (fit.shoulder - s).norm() < 0.01,
