@@ -805,7 +805,9 @@ fn process_frame(
     let mut out = FrameOutput {
         ns,
         index: frame.index,
-        color: (config.images != ImageLogging::None).then(|| (w, h, frame.color.data.clone())),
+        // A frame outside `--frames` is accounted for, not logged: no images.
+        color: (config.images != ImageLogging::None && !matches!(detection, Detection::Skipped))
+            .then(|| (w, h, frame.color.data.clone())),
         depth: None,
         intrinsics: cal.color,
         keypoints2d: None,

@@ -139,16 +139,25 @@ fn every_frame_is_accounted_for_and_channels_agree() {
         assert!((size.x - 2.0 * v["radius_1"].as_f64().unwrap()).abs() < 1e-12);
         assert!((size.z - 2.0 * v["radius_3"].as_f64().unwrap()).abs() < 1e-12);
     }
-    // Images carry the frame's timestamp and decode as JPEG.
-    let images = &log["/camera/color/image"];
-    assert_eq!(images.len() as u64, SAMPLE_FRAMES);
-    let img = CompressedImage::decode(&images[0].1[..]).unwrap();
+    // Images carry the frame's timestamp and decode as JPEG; frames outside `--frames` are
+    // accounted for by their status alone, without images.
+    let in_range: Vec<u64> = status
+        .iter()
+        .filter(|(_, d)| json(d)["status"] != "skipped")
+        .map(|s| s.0)
+        .collect();
+    assert_eq!(in_range.len(), 24);
+    for topic in ["/camera/color/image", "/camera/depth/image"] {
+        let images = &log[topic];
+        assert_eq!(
+            images.iter().map(|i| i.0).collect::<Vec<_>>(),
+            in_range,
+            "{topic}"
+        );
+    }
+    let img = CompressedImage::decode(&log["/camera/color/image"][0].1[..]).unwrap();
     assert_eq!(img.format, "jpeg");
     assert_eq!(&img.data[..2], &[0xFF, 0xD8]);
-    assert_eq!(
-        images.iter().map(|i| i.0).collect::<Vec<_>>(),
-        status.iter().map(|s| s.0).collect::<Vec<_>>()
-    );
 }
 
 /// The default log holds depth as recorded, in its own frame, and the lifting aligns depth to
