@@ -4,7 +4,8 @@
 //! with the ground-truth 2-D keypoints (which isolates the lifting).
 //!
 //! `cargo run --release --example eval_mannequin [capture.bag] [capture.gt.json]`
-//! (`EVAL_GT_ONLY=1`: only the ground-truth-2-D run, for quick iterations on the lifting)
+//! (`EVAL_GT_ONLY=1`: only the ground-truth-2-D run, for quick iterations on the lifting;
+//! `EVAL_POSE_MODEL=model.onnx`: another BlazePose landmark model instead of the bundled one)
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -307,7 +308,13 @@ fn main() {
     if std::env::var_os("EVAL_GT_ONLY").is_some() {
         return;
     }
-    let mut blaze = BlazePose::new(BlazePoseConfig::default()).expect("bundled model");
+    // `EVAL_POSE_MODEL`: another BlazePose landmark model (e.g. a lite or heavy conversion).
+    let model_path = std::env::var_os("EVAL_POSE_MODEL").map(PathBuf::from);
+    let mut blaze = BlazePose::new(BlazePoseConfig {
+        model_path,
+        ..Default::default()
+    })
+    .expect("pose model");
     let mut recorder = Recorder {
         inner: &mut blaze,
         frames: Vec::new(),
