@@ -17,6 +17,7 @@
 //! [`image_folder`] (PNG/JPEG + depth PNG folders with a calibration TOML), [`fuzzing`]
 //! (byte-slice entry points for the fuzz target), [`frame`] (output types), [`inspect`] (capture summary for `manipulens inspect`).
 
+pub(crate) mod assembly;
 pub mod cdr;
 pub mod frame;
 pub mod fuzzing;

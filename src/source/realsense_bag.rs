@@ -17,13 +17,14 @@
 //! it matches pyrealsense2 bit for bit (the naive `relative(depth, colour)` differs in the last
 //! bit of the translation for rotated cameras).
 
-use std::collections::{BTreeMap, HashMap, VecDeque};
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use serde::Serialize;
 
-use super::frame::{Calibration, DepthImage, ImuSample, RgbImage, RgbdFrame};
+use super::assembly::{self, FrameAssembly, MessagePump};
+use super::frame::{Calibration, DepthImage, ImuSample, RgbdFrame};
 use super::pairing::{Pairer, PairingStats, Pending};
 use super::pixels::{self, ColorEncoding};
 use super::rosbag1::{BagReader, MessageRef};
@@ -286,17 +287,11 @@ pub struct RealSenseBag {
     path: PathBuf,
     reader: BagReader,
     meta: BagMetadata,
-    calibration: Arc<Calibration>,
     color_id: StreamId,
     depth_id: StreamId,
     depth_units: f32,
     roles: HashMap<u32, Role>,
-    pairer: Pairer<RgbImage, DepthImage>,
-    accel: VecDeque<ImuSample>,
-    gyro: VecDeque<ImuSample>,
-    next_index: u64,
-    pending_error: Option<SourceError>,
-    finished: bool,
+    frames: FrameAssembly,
 }
 
 impl std::fmt::Debug for RealSenseBag {
@@ -370,17 +365,11 @@ impl RealSenseBag {
             path: p(),
             reader: BagReader::open(path)?,
             meta,
-            calibration,
             color_id,
             depth_id,
             depth_units,
             roles: HashMap::new(),
-            pairer,
-            accel: VecDeque::new(),
-            gyro: VecDeque::new(),
-            next_index: 0,
-            pending_error: None,
-            finished: false,
+            frames: FrameAssembly::new(pairer, calibration),
         })
     }
 
@@ -389,15 +378,13 @@ impl RealSenseBag {
         &self.meta
     }
 
-    /// Reads one message and feeds it to the pairer; `Ok(false)` at the end of the file.
-    fn pump(&mut self) -> Result<bool, SourceError> {
+    /// Reads one message and feeds it to the frame assembly; `Ok(false)` at the end of the
+    /// file.
+    fn read_message(&mut self) -> Result<bool, SourceError> {
         let m = match self.reader.next_message() {
             Ok(Some(m)) => m,
             Ok(None) => return Ok(false),
-            Err(e) => {
-                self.pending_error = Some(e.into());
-                return Ok(false);
-            }
+            Err(e) => return Err(e.into()),
         };
         let role = match self.roles.get(&m.conn) {
             Some(r) => *r,
@@ -432,7 +419,7 @@ impl RealSenseBag {
                     })?;
                     let rgb = pixels::to_rgb(enc, img.data, img.width, img.height, img.step)
                         .map_err(|e| msg_err(path, &m, e))?;
-                    self.pairer.push_color(Pending {
+                    self.frames.pairer.push_color(Pending {
                         t,
                         frame_number,
                         item: rgb,
@@ -458,7 +445,7 @@ impl RealSenseBag {
                         _ if self.depth_units > 0.0 => self.depth_units,
                         _ => 0.001,
                     };
-                    self.pairer.push_depth(Pending {
+                    self.frames.pairer.push_depth(Pending {
                         t,
                         frame_number,
                         item: DepthImage {
@@ -483,9 +470,9 @@ impl RealSenseBag {
                     xyz: v.map(|x| x as f32),
                 };
                 if role == Role::Accel {
-                    self.accel.push_back(s);
+                    self.frames.accel.push_back(s);
                 } else {
-                    self.gyro.push_back(s);
+                    self.frames.gyro.push_back(s);
                 }
             }
         }
@@ -493,40 +480,27 @@ impl RealSenseBag {
     }
 }
 
+impl MessagePump for RealSenseBag {
+    fn assembly(&mut self) -> &mut FrameAssembly {
+        &mut self.frames
+    }
+
+    fn pump(&mut self) -> Result<bool, SourceError> {
+        self.read_message()
+    }
+}
+
 impl Source for RealSenseBag {
     fn next_frame(&mut self) -> Result<Option<RgbdFrame>, SourceError> {
-        loop {
-            if let Some((c, d)) = self.pairer.pop() {
-                let frame = RgbdFrame::from_pair(
-                    self.next_index,
-                    c,
-                    d,
-                    &self.calibration,
-                    &mut self.accel,
-                    &mut self.gyro,
-                );
-                self.next_index += 1;
-                return Ok(Some(frame));
-            }
-            if self.finished {
-                return match self.pending_error.take() {
-                    Some(e) => Err(e),
-                    None => Ok(None),
-                };
-            }
-            if !self.pump()? {
-                self.finished = true;
-                self.pairer.finish();
-            }
-        }
+        assembly::next_frame(self)
     }
 
     fn calibration(&self) -> &Arc<Calibration> {
-        &self.calibration
+        self.frames.calibration()
     }
 
     fn stats(&self) -> PairingStats {
-        *self.pairer.stats()
+        self.frames.stats()
     }
 
     fn path(&self) -> &Path {

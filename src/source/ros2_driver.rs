@@ -47,8 +47,9 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use rusqlite::Connection;
 
+use super::assembly::{self, FrameAssembly, MessagePump};
 use super::cdr::{self, CameraInfo, Image, Imu, TransformStamped};
-use super::frame::{Calibration, DepthImage, ImuSample, RgbImage, RgbdFrame};
+use super::frame::{Calibration, DepthImage, ImuSample, RgbdFrame};
 use super::inspect::{CaptureInfo, StreamSummary};
 use super::pairing::{Pairer, PairingStats, Pending};
 use super::pixels::{self, ColorEncoding};
@@ -817,13 +818,8 @@ pub struct RosDriverBag {
     format: CaptureFormat,
     plan: Plan,
     msgs: Messages,
-    pairer: Pairer<RgbImage, DepthImage>,
-    accel: VecDeque<ImuSample>,
-    gyro: VecDeque<ImuSample>,
+    frames: FrameAssembly,
     counters: [u64; 4],
-    next_index: u64,
-    pending_error: Option<SourceError>,
-    finished: bool,
 }
 
 impl std::fmt::Debug for RosDriverBag {
@@ -856,14 +852,9 @@ impl RosDriverBag {
             path: path.to_path_buf(),
             format,
             msgs: Messages::open(path, FRAME_ROLES)?,
+            frames: FrameAssembly::new(pairer, plan.calibration.clone()),
             plan,
-            pairer,
-            accel: VecDeque::new(),
-            gyro: VecDeque::new(),
             counters: [0; 4],
-            next_index: 0,
-            pending_error: None,
-            finished: false,
         })
     }
 
@@ -895,8 +886,8 @@ impl RosDriverBag {
         }
     }
 
-    /// Reads one message into the pairer; `Ok(false)` at the end.
-    fn pump(&mut self) -> Result<bool, SourceError> {
+    /// Reads one message into the frame assembly; `Ok(false)` at the end.
+    fn read_message(&mut self) -> Result<bool, SourceError> {
         let Some((role, i, data)) = self.next_message()? else {
             return Ok(false);
         };
@@ -922,7 +913,7 @@ impl RosDriverBag {
                 })?;
                 let rgb =
                     pixels::to_rgb(enc, img.data, img.width, img.height, img.step).map_err(err)?;
-                self.pairer.push_color(Pending {
+                self.frames.pairer.push_color(Pending {
                     t: stamp_ms(&img.header),
                     frame_number: self.counters[0],
                     item: rgb,
@@ -956,7 +947,7 @@ impl RosDriverBag {
                         encoding: img.encoding.clone(),
                     });
                 };
-                self.pairer.push_depth(Pending {
+                self.frames.pairer.push_depth(Pending {
                     t: stamp_ms(&img.header),
                     frame_number: self.counters[1],
                     item: DepthImage {
@@ -973,7 +964,7 @@ impl RosDriverBag {
                 let mut h = cdr::CdrReader::new(&data).map_err(|e| err(e.to_string()))?;
                 let t = stamp_ms(&cdr::Header::read(&mut h).map_err(|e| err(e.to_string()))?);
                 if role != DriverTopic::Gyro {
-                    self.accel.push_back(ImuSample {
+                    self.frames.accel.push_back(ImuSample {
                         timestamp_ms: t,
                         frame_number: self.counters[2],
                         xyz: imu.linear_acceleration.map(|v| v as f32),
@@ -981,7 +972,7 @@ impl RosDriverBag {
                     self.counters[2] += 1;
                 }
                 if role != DriverTopic::Accel {
-                    self.gyro.push_back(ImuSample {
+                    self.frames.gyro.push_back(ImuSample {
                         timestamp_ms: t,
                         frame_number: self.counters[3],
                         xyz: imu.angular_velocity.map(|v| v as f32),
@@ -995,38 +986,19 @@ impl RosDriverBag {
     }
 }
 
+impl MessagePump for RosDriverBag {
+    fn assembly(&mut self) -> &mut FrameAssembly {
+        &mut self.frames
+    }
+
+    fn pump(&mut self) -> Result<bool, SourceError> {
+        self.read_message()
+    }
+}
+
 impl Source for RosDriverBag {
     fn next_frame(&mut self) -> Result<Option<RgbdFrame>, SourceError> {
-        loop {
-            if let Some((c, d)) = self.pairer.pop() {
-                let frame = RgbdFrame::from_pair(
-                    self.next_index,
-                    c,
-                    d,
-                    &self.plan.calibration,
-                    &mut self.accel,
-                    &mut self.gyro,
-                );
-                self.next_index += 1;
-                return Ok(Some(frame));
-            }
-            if self.finished {
-                return self.pending_error.take().map_or(Ok(None), Err);
-            }
-            match self.pump() {
-                Ok(true) => {}
-                Ok(false) => {
-                    self.finished = true;
-                    self.pairer.finish();
-                }
-                Err(e) => {
-                    // The frames before the damage are still delivered, then this error.
-                    self.finished = true;
-                    self.pending_error = Some(e);
-                    self.pairer.finish();
-                }
-            }
-        }
+        assembly::next_frame(self)
     }
 
     fn calibration(&self) -> &Arc<Calibration> {
@@ -1034,7 +1006,7 @@ impl Source for RosDriverBag {
     }
 
     fn stats(&self) -> PairingStats {
-        *self.pairer.stats()
+        self.frames.stats()
     }
 
     fn path(&self) -> &Path {

@@ -36,6 +36,7 @@ use std::sync::Arc;
 
 use rusqlite::{Connection, OpenFlags};
 
+use super::assembly::{self, FrameAssembly, MessagePump};
 use super::cdr::{self, CompressedImage, Imu};
 use super::frame::{Calibration, DepthImage, ImuSample, RgbImage, RgbdFrame};
 use super::pairing::{Pairer, PairingStats, Pending};
@@ -617,7 +618,6 @@ pub struct RealSenseDb3 {
     path: PathBuf,
     conn: Connection,
     meta: BagMetadata,
-    calibration: Arc<Calibration>,
     depth_units: f32,
     roles: HashMap<i64, (Role, String)>,
     sql: String,
@@ -631,11 +631,7 @@ pub struct RealSenseDb3 {
     /// Set for a truncated file: rows are read in id order and this is reported at the end.
     damage: Option<Damage>,
     waiting: [Option<Waiting>; 4],
-    pairer: Pairer<RgbImage, DepthImage>,
-    accel: VecDeque<ImuSample>,
-    gyro: VecDeque<ImuSample>,
-    next_index: u64,
-    finished: bool,
+    frames: FrameAssembly,
     /// Data messages that never got their metadata message.
     orphans: u64,
     /// First and last message timestamps (ns), for progress.
@@ -732,7 +728,6 @@ impl RealSenseDb3 {
             path: p(),
             conn,
             meta,
-            calibration,
             depth_units,
             roles,
             sql,
@@ -742,11 +737,7 @@ impl RealSenseDb3 {
             read_error: None,
             damage,
             waiting: [None, None, None, None],
-            pairer,
-            accel: VecDeque::new(),
-            gyro: VecDeque::new(),
-            next_index: 0,
-            finished: false,
+            frames: FrameAssembly::new(pairer, calibration),
             orphans: 0,
             time_span,
         })
@@ -803,7 +794,7 @@ impl RealSenseDb3 {
     }
 
     /// Handles one message; `Ok(false)` at the end of the database.
-    fn pump(&mut self) -> Result<bool, SourceError> {
+    fn read_message(&mut self) -> Result<bool, SourceError> {
         if self.batch.is_empty() && !self.exhausted {
             if let Err(e) = self.refill() {
                 self.exhausted = true;
@@ -832,7 +823,7 @@ impl RealSenseDb3 {
         let waiting = match role {
             Role::ColorData => {
                 let m = CompressedImage::read(&data).map_err(|e| err(e.to_string()))?;
-                let k = &self.calibration.color;
+                let k = &self.frames.calibration().color;
                 let img = pngdec::decode_rgb(m.data, u64::from(k.width) * u64::from(k.height))
                     .map_err(err)?;
                 Some(Waiting::Color(img))
@@ -848,7 +839,7 @@ impl RealSenseDb3 {
                 } else {
                     return Err(err(format!("depth format {:?} is not PNG", m.format)));
                 };
-                let k = &self.calibration.depth;
+                let k = &self.frames.calibration().depth;
                 let d = pngdec::decode_depth(png, u64::from(k.width) * u64::from(k.height))
                     .map_err(err)?;
                 Some(Waiting::Depth(DepthImage {
@@ -880,12 +871,12 @@ impl RealSenseDb3 {
         let s = cdr::read_string(&data).map_err(|e| err(e.to_string()))?;
         let (frame_number, t) = parse_frame_metadata(&s).map_err(err)?;
         match self.waiting[slot].take() {
-            Some(Waiting::Color(item)) => self.pairer.push_color(Pending {
+            Some(Waiting::Color(item)) => self.frames.pairer.push_color(Pending {
                 t,
                 frame_number,
                 item,
             }),
-            Some(Waiting::Depth(item)) => self.pairer.push_depth(Pending {
+            Some(Waiting::Depth(item)) => self.frames.pairer.push_depth(Pending {
                 t,
                 frame_number,
                 item,
@@ -897,9 +888,9 @@ impl RealSenseDb3 {
                     xyz,
                 };
                 if slot == 2 {
-                    self.accel.push_back(s);
+                    self.frames.accel.push_back(s);
                 } else {
-                    self.gyro.push_back(s);
+                    self.frames.gyro.push_back(s);
                 }
             }
             None => tracing::warn!("{}: {name}: metadata without data", path.display()),
@@ -908,47 +899,32 @@ impl RealSenseDb3 {
     }
 }
 
+impl MessagePump for RealSenseDb3 {
+    fn assembly(&mut self) -> &mut FrameAssembly {
+        &mut self.frames
+    }
+
+    fn pump(&mut self) -> Result<bool, SourceError> {
+        self.read_message()
+    }
+
+    fn at_end(&mut self) {
+        // Metadata messages whose data never came.
+        self.orphans += self.waiting.iter_mut().filter_map(Option::take).count() as u64;
+    }
+}
+
 impl Source for RealSenseDb3 {
     fn next_frame(&mut self) -> Result<Option<RgbdFrame>, SourceError> {
-        loop {
-            if let Some((c, d)) = self.pairer.pop() {
-                let frame = RgbdFrame::from_pair(
-                    self.next_index,
-                    c,
-                    d,
-                    &self.calibration,
-                    &mut self.accel,
-                    &mut self.gyro,
-                );
-                self.next_index += 1;
-                return Ok(Some(frame));
-            }
-            if self.finished {
-                return Ok(None);
-            }
-            match self.pump() {
-                Ok(true) => {}
-                Ok(false) => {
-                    self.finished = true;
-                    self.orphans += self.waiting.iter_mut().filter_map(Option::take).count() as u64;
-                    self.pairer.finish();
-                }
-                Err(e) => {
-                    // The frames before the damage are still delivered, then this error.
-                    self.finished = true;
-                    self.pairer.finish();
-                    return Err(e);
-                }
-            }
-        }
+        assembly::next_frame(self)
     }
 
     fn calibration(&self) -> &Arc<Calibration> {
-        &self.calibration
+        self.frames.calibration()
     }
 
     fn stats(&self) -> PairingStats {
-        *self.pairer.stats()
+        self.frames.stats()
     }
 
     fn path(&self) -> &Path {
@@ -961,7 +937,7 @@ impl Source for RealSenseDb3 {
 
     fn progress(&self) -> Option<f64> {
         let (a, b) = self.time_span?;
-        if self.finished {
+        if self.frames.input_ended() {
             return Some(1.0);
         }
         Some(((self.position.0.max(a) - a) as f64 / (b - a) as f64).clamp(0.0, 1.0))
