@@ -154,14 +154,15 @@ impl PoseSelection {
     /// The backend, with `threads` for its inference session.
     fn build(&self, threads: manipulens::runtime::Threads) -> Result<(Box<dyn PoseModel>, String)> {
         Ok(match self.pose {
-            Backend::Blazepose => (
-                Box::new(BlazePose::new(BlazePoseConfig {
+            Backend::Blazepose => {
+                let model = BlazePose::new(BlazePoseConfig {
                     model_path: self.pose_model.clone(),
                     threads,
                     ..Default::default()
-                })?),
-                "blazepose-full".into(),
-            ),
+                })?;
+                let name = model.name().to_string();
+                (Box::new(model), name)
+            }
             Backend::Openpose => (
                 Box::new(OpenPose::new(OpenPoseConfig {
                     model_path: self.pose_model.clone(),

@@ -223,6 +223,23 @@ fn bundled_model_is_found_from_the_crate_root() {
 }
 
 #[test]
+fn a_user_model_is_named_in_the_backend_label() {
+    assert_eq!(BlazePose::bundled().unwrap().name(), "blazepose-full");
+    // The same network under another file name stands for a user's own conversion.
+    let dir = std::env::temp_dir().join(format!("manipulens-label-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("my_landmarks.onnx");
+    std::fs::copy(bundled_model_path(), &path).unwrap();
+    let model = BlazePose::new(BlazePoseConfig {
+        model_path: Some(path),
+        ..Default::default()
+    })
+    .unwrap();
+    assert_eq!(model.name(), "blazepose (my_landmarks.onnx)");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn missing_model_is_a_typed_error() {
     let err = BlazePose::new(BlazePoseConfig {
         model_path: Some("/nonexistent/blazepose.onnx".into()),

@@ -177,6 +177,9 @@ pub struct BlazePose {
     session: Session,
     config: BlazePoseConfig,
     model_path: PathBuf,
+    /// `blazepose-full` for the bundled model, else names the user's model file, so a log
+    /// never credits the bundled model with another model's keypoints.
+    name: String,
     selector: SubjectSelector,
     /// ROI and track id of the subject, while tracked.
     track: Option<(Roi, u64)>,
@@ -205,8 +208,20 @@ impl BlazePose {
         let session = crate::runtime::load_session(&model_path, config.threads)?;
         check_interface(&session, &model_path)?;
         tracing::info!(model = %model_path.display(), "BlazePose landmark model loaded");
+        let name = if model_path == bundled_model_path() {
+            "blazepose-full".to_string()
+        } else {
+            format!(
+                "blazepose ({})",
+                model_path.file_name().map_or_else(
+                    || model_path.display().to_string(),
+                    |f| f.to_string_lossy().into_owned()
+                )
+            )
+        };
         Ok(BlazePose {
             session,
+            name,
             selector: SubjectSelector::new(config.policy),
             config,
             model_path,
@@ -441,7 +456,7 @@ impl BlazePose {
 
 impl PoseModel for BlazePose {
     fn name(&self) -> &str {
-        "blazepose-full"
+        &self.name
     }
 
     fn estimate(&mut self, frame: RgbImage<'_>) -> Result<Vec<Person>, PoseError> {
