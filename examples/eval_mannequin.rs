@@ -74,21 +74,9 @@ impl PoseModel for Recorder<'_> {
 fn pixel_errors(recorded: &[Option<Body25>], gt: &serde_json::Value) {
     let image_h = gt["camera"]["color_intrinsics"]["height"].as_f64().unwrap();
     println!("2-D keypoint error        median px  p95 px  median %H  p95 %H  detected");
-    let names = [
-        "Neck",
-        "RShoulder",
-        "RElbow",
-        "RWrist",
-        "LShoulder",
-        "LElbow",
-        "LWrist",
-        "MidHip",
-    ];
-    for (name, occluded) in names
-        .iter()
-        .flat_map(|n| [(*n, None), (*n, Some(false)), (*n, Some(true))])
-    {
-        let i = BODY25_NAMES.iter().position(|n| *n == name).unwrap();
+    // Neck, both arms and the mid-hip: BODY-25 keypoints 1 to 8.
+    for (i, occluded) in (1..=8).flat_map(|i| [(i, None), (i, Some(false)), (i, Some(true))]) {
+        let name = BODY25_NAMES[i];
         let (mut px, mut pct, mut seen) = (Vec::new(), Vec::new(), 0);
         for (f, body) in gt["frames"].as_array().unwrap().iter().zip(recorded) {
             let Some(t) = f["keypoints_2d_color_px"][name].as_array() else {

@@ -250,15 +250,7 @@ pub fn compare_page(reports: &[SessionReport], names: &[String]) -> Result<Strin
     }
     out.push_str(&how_to_read());
     out.push_str("<h2>Sessions</h2>");
-    let sessions = Table {
-        header: vec!["name".into(), "log".into()],
-        rows: reports
-            .iter()
-            .zip(names)
-            .map(|(r, n)| vec![n.clone(), r.session.path.display().to_string()])
-            .collect(),
-    };
-    out.push_str(&table(&sessions, "q"));
+    out.push_str(&table(&tables::compare_sessions(reports, names), "q"));
     out.push_str(&table(&tables::compare_quality(reports, names), "q"));
     for side in tables::all_sides(reports) {
         let _ = write!(out, "<h2>{} arm</h2><div class=\"wide\">", esc(&side));

@@ -119,15 +119,7 @@ pub fn compare(reports: &[SessionReport], names: &[String]) -> String {
         }
     }
     let _ = writeln!(out, "## Sessions\n");
-    let sessions = Table {
-        header: vec!["name".into(), "log".into()],
-        rows: reports
-            .iter()
-            .zip(names)
-            .map(|(r, n)| vec![n.clone(), r.session.path.display().to_string()])
-            .collect(),
-    };
-    out.push_str(&table(&sessions));
+    out.push_str(&table(&tables::compare_sessions(reports, names)));
     out.push('\n');
     out.push_str(&table(&tables::compare_quality(reports, names)));
     for side in tables::all_sides(reports) {

@@ -294,6 +294,18 @@ pub fn stability(a: &ArmStats) -> Table {
     }
 }
 
+/// The compared sessions: name and log file.
+pub fn compare_sessions(reports: &[SessionReport], names: &[String]) -> Table {
+    Table {
+        header: vec!["name".into(), "log".into()],
+        rows: reports
+            .iter()
+            .zip(names)
+            .map(|(r, n)| vec![n.clone(), r.session.path.display().to_string()])
+            .collect(),
+    }
+}
+
 /// Sessions side by side: data quality.
 pub fn compare_quality(reports: &[SessionReport], names: &[String]) -> Table {
     let mut header = vec!["".to_string()];
