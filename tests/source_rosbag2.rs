@@ -223,3 +223,73 @@ fn damaged_databases_give_errors_naming_the_file() {
     let e = source::open(&other).unwrap_err().to_string();
     assert!(e.contains("other.sqlite") && e.contains("rosbag2"), "{e}");
 }
+
+/// A recorder that is still writing (or was killed) leaves a write-ahead-log database: the
+/// rows are in `<file>-wal`, not yet in the `.db3` itself. They must be read all the same.
+#[test]
+fn rows_still_in_the_write_ahead_log_are_read() {
+    let dir = std::env::temp_dir().join(format!("manipulens-wal-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("recording.db3");
+    let _ = std::fs::remove_file(&path);
+    let original = rusqlite::Connection::open(fixture(DB3)).unwrap();
+    let writer = rusqlite::Connection::open(&path).unwrap();
+    let mode: String = writer
+        .query_row("PRAGMA journal_mode = wal", [], |r| r.get(0))
+        .unwrap();
+    assert_eq!(mode, "wal");
+    // No checkpoint: the rows stay in the log while this writer is open.
+    writer.pragma_update(None, "wal_autocheckpoint", 0).unwrap();
+    let schema: Vec<String> = original
+        .prepare("SELECT sql FROM sqlite_master WHERE sql IS NOT NULL")
+        .unwrap()
+        .query_map([], |r| r.get(0))
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap();
+    for sql in &schema {
+        writer.execute(sql, []).unwrap();
+    }
+    writer
+        .execute_batch(&format!(
+            "ATTACH DATABASE '{}' AS src; \
+             BEGIN; \
+             INSERT INTO main.topics SELECT * FROM src.topics; \
+             INSERT INTO main.messages SELECT * FROM src.messages; \
+             {} \
+             COMMIT; DETACH DATABASE src;",
+            fixture(DB3).display(),
+            if schema.iter().any(|s| s.contains("TABLE metadata")) {
+                "INSERT INTO main.metadata SELECT * FROM src.metadata;"
+            } else {
+                ""
+            }
+        ))
+        .unwrap();
+    let db_len = std::fs::metadata(&path).unwrap().len();
+    let wal_len = std::fs::metadata(dir.join("recording.db3-wal"))
+        .unwrap()
+        .len();
+    assert!(
+        wal_len > 10 * db_len,
+        "the rows should be in the log: db {db_len} B, wal {wal_len} B"
+    );
+
+    let want = gt()["frames"].as_array().unwrap().clone();
+    let mut s = source::open(&path).expect("opens");
+    let mut n = 0;
+    while let Some(fr) = s.next_frame().expect("no read error") {
+        assert_eq!(
+            sha(&fr.color.data),
+            want[n]["color_sha256"].as_str().unwrap()
+        );
+        assert_eq!(
+            sha(&fr.depth.to_le_bytes()),
+            want[n]["depth_sha256"].as_str().unwrap()
+        );
+        n += 1;
+    }
+    assert_eq!(n, want.len(), "every frame, from the log");
+    drop(writer);
+    std::fs::remove_dir_all(&dir).ok();
+}
