@@ -267,31 +267,94 @@ pub fn resolve_on_ray(
 }
 
 /// Running per-session estimate of one segment length (median of accepted samples).
+///
+/// Asked every frame, so it keeps the samples in two heaps (the lower half and the upper
+/// half) instead of sorting them all each time: O(log n) per sample, O(1) per query, which
+/// keeps hour-long sessions as fast at the end as at the start. Samples are positive finite
+/// lengths, whose IEEE-754 bit patterns order like the values, so the heaps hold `u64` bits.
 #[derive(Debug, Clone, Default)]
 pub struct SegmentLength {
-    samples: Vec<f64>,
+    /// Largest of the lower half on top.
+    lower: std::collections::BinaryHeap<u64>,
+    /// Smallest of the upper half on top; holds `n - n/2` of the `n` samples.
+    upper: std::collections::BinaryHeap<std::cmp::Reverse<u64>>,
 }
 
 impl SegmentLength {
-    /// Adds a measured length if it is anthropometrically plausible (`[lo, hi]` m).
+    /// Most samples kept: a bound on memory (at 30 fps, 55 minutes of side-on views).
+    const MAX_SAMPLES: usize = 100_000;
+
+    /// Adds a measured length if it is anthropometrically plausible (`[lo, hi]` m, `lo > 0`).
     pub fn add(&mut self, length: f64, lo: f64, hi: f64) {
-        if length.is_finite() && (lo..=hi).contains(&length) && self.samples.len() < 100_000 {
-            self.samples.push(length);
+        if !(length.is_finite() && length > 0.0 && (lo..=hi).contains(&length))
+            || self.count() >= Self::MAX_SAMPLES
+        {
+            return;
+        }
+        let bits = length.to_bits();
+        match self.upper.peek() {
+            Some(&std::cmp::Reverse(min_upper)) if bits < min_upper => self.lower.push(bits),
+            _ => self.upper.push(std::cmp::Reverse(bits)),
+        }
+        // Rebalance so that the upper half holds `n - n/2` samples.
+        let n = self.count();
+        while self.upper.len() > n - n / 2 {
+            let std::cmp::Reverse(b) = self.upper.pop().expect("non-empty");
+            self.lower.push(b);
+        }
+        while self.upper.len() < n - n / 2 {
+            let b = self.lower.pop().expect("non-empty");
+            self.upper.push(std::cmp::Reverse(b));
         }
     }
 
-    /// The median so far, if at least `min_samples` were accepted.
+    /// The median so far (the upper one, `sorted[n / 2]`, for an even count), if at least
+    /// `min_samples` were accepted.
     pub fn median(&self, min_samples: usize) -> Option<f64> {
-        if self.samples.len() < min_samples.max(1) {
+        if self.count() < min_samples.max(1) {
             return None;
         }
-        let mut s = self.samples.clone();
-        s.sort_by(f64::total_cmp);
-        Some(s[s.len() / 2])
+        self.upper.peek().map(|r| f64::from_bits(r.0))
     }
 
     /// Number of accepted samples.
     pub fn count(&self) -> usize {
-        self.samples.len()
+        self.lower.len() + self.upper.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::SegmentLength;
+
+    /// The running median equals `sorted[n / 2]` of the accepted samples after every sample,
+    /// with repeats and rejected values mixed in.
+    #[test]
+    fn running_median_equals_the_sorted_middle() {
+        let mut seg = SegmentLength::default();
+        let mut accepted: Vec<f64> = Vec::new();
+        let mut x: u64 = 0x2545_f491_4f6c_dd1d;
+        for i in 0..2000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            // 0.10 … 0.50 m in 1 mm steps: repeats, and values outside [0.18, 0.45].
+            let v = 0.10 + (x % 401) as f64 * 1e-3;
+            let v = if i % 97 == 0 { f64::NAN } else { v };
+            seg.add(v, 0.18, 0.45);
+            if v.is_finite() && (0.18..=0.45).contains(&v) {
+                accepted.push(v);
+            }
+            assert_eq!(seg.count(), accepted.len());
+            let mut sorted = accepted.clone();
+            sorted.sort_by(f64::total_cmp);
+            assert_eq!(
+                seg.median(1),
+                sorted.get(sorted.len() / 2).copied(),
+                "after {i}"
+            );
+        }
+        assert!(accepted.len() > 1000);
+        assert_eq!(seg.median(accepted.len() + 1), None);
     }
 }
