@@ -643,16 +643,22 @@ fn lift_stage(
     };
     for (frame, detection) in frames {
         frames_in += 1;
-        accel.extend(frame.accel.iter().map(|s| (s.timestamp_ms, s.xyz)));
         if world_up.is_none() {
+            // Only the first second is used: once up is known, samples are not kept.
+            accel.extend(frame.accel.iter().map(|s| (s.timestamp_ms, s.xyz)));
             let have_accel = !accel.is_empty();
             let span = accel.last().map_or(0.0, |l| l.0 - accel[0].0);
             match (config.world_up, have_accel) {
                 (WorldUp::Accelerometer | WorldUp::Auto, true)
                     if span >= 1000.0 || frames_in >= 30 =>
                 {
-                    world_up =
-                        accel_up(&accel, &calib.depth_to_color).map(|u| (u, "accelerometer"));
+                    world_up = Some(match accel_up(&accel, &calib.depth_to_color) {
+                        Some(u) => (u, "accelerometer"),
+                        None => {
+                            warn!("the accelerometer reads zero: the camera is taken as upright");
+                            (Vector3::new(0.0, -1.0, 0.0), "camera_upright")
+                        }
+                    });
                 }
                 (WorldUp::Auto, false) if frames_in > 1 || frame.accel.is_empty() => {
                     world_up = Some((Vector3::new(0.0, -1.0, 0.0), "camera_upright"));
