@@ -376,6 +376,10 @@ pub fn run_assess(
     let started = Instant::now();
     let mut src = source::open(&config.input)?;
     let calib = src.calibration().clone();
+    if let Some((_, end)) = config.frames {
+        // Frames past the range are only accounted for: read, not decoded.
+        src.skip_pixels_from(end);
+    }
 
     // Reader thread ahead of the pose model; it publishes how much of the input it has read
     // (f64 bits; NaN when the format cannot tell) for the ETA.

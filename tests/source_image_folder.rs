@@ -2,6 +2,8 @@
 //! back pixel for pixel, with the calibration of `calibration.toml`, pairing by stem, counted
 //! gaps, and errors naming the file and the key.
 
+mod sourcecheck;
+
 use std::path::Path;
 
 use manipulens::camera::DistortionModel;
@@ -78,6 +80,19 @@ fn write_frame(dir: &Path, stem: &str, seed: u8, with_depth: bool) {
             &be,
         );
     }
+}
+
+#[test]
+fn skipping_pixels_keeps_every_frame() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    std::fs::write(d.join("calibration.toml"), TOML).expect("toml");
+    for (i, seed) in (1..=5u8).enumerate() {
+        write_frame(d, &i.to_string(), seed, i != 2);
+    }
+    // Frames 0, 1, 3, 4 (2 has no depth): from index 2 on, nothing is loaded.
+    let without = sourcecheck::assert_skipping_pixels_keeps_every_frame(d, 2);
+    assert_eq!(without, 2);
 }
 
 #[test]

@@ -4,6 +4,8 @@
 //! below (XCDR1 little-endian, alignment counted after the 4-byte encapsulation header), not
 //! from the crate's decoder.
 
+mod sourcecheck;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -794,6 +796,26 @@ fn truncated_db3_keeps_every_frame_before_the_damage() {
         counts[10] >= 10,
         "a cut at 92% keeps most frames: {counts:?}"
     );
+}
+
+#[test]
+fn skipping_pixels_keeps_every_frame_in_mcap_and_db3() {
+    let dir = tmp();
+    for depth in [Depth::Aligned, Depth::RawWithExtrinsicsTopic] {
+        let mcap = dir.path().join("skip.mcap");
+        write_mcap(&mcap, &messages(depth, "rgb8"), Some(512));
+        let db3 = dir.path().join("skip.db3");
+        let _ = std::fs::remove_file(&db3);
+        write_db3(&db3, &messages(depth, "bgr8"));
+        for p in [&mcap, &db3] {
+            let without = sourcecheck::assert_skipping_pixels_keeps_every_frame(p, 1);
+            assert!(
+                without >= 1,
+                "{}: {without} frames without pixels",
+                p.display()
+            );
+        }
+    }
 }
 
 #[test]

@@ -25,6 +25,8 @@ pub(crate) struct FrameAssembly {
     next_index: u64,
     pending_error: Option<SourceError>,
     finished: bool,
+    /// Frames from this index on need no pixels.
+    skip_pixels_from: Option<u64>,
 }
 
 /// A reader of messages that a [`FrameAssembly`] turns into frames.
@@ -49,7 +51,21 @@ impl FrameAssembly {
             next_index: 0,
             pending_error: None,
             finished: false,
+            skip_pixels_from: None,
         }
+    }
+
+    /// See [`super::Source::skip_pixels_from`].
+    pub fn skip_pixels_from(&mut self, index: u64) {
+        self.skip_pixels_from = Some(index);
+    }
+
+    /// Whether the image being read needs its pixels decoded. Indices are handed out in
+    /// order, so once `skip_pixels_from` frames have been delivered every later image belongs
+    /// to a frame past it; the few images waiting in the pairer at that moment keep theirs.
+    pub fn wants_pixels(&self) -> bool {
+        self.skip_pixels_from
+            .is_none_or(|end| self.next_index < end)
     }
 
     /// The calibration every frame carries.

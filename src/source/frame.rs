@@ -35,7 +35,28 @@ pub struct DepthImage {
     pub scale: f32,
 }
 
+impl RgbImage {
+    /// An image of this size whose pixels were not decoded (a frame only accounted for).
+    pub fn without_pixels(width: u32, height: u32) -> Self {
+        RgbImage {
+            width,
+            height,
+            data: Vec::new(),
+        }
+    }
+}
+
 impl DepthImage {
+    /// A depth image of this size and scale whose values were not decoded.
+    pub fn without_pixels(width: u32, height: u32, scale: f32) -> Self {
+        DepthImage {
+            width,
+            height,
+            data: Vec::new(),
+            scale,
+        }
+    }
+
     /// Depth at pixel `(x, y)` in metres as the SDK computes it (`raw * scale` in `f32`);
     /// `None` outside the image, `Some(0.0)` where there is no depth.
     pub fn meters(&self, x: u32, y: u32) -> Option<f32> {
@@ -99,6 +120,9 @@ pub struct RgbdFrame {
     pub accel: Vec<ImuSample>,
     /// Gyroscope samples since the previous pair, up to this colour timestamp.
     pub gyro: Vec<ImuSample>,
+    /// False for a frame the source only accounts for (see [`super::Source::skip_pixels_from`]):
+    /// its images keep their size and depth scale but hold no pixels.
+    pub pixels: bool,
 }
 
 impl RgbdFrame {
@@ -124,6 +148,7 @@ impl RgbdFrame {
             depth_frame_number: depth.frame_number,
             accel: drain_until(accel, color.t),
             gyro: drain_until(gyro, color.t),
+            pixels: !(color.item.data.is_empty() || depth.item.data.is_empty()),
             color: color.item,
             depth: depth.item,
             calibration: Arc::clone(calibration),

@@ -326,6 +326,8 @@ pub struct ImageFolder {
     color_index: usize,
     next_index: u64,
     stats: PairingStats,
+    /// Frames from this index on are not loaded (see [`Source::skip_pixels_from`]).
+    skip_pixels_from: Option<u64>,
 }
 
 fn classify_name(name: &str) -> Option<(&str, bool)> {
@@ -465,6 +467,7 @@ impl ImageFolder {
             pos: 0,
             color_index: 0,
             next_index: 0,
+            skip_pixels_from: None,
             stats,
         })
     }
@@ -557,7 +560,18 @@ impl Source for ImageFolder {
             let ci = self.color_index;
             self.color_index += 1;
             let Some(depth) = entry.depth else { continue };
-            let (rgb, depth_img) = self.load(&color, &depth)?;
+            let pixels = self
+                .skip_pixels_from
+                .is_none_or(|end| self.next_index < end);
+            let (rgb, depth_img) = if pixels {
+                self.load(&color, &depth)?
+            } else {
+                let cal = &self.calibration;
+                (
+                    RgbImage::without_pixels(cal.color.width, cal.color.height),
+                    DepthImage::without_pixels(cal.depth.width, cal.depth.height, self.depth_scale),
+                )
+            };
             self.stats.color.paired += 1;
             self.stats.depth.paired += 1;
             let t = self.timestamp(ci);
@@ -572,6 +586,7 @@ impl Source for ImageFolder {
                 depth_frame_number: number,
                 accel: Vec::new(),
                 gyro: Vec::new(),
+                pixels,
             };
             self.next_index += 1;
             return Ok(Some(frame));
@@ -597,5 +612,9 @@ impl Source for ImageFolder {
 
     fn progress(&self) -> Option<f64> {
         (!self.entries.is_empty()).then(|| self.pos as f64 / self.entries.len() as f64)
+    }
+
+    fn skip_pixels_from(&mut self, index: u64) {
+        self.skip_pixels_from = Some(index);
     }
 }

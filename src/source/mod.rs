@@ -142,6 +142,13 @@ pub trait Source: Send + std::fmt::Debug {
     fn progress(&self) -> Option<f64> {
         None
     }
+    /// Frames from `index` on are only accounted for (counted, timed, paired, with their motion
+    /// samples) and their pixels need not be decoded: such frames have
+    /// [`RgbdFrame::pixels`] false and empty image data. A frame range's end uses it, so that
+    /// the rest of a long recording costs reading, not decoding. Sources may ignore it.
+    fn skip_pixels_from(&mut self, index: u64) {
+        let _ = index;
+    }
 }
 
 /// Capture formats recognised by [`sniff`].

@@ -24,7 +24,7 @@ use std::sync::Arc;
 use serde::Serialize;
 
 use super::assembly::{self, FrameAssembly, MessagePump};
-use super::frame::{Calibration, DepthImage, ImuSample, RgbdFrame};
+use super::frame::{Calibration, DepthImage, ImuSample, RgbImage, RgbdFrame};
 use super::pairing::{Pairer, PairingStats, Pending};
 use super::pixels::{self, ColorEncoding};
 use super::rosbag1::{BagReader, MessageRef};
@@ -417,8 +417,12 @@ impl RealSenseBag {
                             encoding: img.encoding.clone(),
                         }
                     })?;
-                    let rgb = pixels::to_rgb(enc, img.data, img.width, img.height, img.step)
-                        .map_err(|e| msg_err(path, &m, e))?;
+                    let rgb = if self.frames.wants_pixels() {
+                        pixels::to_rgb(enc, img.data, img.width, img.height, img.step)
+                            .map_err(|e| msg_err(path, &m, e))?
+                    } else {
+                        RgbImage::without_pixels(img.width, img.height)
+                    };
                     self.frames.pairer.push_color(Pending {
                         t,
                         frame_number,
@@ -432,14 +436,18 @@ impl RealSenseBag {
                             encoding: img.encoding.clone(),
                         });
                     }
-                    let data = pixels::to_depth(
-                        img.data,
-                        img.width,
-                        img.height,
-                        img.step,
-                        img.is_bigendian != 0,
-                    )
-                    .map_err(|e| msg_err(path, &m, e))?;
+                    let data = if self.frames.wants_pixels() {
+                        pixels::to_depth(
+                            img.data,
+                            img.width,
+                            img.height,
+                            img.step,
+                            img.is_bigendian != 0,
+                        )
+                        .map_err(|e| msg_err(path, &m, e))?
+                    } else {
+                        Vec::new()
+                    };
                     let scale = match img.trailer_depth_units {
                         Some(u) if u > 0.0 => u,
                         _ if self.depth_units > 0.0 => self.depth_units,
@@ -509,6 +517,10 @@ impl Source for RealSenseBag {
 
     fn format_name(&self) -> &'static str {
         "RealSense ROS1 bag"
+    }
+
+    fn skip_pixels_from(&mut self, index: u64) {
+        self.frames.skip_pixels_from(index);
     }
 
     fn progress(&self) -> Option<f64> {

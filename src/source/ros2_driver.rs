@@ -49,7 +49,7 @@ use rusqlite::Connection;
 
 use super::assembly::{self, FrameAssembly, MessagePump};
 use super::cdr::{self, CameraInfo, Image, Imu, TransformStamped};
-use super::frame::{Calibration, DepthImage, ImuSample, RgbdFrame};
+use super::frame::{Calibration, DepthImage, ImuSample, RgbImage, RgbdFrame};
 use super::inspect::{CaptureInfo, StreamSummary};
 use super::pairing::{Pairer, PairingStats, Pending};
 use super::pixels::{self, ColorEncoding};
@@ -911,8 +911,11 @@ impl RosDriverBag {
                         encoding: img.encoding.clone(),
                     }
                 })?;
-                let rgb =
-                    pixels::to_rgb(enc, img.data, img.width, img.height, img.step).map_err(err)?;
+                let rgb = if self.frames.wants_pixels() {
+                    pixels::to_rgb(enc, img.data, img.width, img.height, img.step).map_err(err)?
+                } else {
+                    RgbImage::without_pixels(img.width, img.height)
+                };
                 self.frames.pairer.push_color(Pending {
                     t: stamp_ms(&img.header),
                     frame_number: self.counters[0],
@@ -929,7 +932,12 @@ impl RosDriverBag {
                         img.width, img.height, k.width, k.height
                     )));
                 }
-                let values = if pixels::is_depth_encoding(&img.encoding) {
+                let values = if !self.frames.wants_pixels()
+                    && (pixels::is_depth_encoding(&img.encoding)
+                        || img.encoding.eq_ignore_ascii_case("32FC1"))
+                {
+                    Vec::new()
+                } else if pixels::is_depth_encoding(&img.encoding) {
                     pixels::to_depth(
                         img.data,
                         img.width,
@@ -1018,6 +1026,10 @@ impl Source for RosDriverBag {
             CaptureFormat::Mcap => "realsense-ros ROS 2 bag (MCAP)",
             _ => "realsense-ros ROS 2 bag (sqlite)",
         }
+    }
+
+    fn skip_pixels_from(&mut self, index: u64) {
+        self.frames.skip_pixels_from(index);
     }
 }
 

@@ -824,8 +824,12 @@ impl RealSenseDb3 {
             Role::ColorData => {
                 let m = CompressedImage::read(&data).map_err(|e| err(e.to_string()))?;
                 let k = &self.frames.calibration().color;
-                let img = pngdec::decode_rgb(m.data, u64::from(k.width) * u64::from(k.height))
-                    .map_err(err)?;
+                let img = if self.frames.wants_pixels() {
+                    pngdec::decode_rgb(m.data, u64::from(k.width) * u64::from(k.height))
+                        .map_err(err)?
+                } else {
+                    RgbImage::without_pixels(k.width, k.height)
+                };
                 Some(Waiting::Color(img))
             }
             Role::DepthData => {
@@ -840,14 +844,22 @@ impl RealSenseDb3 {
                     return Err(err(format!("depth format {:?} is not PNG", m.format)));
                 };
                 let k = &self.frames.calibration().depth;
-                let d = pngdec::decode_depth(png, u64::from(k.width) * u64::from(k.height))
-                    .map_err(err)?;
-                Some(Waiting::Depth(DepthImage {
-                    width: d.width,
-                    height: d.height,
-                    data: d.data,
-                    scale: self.depth_units,
-                }))
+                if !self.frames.wants_pixels() {
+                    Some(Waiting::Depth(DepthImage::without_pixels(
+                        k.width,
+                        k.height,
+                        self.depth_units,
+                    )))
+                } else {
+                    let d = pngdec::decode_depth(png, u64::from(k.width) * u64::from(k.height))
+                        .map_err(err)?;
+                    Some(Waiting::Depth(DepthImage {
+                        width: d.width,
+                        height: d.height,
+                        data: d.data,
+                        scale: self.depth_units,
+                    }))
+                }
             }
             Role::AccelData | Role::GyroData => {
                 let imu = Imu::read(&data).map_err(|e| err(e.to_string()))?;
@@ -933,6 +945,10 @@ impl Source for RealSenseDb3 {
 
     fn format_name(&self) -> &'static str {
         "RealSense rosbag2 (sqlite)"
+    }
+
+    fn skip_pixels_from(&mut self, index: u64) {
+        self.frames.skip_pixels_from(index);
     }
 
     fn progress(&self) -> Option<f64> {
