@@ -932,12 +932,19 @@ impl RosDriverBag {
                         img.width, img.height, k.width, k.height
                     )));
                 }
-                let values = if !self.frames.wants_pixels()
-                    && (pixels::is_depth_encoding(&img.encoding)
-                        || img.encoding.eq_ignore_ascii_case("32FC1"))
-                {
+                let metres = img.encoding.eq_ignore_ascii_case("32FC1");
+                if !metres && !pixels::is_depth_encoding(&img.encoding) {
+                    return Err(SourceError::UnknownEncoding {
+                        path: path.clone(),
+                        stream: "depth".into(),
+                        encoding: img.encoding.clone(),
+                    });
+                }
+                let values = if !self.frames.wants_pixels() {
                     Vec::new()
-                } else if pixels::is_depth_encoding(&img.encoding) {
+                } else if metres {
+                    depth_from_f32(&img).map_err(err)?
+                } else {
                     pixels::to_depth(
                         img.data,
                         img.width,
@@ -946,14 +953,6 @@ impl RosDriverBag {
                         img.is_bigendian != 0,
                     )
                     .map_err(err)?
-                } else if img.encoding.eq_ignore_ascii_case("32FC1") {
-                    depth_from_f32(&img).map_err(err)?
-                } else {
-                    return Err(SourceError::UnknownEncoding {
-                        path: path.clone(),
-                        stream: "depth".into(),
-                        encoding: img.encoding.clone(),
-                    });
                 };
                 self.frames.pairer.push_depth(Pending {
                     t: stamp_ms(&img.header),
