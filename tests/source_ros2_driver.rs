@@ -819,6 +819,45 @@ fn skipping_pixels_keeps_every_frame_in_mcap_and_db3() {
 }
 
 #[test]
+fn unknown_depth_encoding_is_named_even_when_pixels_are_skipped() {
+    let dir = tmp();
+    let p = dir.path().join("badenc.mcap");
+    // The last depth image changes to an unknown encoding (opening surveys the first one);
+    // same length as "16UC1", so the CDR strings stay aligned.
+    let mut msgs = messages(Depth::Aligned, "rgb8");
+    let last = msgs
+        .iter()
+        .rposition(|(topic, _, _)| topic.ends_with("aligned_depth_to_color/image_raw"))
+        .expect("a depth image");
+    let data = &mut msgs[last].2;
+    let at = data
+        .windows(5)
+        .position(|w| w == b"16UC1")
+        .expect("encoding");
+    data[at..at + 5].copy_from_slice(b"16XC1");
+    write_mcap(&p, &msgs, None);
+    for skip in [None, Some(0)] {
+        let mut s = source::open(&p).expect("opens");
+        if let Some(k) = skip {
+            s.skip_pixels_from(k);
+        }
+        let err = loop {
+            match s.next_frame() {
+                Ok(Some(_)) => {}
+                Ok(None) => panic!("skip {skip:?}: no error for an unknown depth encoding"),
+                Err(e) => break e,
+            }
+        };
+        match err {
+            SourceError::UnknownEncoding {
+                stream, encoding, ..
+            } => assert_eq!((stream.as_str(), encoding.as_str()), ("depth", "16XC1")),
+            other => panic!("skip {skip:?}: {other:?}"),
+        }
+    }
+}
+
+#[test]
 fn yuyv_colour_and_float_depth_in_metres() {
     // 4x2 frames: YUYV row 0 limited-range white, row 1 black; 32FC1 depth in metres.
     let (w, h) = (4u32, 2u32);
