@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use manipulens::assess::{AssessOptions, Direction};
-use manipulens::kinematics::Side;
+use manipulens::kinematics::{ArmAngles, Side};
 use manipulens::pipeline::{
     self, AssessConfig, DepthImage, ImageLogging, Lengths, StopFlag, WorldUp,
 };
@@ -19,6 +19,7 @@ use manipulens::pose::{
     BlazePose, BlazePoseConfig, Body25, Keypoint, Person, PoseError, PoseModel, RgbImage,
     BODY25_NAMES,
 };
+use nalgebra::{Matrix3, Vector3};
 
 /// Serves the ground truth's 2-D keypoints, frame by frame.
 struct GroundTruthPose {
@@ -121,6 +122,94 @@ fn pixel_errors(recorded: &[Option<Body25>], gt: &serde_json::Value) {
 fn percentile(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(f64::total_cmp);
     v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+/// Where the joint-angle error comes from: the angles recomputed with the ground truth's torso
+/// frame, then with one lifted arm keypoint at a time (and last the shoulder and elbow together)
+/// replaced by its true position. The drop from the first row to a later one is that keypoint's
+/// share of the error. Also the signed
+/// median error of each keypoint along its viewing ray (+ = placed too far from the camera).
+fn error_budget(per_frame: &BTreeMap<u64, serde_json::Value>, gt: &serde_json::Value) {
+    let r = &gt["torso"]["R_color_B"];
+    let r_cb = Matrix3::from_fn(|i, j| r[i][j].as_f64().unwrap());
+    let vec3 = |v: &serde_json::Value| -> Option<Vector3<f64>> {
+        let a = v.as_array()?;
+        Some(Vector3::new(a[0].as_f64()?, a[1].as_f64()?, a[2].as_f64()?))
+    };
+    let rows = [
+        "lifted, true torso frame",
+        "+ true shoulder",
+        "+ true elbow",
+        "+ true wrist",
+        "+ true shoulder and elbow",
+    ];
+    let mut err: Vec<[Vec<f64>; 3]> = vec![Default::default(); rows.len()];
+    let mut along: [Vec<f64>; 3] = Default::default();
+    for (i, f) in gt["frames"].as_array().unwrap().iter().enumerate() {
+        let Some(v) = per_frame.get(&(i as u64)) else {
+            continue;
+        };
+        let k = &f["keypoints_3d_color_m"];
+        let names = [
+            ("shoulder", "RShoulder"),
+            ("elbow", "RElbow"),
+            ("wrist", "RWrist"),
+        ];
+        let (Some(lifted), Some(truth)) = (
+            names
+                .iter()
+                .map(|(n, _)| vec3(&v[format!("{n}_camera_m")]))
+                .collect::<Option<Vec<_>>>(),
+            names
+                .iter()
+                .map(|(_, g)| vec3(&k[*g]))
+                .collect::<Option<Vec<_>>>(),
+        ) else {
+            continue;
+        };
+        for j in 0..3 {
+            let ray = lifted[j].normalize();
+            along[j].push((lifted[j] - truth[j]).dot(&ray) * 100.0);
+        }
+        let q_true = &f["q_right_rad"];
+        for (row, slot) in err.iter_mut().enumerate() {
+            let mut p = lifted.clone();
+            match row {
+                1..=3 => p[row - 1] = truth[row - 1],
+                4 => p[..2].copy_from_slice(&truth[..2]),
+                _ => {}
+            }
+            let b: Vec<Vector3<f64>> = p.iter().map(|x| r_cb.transpose() * x).collect();
+            let Ok(a) = ArmAngles::from_keypoints(&b[0], &b[1], &b[2], Side::Right, None) else {
+                continue;
+            };
+            for (s, q) in [0usize, 1, 3].iter().enumerate() {
+                let t = q_true[*q].as_f64().unwrap();
+                slot[s].push((a.q[*q] - t).abs().to_degrees());
+            }
+        }
+    }
+    println!("error budget [deg, median]   q1      q2      q4");
+    for (label, e) in rows.iter().zip(err.iter_mut()) {
+        if e[0].is_empty() {
+            continue;
+        }
+        println!(
+            "  {label:<26} {:>6.2}  {:>6.2}  {:>6.2}",
+            percentile(&mut e[0], 0.5),
+            percentile(&mut e[1], 0.5),
+            percentile(&mut e[2], 0.5)
+        );
+    }
+    let [s, e, w] = &mut along;
+    if !s.is_empty() {
+        println!(
+            "  along-ray error [cm, median]: shoulder {:+.2}, elbow {:+.2}, wrist {:+.2}",
+            percentile(s, 0.5),
+            percentile(e, 0.5),
+            percentile(w, 0.5)
+        );
+    }
 }
 
 fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_json::Value) {
@@ -240,6 +329,7 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
             percentile(e, 0.95)
         );
     }
+    error_budget(&per_frame, gt);
     println!("segment (hour, phase)   true‖Δq‖   δr      δl    [deg]");
     let (mut er, mut el, mut n) = (0.0, 0.0, 0);
     for s in gt["segments"].as_array().unwrap() {

@@ -18,4 +18,5 @@ pub mod runtime;
 pub mod simulate;
 pub mod sink;
 pub mod source;
+pub mod stats;
 pub mod synth;

@@ -31,6 +31,7 @@ use crate::progress::Progress;
 use crate::sink::foxglove_msgs as fm;
 use crate::sink::{topics, McapSession, SinkError, SinkOptions};
 use crate::source::{self, RgbdFrame, SourceError};
+use crate::stats::SessionMedian;
 
 /// Anthropometric bounds (m) for accepting a measured segment length into the session median.
 const UPPER_ARM_RANGE: (f64, f64) = (0.18, 0.45);
@@ -196,7 +197,7 @@ impl Status {
 pub struct DirectionSummary {
     /// Direction label.
     pub label: String,
-    /// Median r (m/rad).
+    /// Median r (m/rad), to [`SessionMedian::RELATIVE_ERROR`] (as every median here).
     pub r_median: f64,
     /// Median l (m/rad).
     pub l_median: f64,
@@ -309,13 +310,13 @@ struct ArmState {
     per_direction: Vec<DirectionSamples>,
 }
 
-/// Per-direction values collected over the session, for the summary's medians.
+/// Per-direction values of the session, for the summary's medians (in bounded memory).
 #[derive(Debug, Clone, Default)]
 struct DirectionSamples {
-    r: Vec<f64>,
-    l: Vec<f64>,
-    delta_r: Vec<f64>,
-    delta_l: Vec<f64>,
+    r: SessionMedian,
+    l: SessionMedian,
+    delta_r: SessionMedian,
+    delta_l: SessionMedian,
     r_zero: u64,
 }
 
@@ -331,14 +332,6 @@ fn body_points(k3: &[Keypoint3d]) -> BodyPoints {
         l_elbow: p(6),
         l_wrist: p(7),
     }
-}
-
-fn median(v: &mut [f64]) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    Some(v[v.len() / 2])
 }
 
 /// Up in the colour frame from the accelerometer: the mean specific force of the first second
@@ -580,12 +573,12 @@ pub fn run_assess(
                 .directions
                 .iter()
                 .zip(a.per_direction)
-                .map(|(d, mut v)| DirectionSummary {
+                .map(|(d, v)| DirectionSummary {
                     label: d.label.clone(),
-                    r_median: median(&mut v.r).unwrap_or(0.0),
-                    l_median: median(&mut v.l).unwrap_or(0.0),
-                    delta_r_median_deg: median(&mut v.delta_r).map(f64::to_degrees),
-                    delta_l_median_deg: median(&mut v.delta_l).map(f64::to_degrees),
+                    r_median: v.r.median().unwrap_or(0.0),
+                    l_median: v.l.median().unwrap_or(0.0),
+                    delta_r_median_deg: v.delta_r.median().map(f64::to_degrees),
+                    delta_l_median_deg: v.delta_l.median().map(f64::to_degrees),
                     r_zero_frames: v.r_zero,
                 })
                 .collect(),
@@ -1198,14 +1191,14 @@ fn assess_one_arm(
     arm.assessed += 1;
     for (k, d) in a.directions.iter().enumerate() {
         let acc = &mut arm.per_direction[k];
-        acc.r.push(d.r);
-        acc.l.push(d.l);
+        acc.r.add(d.r);
+        acc.l.add(d.l);
         match d.delta_r {
-            Some(v) => acc.delta_r.push(v),
+            Some(v) => acc.delta_r.add(v),
             None => acc.r_zero += 1,
         }
         if let Some(v) = d.delta_l {
-            acc.delta_l.push(v);
+            acc.delta_l.add(v);
         }
     }
     let side = side_name(arm.side);

@@ -127,6 +127,38 @@ fn every_frame_is_accounted_for_and_channels_agree() {
         }
     }
     assert!(assessed_times.len() >= 20);
+    // The summary's per-direction medians (kept in bounded memory) against the exact median
+    // (mean of the two middle values for an even count) of the logged per-frame values.
+    let exact_median = |field: &str| {
+        let mut v: Vec<f64> = arm
+            .iter()
+            .map(|(_, d)| json(d))
+            .filter(|v| v["status"] == "assessed")
+            .map(|v| v[field].as_f64().unwrap())
+            .collect();
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        0.5 * (v[(n - 1) / 2] + v[n / 2])
+    };
+    let directions = summary["arms"][0]["directions"].as_array().unwrap();
+    assert_eq!(directions.len(), 7);
+    for (d, h) in directions.iter().zip(3..=9) {
+        assert_eq!(d["label"], format!("h{h}"));
+        // Every frame has r > 0 here, so δr's median is over the same frames as the others.
+        assert_eq!(d["r_zero_frames"], 0);
+        for (key, field) in [
+            ("r_median", format!("r_h{h}")),
+            ("l_median", format!("l_h{h}")),
+            ("delta_r_median_deg", format!("delta_r_h{h}_deg")),
+            ("delta_l_median_deg", format!("delta_l_h{h}_deg")),
+        ] {
+            let (got, exact) = (d[key].as_f64().unwrap(), exact_median(&field));
+            assert!(
+                (got - exact).abs() <= 1e-4 * exact,
+                "{key} of h{h}: summary {got}, logged frames {exact}"
+            );
+        }
+    }
     // The ellipsoid scene at the same timestamps: sphere diameters = 2·rᵢ.
     let scenes: BTreeMap<u64, SceneUpdate> = log["/arm/right/ellipsoid"]
         .iter()
