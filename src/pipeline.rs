@@ -369,9 +369,9 @@ pub fn run_assess(
     let started = Instant::now();
     let mut src = source::open(&config.input)?;
     let calib = src.calibration().clone();
-    if let Some((_, end)) = config.frames {
-        // Frames past the range are only accounted for: read, not decoded.
-        src.skip_pixels_from(end);
+    if let Some((start, end)) = config.frames {
+        // Frames outside the range are only accounted for: read, not decoded.
+        src.decode_only(start..end);
     }
 
     // Reader thread ahead of the pose model; it publishes how much of the input it has read

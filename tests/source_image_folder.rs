@@ -83,16 +83,16 @@ fn write_frame(dir: &Path, stem: &str, seed: u8, with_depth: bool) {
 }
 
 #[test]
-fn skipping_pixels_keeps_every_frame() {
+fn decoding_only_a_range_keeps_every_frame() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
     std::fs::write(d.join("calibration.toml"), TOML).expect("toml");
     for (i, seed) in (1..=5u8).enumerate() {
         write_frame(d, &i.to_string(), seed, i != 2);
     }
-    // Frames 0, 1, 3, 4 (2 has no depth): from index 2 on, nothing is loaded.
-    let without = sourcecheck::assert_skipping_pixels_keeps_every_frame(d, 2);
-    assert_eq!(without, 2);
+    // Frames 0, 1, 3, 4 (2 has no depth) get indices 0 to 3: only index 2 is loaded.
+    let without = sourcecheck::assert_decoding_only_keeps_every_frame(d, 2..3);
+    assert_eq!(without, 3);
 }
 
 #[test]

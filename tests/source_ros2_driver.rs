@@ -808,7 +808,7 @@ fn skipping_pixels_keeps_every_frame_in_mcap_and_db3() {
         let _ = std::fs::remove_file(&db3);
         write_db3(&db3, &messages(depth, "bgr8"));
         for p in [&mcap, &db3] {
-            let without = sourcecheck::assert_skipping_pixels_keeps_every_frame(p, 1);
+            let without = sourcecheck::assert_decoding_only_keeps_every_frame(p, 1..2);
             assert!(
                 without >= 1,
                 "{}: {without} frames without pixels",
@@ -839,7 +839,7 @@ fn unknown_depth_encoding_is_named_even_when_pixels_are_skipped() {
     for skip in [None, Some(0)] {
         let mut s = source::open(&p).expect("opens");
         if let Some(k) = skip {
-            s.skip_pixels_from(k);
+            s.decode_only(k..k);
         }
         let err = loop {
             match s.next_frame() {

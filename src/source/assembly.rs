@@ -5,10 +5,11 @@
 //! the cut), after which the stream is finished.
 
 use std::collections::VecDeque;
+use std::ops::Range;
 use std::sync::Arc;
 
 use super::frame::{Calibration, DepthImage, ImuSample, RgbImage, RgbdFrame};
-use super::pairing::{Pairer, PairingStats};
+use super::pairing::{Pairer, PairingStats, MAX_PENDING};
 use super::SourceError;
 
 /// The frame-side state of a recording reader; its message side feeds it through
@@ -25,8 +26,8 @@ pub(crate) struct FrameAssembly {
     next_index: u64,
     pending_error: Option<SourceError>,
     finished: bool,
-    /// Frames from this index on need no pixels.
-    skip_pixels_from: Option<u64>,
+    /// The frames that need pixels (all when `None`).
+    decode: Option<Range<u64>>,
 }
 
 /// A reader of messages that a [`FrameAssembly`] turns into frames.
@@ -51,21 +52,25 @@ impl FrameAssembly {
             next_index: 0,
             pending_error: None,
             finished: false,
-            skip_pixels_from: None,
+            decode: None,
         }
     }
 
-    /// See [`super::Source::skip_pixels_from`].
-    pub fn skip_pixels_from(&mut self, index: u64) {
-        self.skip_pixels_from = Some(index);
+    /// See [`super::Source::decode_only`].
+    pub fn decode_only(&mut self, range: Range<u64>) {
+        self.decode = Some(range);
     }
 
     /// Whether the image being read needs its pixels decoded. Indices are handed out in
-    /// order, so once `skip_pixels_from` frames have been delivered every later image belongs
-    /// to a frame past it; the few images waiting in the pairer at that moment keep theirs.
+    /// order, one image of each stream per frame, so the image goes to frame `next_index` at
+    /// the earliest and, behind the images of its stream already waiting in the pairer (at
+    /// most [`MAX_PENDING`], plus one a reader may hold for its metadata), to
+    /// `next_index + LOOKAHEAD` at the latest: it is decoded when that span meets the range.
     pub fn wants_pixels(&self) -> bool {
-        self.skip_pixels_from
-            .is_none_or(|end| self.next_index < end)
+        const LOOKAHEAD: u64 = MAX_PENDING as u64 + 2;
+        self.decode.as_ref().is_none_or(|r| {
+            self.next_index < r.end && self.next_index.saturating_add(LOOKAHEAD) >= r.start
+        })
     }
 
     /// The calibration every frame carries.

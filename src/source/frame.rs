@@ -120,7 +120,7 @@ pub struct RgbdFrame {
     pub accel: Vec<ImuSample>,
     /// Gyroscope samples since the previous pair, up to this colour timestamp.
     pub gyro: Vec<ImuSample>,
-    /// False for a frame the source only accounts for (see [`super::Source::skip_pixels_from`]):
+    /// False for a frame the source only accounts for (see [`super::Source::decode_only`]):
     /// its images keep their size and depth scale but hold no pixels.
     pub pixels: bool,
 }

@@ -326,8 +326,8 @@ pub struct ImageFolder {
     color_index: usize,
     next_index: u64,
     stats: PairingStats,
-    /// Frames from this index on are not loaded (see [`Source::skip_pixels_from`]).
-    skip_pixels_from: Option<u64>,
+    /// Only frames with an index in this range are loaded (see [`Source::decode_only`]).
+    decode: Option<std::ops::Range<u64>>,
 }
 
 fn classify_name(name: &str) -> Option<(&str, bool)> {
@@ -467,7 +467,7 @@ impl ImageFolder {
             pos: 0,
             color_index: 0,
             next_index: 0,
-            skip_pixels_from: None,
+            decode: None,
             stats,
         })
     }
@@ -561,8 +561,9 @@ impl Source for ImageFolder {
             self.color_index += 1;
             let Some(depth) = entry.depth else { continue };
             let pixels = self
-                .skip_pixels_from
-                .is_none_or(|end| self.next_index < end);
+                .decode
+                .as_ref()
+                .is_none_or(|r| r.contains(&self.next_index));
             let (rgb, depth_img) = if pixels {
                 self.load(&color, &depth)?
             } else {
@@ -614,7 +615,7 @@ impl Source for ImageFolder {
         (!self.entries.is_empty()).then(|| self.pos as f64 / self.entries.len() as f64)
     }
 
-    fn skip_pixels_from(&mut self, index: u64) {
-        self.skip_pixels_from = Some(index);
+    fn decode_only(&mut self, range: std::ops::Range<u64>) {
+        self.decode = Some(range);
     }
 }

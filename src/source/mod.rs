@@ -142,12 +142,14 @@ pub trait Source: Send + std::fmt::Debug {
     fn progress(&self) -> Option<f64> {
         None
     }
-    /// Frames from `index` on are only accounted for (counted, timed, paired, with their motion
-    /// samples) and their pixels need not be decoded: such frames have
-    /// [`RgbdFrame::pixels`] false and empty image data. A frame range's end uses it, so that
-    /// the rest of a long recording costs reading, not decoding. Sources may ignore it.
-    fn skip_pixels_from(&mut self, index: u64) {
-        let _ = index;
+    /// Only frames with an index in `range` need their pixels: the others are only accounted
+    /// for (counted, timed, paired, with their motion samples), with [`RgbdFrame::pixels`]
+    /// false and empty image data. A `--frames` range uses it, so that the rest of a long
+    /// recording costs reading, not decoding. Every frame in `range` keeps its pixels; a
+    /// source may also decode a few frames outside it (those read before their pairing is
+    /// decided), or ignore the call.
+    fn decode_only(&mut self, range: std::ops::Range<u64>) {
+        let _ = range;
     }
 }
 

@@ -50,7 +50,7 @@ pub struct Pending<T> {
 
 /// Most frames held per stream before the oldest is given up as unpaired (a stream that stops
 /// must not make the other one accumulate).
-const MAX_PENDING: usize = 16;
+pub(crate) const MAX_PENDING: usize = 16;
 
 /// Incremental colour/depth pairer (see the module docs).
 #[derive(Debug)]

@@ -1027,8 +1027,8 @@ impl Source for RosDriverBag {
         }
     }
 
-    fn skip_pixels_from(&mut self, index: u64) {
-        self.frames.skip_pixels_from(index);
+    fn decode_only(&mut self, range: std::ops::Range<u64>) {
+        self.frames.decode_only(range);
     }
 }
 

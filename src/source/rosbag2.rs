@@ -947,8 +947,8 @@ impl Source for RealSenseDb3 {
         "RealSense rosbag2 (sqlite)"
     }
 
-    fn skip_pixels_from(&mut self, index: u64) {
-        self.frames.skip_pixels_from(index);
+    fn decode_only(&mut self, range: std::ops::Range<u64>) {
+        self.frames.decode_only(range);
     }
 
     fn progress(&self) -> Option<f64> {

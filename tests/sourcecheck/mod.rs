@@ -1,13 +1,14 @@
 //! Checks shared by the source tests.
 
+use std::ops::Range;
 use std::path::Path;
 
 use manipulens::source::{self, RgbdFrame};
 
-fn read_all(path: &Path, skip_pixels_from: Option<u64>) -> Vec<RgbdFrame> {
+fn read_all(path: &Path, decode: Option<Range<u64>>) -> Vec<RgbdFrame> {
     let mut s = source::open(path).expect("opens");
-    if let Some(k) = skip_pixels_from {
-        s.skip_pixels_from(k);
+    if let Some(r) = decode {
+        s.decode_only(r);
     }
     let mut frames = Vec::new();
     while let Some(f) = s.next_frame().expect("reads") {
@@ -16,17 +17,17 @@ fn read_all(path: &Path, skip_pixels_from: Option<u64>) -> Vec<RgbdFrame> {
     frames
 }
 
-/// With `skip_pixels_from(from)` the source delivers the same frames as without — indices,
+/// With `decode_only(range)` the source delivers the same frames as without — indices,
 /// timestamps, frame numbers, motion samples, image sizes and depth scale — with the pixels of
-/// every frame before `from` intact, and frames past it without pixels (a few that were already
-/// waiting for their partner may keep theirs). Returns how many frames came without pixels.
-pub fn assert_skipping_pixels_keeps_every_frame(path: &Path, from: u64) -> usize {
+/// every frame in `range` intact, and frames outside it without pixels (a few read before their
+/// pairing was decided may keep theirs). Returns how many frames came without pixels.
+pub fn assert_decoding_only_keeps_every_frame(path: &Path, range: Range<u64>) -> usize {
     let full = read_all(path, None);
-    let skipping = read_all(path, Some(from));
+    let skipping = read_all(path, Some(range.clone()));
     assert_eq!(full.len(), skipping.len(), "frame count");
     assert!(
-        full.len() as u64 > from,
-        "the capture must reach past {from}"
+        full.len() as u64 > range.end,
+        "the capture must reach past {range:?}"
     );
     let mut without = 0;
     for (a, b) in full.iter().zip(&skipping) {
@@ -45,8 +46,8 @@ pub fn assert_skipping_pixels_keeps_every_frame(path: &Path, from: u64) -> usize
             "frame {i}"
         );
         assert_eq!(a.depth.scale, b.depth.scale, "frame {i}");
-        if i < from {
-            assert!(b.pixels, "frame {i} is before {from}");
+        if range.contains(&i) {
+            assert!(b.pixels, "frame {i} is in {range:?}");
         }
         if b.pixels {
             assert!(a.color.data == b.color.data, "frame {i}: colour pixels");
