@@ -113,16 +113,18 @@ impl PixelRect {
 }
 
 /// `f32 → i32` as `cvtps_epi32`/`cvttps_epi32` do: NaN and out-of-range give `i32::MIN`.
+///
+/// The range test on `v` equals the one on its rounded value (f32 values near ±2³¹ are
+/// integers), and `as` truncates towards zero in one instruction, where `f32::trunc` is a libm
+/// call on baseline x86-64 (1 % of a whole run's CPU, once per depth pixel corner).
 fn sse_to_int(v: f32, truncate: bool) -> i32 {
-    let r = if truncate {
-        v.trunc()
+    if !(v.is_finite() && v >= i32::MIN as f32 && v < i32::MAX as f32) {
+        return i32::MIN;
+    }
+    if truncate {
+        v as i32
     } else {
-        v.round_ties_even()
-    };
-    if r.is_finite() && r >= i32::MIN as f32 && r < i32::MAX as f32 {
-        r as i32
-    } else {
-        i32::MIN
+        v.round_ties_even() as i32
     }
 }
 
@@ -723,5 +725,47 @@ mod tests {
         assert_eq!(sse_to_int(-0.7, true), 0);
         assert_eq!(sse_to_int(f32::NAN, true), i32::MIN);
         assert_eq!(sse_to_int(3e9, false), i32::MIN);
+        // Against the definition (round or truncate first, then the range test) around zero,
+        // the pixel range and both ends of i32, on every f32 bit pattern in those windows.
+        let by_definition = |v: f32, truncate: bool| {
+            let r = if truncate {
+                v.trunc()
+            } else {
+                v.round_ties_even()
+            };
+            if r.is_finite() && r >= i32::MIN as f32 && r < i32::MAX as f32 {
+                r as i32
+            } else {
+                i32::MIN
+            }
+        };
+        let windows = [
+            0.0f32,
+            1.0,
+            0.5,
+            639.5,
+            2147483648.0,
+            -2147483648.0,
+            f32::MAX,
+        ];
+        for centre in windows {
+            for sign in [1.0f32, -1.0] {
+                let bits = (centre * sign).to_bits();
+                for k in 0..20_000u32 {
+                    for b in [bits.wrapping_add(k), bits.wrapping_sub(k)] {
+                        let v = f32::from_bits(b);
+                        for truncate in [true, false] {
+                            assert_eq!(
+                                sse_to_int(v, truncate),
+                                by_definition(v, truncate),
+                                "{v:e} truncate={truncate}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        assert_eq!(sse_to_int(f32::INFINITY, true), i32::MIN);
+        assert_eq!(sse_to_int(f32::NEG_INFINITY, false), i32::MIN);
     }
 }

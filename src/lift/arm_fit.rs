@@ -164,7 +164,8 @@ fn model_range(
     .min_by(f64::total_cmp)
 }
 
-/// Cost of one hypothesis `(te, tw)`.
+/// Cost of one hypothesis `(te, tw)` (the searches use [`cost_below`]).
+#[cfg(test)]
 fn cost(
     obs: &ArmObservation,
     priors: &ArmPriors,
@@ -172,6 +173,23 @@ fn cost(
     s: &Vector3<f64>,
     te: f64,
     tw: f64,
+) -> f64 {
+    cost_below(obs, priors, shape, s, te, tw, f64::INFINITY)
+}
+
+/// [`cost`], except that once the running sum reaches `bound` it gives up and returns infinity:
+/// every term is non-negative, so the hypothesis cannot come below `bound` any more.
+/// The searches below only ever ask "is this cheaper than the best so far", so skipping the
+/// rest of the probes — most hypotheses are rejected by the length terms alone — leaves their
+/// result unchanged.
+fn cost_below(
+    obs: &ArmObservation,
+    priors: &ArmPriors,
+    shape: &ArmShape,
+    s: &Vector3<f64>,
+    te: f64,
+    tw: f64,
+    bound: f64,
 ) -> f64 {
     let e = obs.elbow_ray * te;
     let w = obs.wrist_ray * tw;
@@ -193,6 +211,9 @@ fn cost(
     const FARTHER_CAP: f64 = 9.0;
     const MISS: f64 = 4.0;
     for p in &obs.probes {
+        if c >= bound {
+            return f64::INFINITY;
+        }
         let Some(m) = p.range else { continue };
         match model_range(&p.ray, s, &e, &w, shape) {
             Some(pred) => {
@@ -235,7 +256,7 @@ fn grid(
         });
         let mut tw = tw_lo.max(0.1);
         while tw <= tw_hi {
-            let c = cost(obs, priors, shape, s, te, tw);
+            let c = cost_below(obs, priors, shape, s, te, tw, best.0);
             if c < best.0 {
                 *best = (c, te, tw);
             }
@@ -290,7 +311,11 @@ pub fn fit_arm(obs: &ArmObservation, priors: &ArmPriors, shape: &ArmShape) -> Op
                 }
             }
             for (te, tw) in cands {
-                let cs = cost(obs, priors, shape, &s, te, tw) + shoulder_prior(ts);
+                let prior = shoulder_prior(ts);
+                // A hair above `best_c - prior`, so that rounding in `+ prior` cannot turn a
+                // given-up hypothesis into one that would have won.
+                let bound = (best_c - prior) + 1e-12 * best_c.abs().max(1.0);
+                let cs = cost_below(obs, priors, shape, &s, te, tw, bound) + prior;
                 if cs < best_c {
                     (best_ts, best_c, near) = (ts, cs, (te, tw));
                 }
