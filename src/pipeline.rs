@@ -281,18 +281,26 @@ struct FrameOutput {
 struct DepthOut {
     frame_id: &'static str,
     intrinsics: Intrinsics,
-    mm: Vec<u16>,
+    /// 16UC1 pixels as little-endian bytes, ready for the message (no copy in the writer).
+    mm_le: bytes::Bytes,
 }
 
-/// Raw depth units → millimetres (a copy when the scale is 1 mm, as on RealSense D400).
-fn depth_to_mm(raw: &[u16], scale: f32) -> Vec<u16> {
+/// Raw depth units → millimetres as little-endian 16UC1 bytes, in one pass (the pixels as
+/// they are when the scale is 1 mm, as on RealSense D400).
+fn depth_to_mm_le(raw: &[u16], scale: f32) -> bytes::Bytes {
     let scale_mm = scale as f64 * 1000.0;
+    let mut out = vec![0u8; raw.len() * 2];
     if (scale_mm - 1.0).abs() * 65535.0 < 0.5 {
-        return raw.to_vec();
+        for (o, &v) in out.chunks_exact_mut(2).zip(raw) {
+            o.copy_from_slice(&v.to_le_bytes());
+        }
+    } else {
+        for (o, &v) in out.chunks_exact_mut(2).zip(raw) {
+            let mm = (v as f64 * scale_mm).round().clamp(0.0, 65535.0) as u16;
+            o.copy_from_slice(&mm.to_le_bytes());
+        }
     }
-    raw.iter()
-        .map(|&v| (v as f64 * scale_mm).round().clamp(0.0, 65535.0) as u16)
-        .collect()
+    out.into()
 }
 
 /// Per-arm session state.
@@ -847,7 +855,7 @@ fn process_frame(
             Some(a) => DepthOut {
                 frame_id: topics::CAMERA_FRAME,
                 intrinsics: cal.color,
-                mm: depth_to_mm(a, frame.depth.scale),
+                mm_le: depth_to_mm_le(a, frame.depth.scale),
             },
             None => {
                 let e = &cal.depth_to_color;
@@ -860,7 +868,7 @@ fn process_frame(
                 DepthOut {
                     frame_id: topics::DEPTH_FRAME,
                     intrinsics: cal.depth,
-                    mm: depth_to_mm(&frame.depth.data, frame.depth.scale),
+                    mm_le: depth_to_mm_le(&frame.depth.data, frame.depth.scale),
                 }
             }
         });
@@ -1403,7 +1411,7 @@ fn write_frame(
         session.write_foxglove(
             topics::DEPTH_IMAGE,
             ns,
-            &fm::depth_mm_image(ns, d.frame_id, k.width, k.height, &d.mm),
+            &fm::depth_mm_image(ns, d.frame_id, k.width, k.height, d.mm_le.clone()),
         )?;
     }
     if let Some(k) = &out.keypoints2d {
@@ -1480,4 +1488,29 @@ fn encode_jpeg(w: u32, h: u32, rgb: &[u8]) -> Result<Vec<u8>, String> {
     let params = Vector::<i32>::from_slice(&[opencv::imgcodecs::IMWRITE_JPEG_QUALITY, 85]);
     opencv::imgcodecs::imencode(".jpg", &bgr, &mut buf, &params).map_err(|e| e.to_string())?;
     Ok(buf.to_vec())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::depth_to_mm_le;
+
+    fn values(le: &[u8]) -> Vec<u16> {
+        le.chunks_exact(2)
+            .map(|b| u16::from_le_bytes([b[0], b[1]]))
+            .collect()
+    }
+
+    #[test]
+    fn depth_is_logged_in_millimetres() {
+        let raw = [0u16, 1, 1234, 65535];
+        // D400: 1 mm units, the pixels as they are.
+        assert_eq!(values(&depth_to_mm_le(&raw, 0.001)), raw);
+        // D405: 0.1 mm units (0.0001 as f32, a hair under), rounded to the nearest millimetre.
+        assert_eq!(
+            values(&depth_to_mm_le(&[0, 4, 6, 12344, 12346], 0.0001)),
+            [0, 0, 1, 1234, 1235]
+        );
+        // 1 cm units: beyond 65.535 m saturates.
+        assert_eq!(values(&depth_to_mm_le(&[7, 7000], 0.01)), [70, 65535]);
+    }
 }

@@ -91,12 +91,14 @@ pub fn rgb8_image(ns: u64, frame_id: &str, width: u32, height: u32, rgb: Vec<u8>
     }
 }
 
-/// A depth image in millimetres (16UC1, little endian).
-pub fn depth_mm_image(ns: u64, frame_id: &str, width: u32, height: u32, mm: &[u16]) -> RawImage {
-    let mut data = Vec::with_capacity(mm.len() * 2);
-    for v in mm {
-        data.extend_from_slice(&v.to_le_bytes());
-    }
+/// A depth image in millimetres (16UC1): `mm_le` holds the pixels as little-endian bytes.
+pub fn depth_mm_image(
+    ns: u64,
+    frame_id: &str,
+    width: u32,
+    height: u32,
+    mm_le: bytes::Bytes,
+) -> RawImage {
     RawImage {
         timestamp: Some(timestamp(ns)),
         frame_id: frame_id.into(),
@@ -104,7 +106,7 @@ pub fn depth_mm_image(ns: u64, frame_id: &str, width: u32, height: u32, mm: &[u1
         height,
         encoding: "16UC1".into(),
         step: 2 * width,
-        data: data.into(),
+        data: mm_le,
     }
 }
 
