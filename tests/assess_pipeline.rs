@@ -192,6 +192,45 @@ fn every_frame_is_accounted_for_and_channels_agree() {
     assert_eq!(&img.data[..2], &[0xFF, 0xD8]);
 }
 
+/// A range in the middle of the capture: the frames before it are read without decoding their
+/// pixels (all but the pairing look-ahead), yet every frame is accounted for, and the frames in
+/// the range are assessed from real pixels (a person found in each) with their images logged.
+#[test]
+fn a_range_in_the_middle_is_assessed_and_the_rest_accounted_for() {
+    let out = tmp("middle.mcap");
+    let o = assess(&[
+        SAMPLE,
+        "-o",
+        out.to_str().unwrap(),
+        "--frames",
+        "200:210",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(summary["frames_in"], SAMPLE_FRAMES);
+    assert_eq!(summary["status_counts"]["skipped"], SAMPLE_FRAMES - 10);
+    assert_eq!(summary["status_counts"]["assessed"], 10);
+    let (log, complete) = read_log(&out);
+    assert!(complete);
+    let status: Vec<serde_json::Value> = log["/frame/status"].iter().map(|s| json(&s.1)).collect();
+    assert_eq!(status.len() as u64, SAMPLE_FRAMES);
+    let mut in_range = Vec::new();
+    for ((t, _), s) in log["/frame/status"].iter().zip(&status) {
+        let i = s["frame"].as_u64().unwrap();
+        if (200..210).contains(&i) {
+            assert_eq!(s["status"], "assessed", "frame {i}");
+            in_range.push(*t);
+        } else {
+            assert_eq!(s["status"], "skipped", "frame {i}");
+        }
+    }
+    for topic in ["/camera/color/image", "/camera/depth/image"] {
+        let times: Vec<u64> = log[topic].iter().map(|i| i.0).collect();
+        assert_eq!(times, in_range, "{topic}");
+    }
+}
+
 /// The default log holds depth as recorded, in its own frame, and the lifting aligns depth to
 /// colour only around the subject; `--depth-image aligned` aligns whole frames. Every number
 /// derived from depth must be the same either way (the region alignment is exact there), and
