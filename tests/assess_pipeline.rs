@@ -65,20 +65,29 @@ fn json(data: &[u8]) -> serde_json::Value {
     serde_json::from_slice(data).unwrap()
 }
 
-#[test]
-fn every_frame_is_accounted_for_and_channels_agree() {
-    let out = tmp("sample.mcap");
+/// `assess --frames <range> --json` on the sample into `name`: the summary, and the log read
+/// back (which must be complete) with every input frame accounted for in the summary.
+fn assess_range(name: &str, range: &str) -> (serde_json::Value, Log) {
+    let out = tmp(name);
     let o = assess(&[
         SAMPLE,
         "-o",
         out.to_str().unwrap(),
         "--frames",
-        "0:24",
+        range,
         "--json",
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(summary["frames_in"], SAMPLE_FRAMES);
+    let (log, complete) = read_log(&out);
+    assert!(complete, "finished file has a summary");
+    (summary, log)
+}
+
+#[test]
+fn every_frame_is_accounted_for_and_channels_agree() {
+    let (summary, log) = assess_range("sample.mcap", "0:24");
     let counts = summary["status_counts"].as_object().unwrap();
     assert_eq!(
         counts.values().map(|v| v.as_u64().unwrap()).sum::<u64>(),
@@ -91,8 +100,6 @@ fn every_frame_is_accounted_for_and_channels_agree() {
     );
     assert_eq!(summary["world_up_source"], "accelerometer");
 
-    let (log, complete) = read_log(&out);
-    assert!(complete, "finished file has a summary");
     let status = &log["/frame/status"];
     assert_eq!(status.len() as u64, SAMPLE_FRAMES);
     let frames: Vec<u64> = status
@@ -197,22 +204,9 @@ fn every_frame_is_accounted_for_and_channels_agree() {
 /// the range are assessed from real pixels (a person found in each) with their images logged.
 #[test]
 fn a_range_in_the_middle_is_assessed_and_the_rest_accounted_for() {
-    let out = tmp("middle.mcap");
-    let o = assess(&[
-        SAMPLE,
-        "-o",
-        out.to_str().unwrap(),
-        "--frames",
-        "200:210",
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert_eq!(summary["frames_in"], SAMPLE_FRAMES);
+    let (summary, log) = assess_range("middle.mcap", "200:210");
     assert_eq!(summary["status_counts"]["skipped"], SAMPLE_FRAMES - 10);
     assert_eq!(summary["status_counts"]["assessed"], 10);
-    let (log, complete) = read_log(&out);
-    assert!(complete);
     let status: Vec<serde_json::Value> = log["/frame/status"].iter().map(|s| json(&s.1)).collect();
     assert_eq!(status.len() as u64, SAMPLE_FRAMES);
     let mut in_range = Vec::new();

@@ -164,21 +164,9 @@ fn model_range(
     .min_by(f64::total_cmp)
 }
 
-/// Cost of one hypothesis `(te, tw)` (the searches use [`cost_below`]).
-#[cfg(test)]
-fn cost(
-    obs: &ArmObservation,
-    priors: &ArmPriors,
-    shape: &ArmShape,
-    s: &Vector3<f64>,
-    te: f64,
-    tw: f64,
-) -> f64 {
-    cost_below(obs, priors, shape, s, te, tw, f64::INFINITY)
-}
-
-/// [`cost`], except that once the running sum reaches `bound` it gives up and returns infinity:
-/// every term is non-negative, so the hypothesis cannot come below `bound` any more.
+/// Cost of one hypothesis `(te, tw)` (sum of squared normalised residuals), except that once
+/// the running sum reaches `bound` it gives up and returns infinity (`bound = ∞`: the whole
+/// cost): every term is non-negative, so the hypothesis cannot come below `bound` any more.
 /// The searches below only ever ask "is this cheaper than the best so far", so skipping the
 /// rest of the probes — most hypotheses are rejected by the length terms alone — leaves their
 /// result unchanged.
@@ -516,7 +504,7 @@ mod tests {
         };
         let shape = ArmShape::default();
         let s = obs.shoulder;
-        let at = |tw: f64| cost(&obs, &priors, &shape, &s, 2.0, tw);
+        let at = |tw: f64| cost_below(&obs, &priors, &shape, &s, 2.0, tw, f64::INFINITY);
         // Within a hand's length behind the surface: free; beyond: (excess / 2 cm)².
         assert!(at(1.5 + MAX_BEHIND_HAND_M) < 1e-9);
         assert!((at(1.5 + MAX_BEHIND_HAND_M + 0.04) - 4.0).abs() < 1e-6);
