@@ -120,7 +120,8 @@ fn main() {
         let mut frames_in = 0;
         let (wall, cpu_whole, steal_whole) = measure(|| {
             let summary =
-                pipeline::run_assess(&config, &mut model, &StopFlag::default()).expect("assess");
+                pipeline::run_assess(&config, &mut model, &StopFlag::default(), &mut |_| {})
+                    .expect("assess");
             frames_in = summary.frames_in;
         });
         let whole = frames_in as f64 / wall;

@@ -235,7 +235,8 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         pose_backend: label.into(),
         smoothing: None,
     };
-    let summary = pipeline::run_assess(&config, pose, &StopFlag::default()).expect("assess");
+    let summary =
+        pipeline::run_assess(&config, pose, &StopFlag::default(), &mut |_| {}).expect("assess");
     let bytes = std::fs::read(&out).unwrap();
     let mut per_frame: BTreeMap<u64, serde_json::Value> = BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {

@@ -1,18 +1,25 @@
 //! manipulens: robust manipulability assessment of human arms from RGB-D captures.
 //!
-//! The modules follow the data: sources → pose → lift (3D) → kinematics → assessment → sinks.
-//! `manipulability` is the pure math of the paper (Shahriari et al., IROS 2024): ellipsoid
-//! radius r, pseudo-ellipsoid radius l, their sensitivities and surface meshes.
+//! The modules follow the data: [`source`] (recordings → RGB-D frames) → [`pose`] (2-D
+//! BODY-25 keypoints) → [`arm`] (the arm's joints in 3-D) → [`kinematics`] (frames and joint
+//! angles) → [`assess`] (r, l, δr, δl per direction) → [`sink`] (the MCAP log), wired by
+//! [`pipeline`]. [`record`] defines every logged record once; [`manipulability`] is the pure
+//! math of the paper (Shahriari et al., IROS 2024): ellipsoid radius r, pseudo-ellipsoid
+//! radius l, their sensitivities and surface meshes. The frames, angles and directions follow
+//! `docs/CONVENTIONS.md`. The library prints nothing; the `manipulens` binary is its CLI.
 
+#![deny(missing_docs)]
+
+pub mod arm;
 pub mod assess;
 pub mod camera;
 pub mod experiment;
 pub mod kinematics;
-pub mod lift;
 pub mod manipulability;
 pub mod pipeline;
 pub mod pose;
 pub mod progress;
+pub mod record;
 pub mod report;
 pub mod runtime;
 pub mod simulate;
@@ -20,3 +27,4 @@ pub mod sink;
 pub mod source;
 pub mod stats;
 pub mod synth;
+pub mod world_up;

@@ -399,3 +399,58 @@ fn sigint_and_sigkill_leave_readable_logs() {
         }
     }
 }
+
+/// The schema of each JSON channel comes from the record type, not from the channel's first
+/// message: a session that opens with nobody in view still registers every numeric field of
+/// `manipulens.ArmAssessment` (before, its schema held only frame, side, status and reason).
+#[test]
+fn a_session_opening_without_a_person_registers_the_full_arm_schema() {
+    let dir = tmp("nobody-json");
+    std::fs::create_dir_all(&dir).unwrap();
+    for i in 0..3 {
+        std::fs::write(
+            dir.join(format!("frame_{i:012}_keypoints.json")),
+            r#"{"version": 1.3, "people": []}"#,
+        )
+        .unwrap();
+    }
+    let out = tmp("nobody.mcap");
+    let o = assess(&[
+        SAMPLE,
+        "-o",
+        out.to_str().unwrap(),
+        "--keypoints-json",
+        dir.to_str().unwrap(),
+        "--frames",
+        "0:3",
+        "--images",
+        "none",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bytes = std::fs::read(&out).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let channel = summary
+        .channels
+        .values()
+        .find(|c| c.topic == "/arm/right/assessment")
+        .expect("arm channel");
+    let schema = channel.schema.as_ref().unwrap();
+    assert_eq!(schema.name, "manipulens.ArmAssessment");
+    let schema: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+    let props = schema["properties"].as_object().unwrap();
+    for field in [
+        "q2_deg",
+        "r_h3",
+        "l_h9",
+        "delta_l_h6_deg",
+        "elbow_depth",
+        "yoshikawa",
+    ] {
+        assert!(props.contains_key(field), "{field} missing from {props:?}");
+    }
+    // Every message of the session is a no-person record.
+    let (log, _) = read_log(&out);
+    let msgs = &log["/arm/right/assessment"];
+    assert_eq!(msgs.len(), 3);
+    assert!(msgs.iter().all(|(_, d)| json(d)["status"] == "no_person"));
+}

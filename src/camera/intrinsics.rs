@@ -132,6 +132,16 @@ impl Default for Extrinsics {
 }
 
 impl Extrinsics {
+    /// The rotation as a matrix (f64; `rotation` is column-major, as librealsense stores it).
+    pub fn rotation_matrix(&self) -> nalgebra::Matrix3<f64> {
+        nalgebra::Matrix3::from_column_slice(&self.rotation.map(|v| v as f64))
+    }
+
+    /// The translation (m, f64).
+    pub fn translation_vector(&self) -> nalgebra::Vector3<f64> {
+        nalgebra::Vector3::from(self.translation.map(|v| v as f64))
+    }
+
     /// The identity transform.
     pub const fn identity() -> Self {
         Self {

@@ -156,7 +156,7 @@ pub fn run_capture(
         pose_backend: pose.name().to_string(),
         smoothing: None,
     };
-    let summary = pipeline::run_assess(&config, pose.as_mut(), &StopFlag::default())
+    let summary = pipeline::run_assess(&config, pose.as_mut(), &StopFlag::default(), &mut |_| {})
         .map_err(ExperimentError::Assess)?;
     // Read back with the report's reader: the log, not internal structures, is the record.
     let session = crate::report::read::read_session(log).map_err(|e| ExperimentError::Log {

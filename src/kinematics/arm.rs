@@ -1,4 +1,4 @@
-//! Joint angles, forward kinematics and Jacobians of the arm model (CONVENTIONS.md, "Arm
+//! Joint angles, forward kinematics and Jacobians of the arm model (docs/CONVENTIONS.md, "Arm
 //! model").
 //!
 //! Right arm, in chain order: `R1 = Rx(−q1)` (abduction), `R2 = Ry(−q2)` (flexion),
@@ -19,7 +19,7 @@ use super::KinematicsError;
 const SINGULAR_SINE: f64 = 1e-3;
 
 /// Which arm.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Side {
     /// The subject's right arm.
@@ -29,7 +29,15 @@ pub enum Side {
 }
 
 impl Side {
-    /// `m` of CONVENTIONS.md: −1 for the right arm, +1 for the left.
+    /// `"right"` or `"left"`, as in topic names and the log.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Side::Right => "right",
+            Side::Left => "left",
+        }
+    }
+
+    /// `m` of docs/CONVENTIONS.md: −1 for the right arm, +1 for the left.
     pub fn mirror(self) -> f64 {
         match self {
             Side::Right => -1.0,
@@ -39,7 +47,7 @@ impl Side {
 }
 
 /// Which joints the assessment uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ArmModelKind {
     /// The paper's model: q1, q2, q4 with q3 held at 0 (3×3 Jacobian).
@@ -48,7 +56,7 @@ pub enum ArmModelKind {
     Full,
 }
 
-/// Joint angles (radians) with the flags of CONVENTIONS.md.
+/// Joint angles (radians) with the flags of docs/CONVENTIONS.md.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ArmAngles {
     /// q1 abduction, q2 flexion, q3 humeral rotation, q4 elbow flexion.

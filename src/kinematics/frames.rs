@@ -1,4 +1,4 @@
-//! Torso frame B and assessment frame A (CONVENTIONS.md, "Frames").
+//! Torso frame B and assessment frame A (docs/CONVENTIONS.md, "Frames").
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 

@@ -1,4 +1,4 @@
-//! Kinematics of the arm model of CONVENTIONS.md (after Lenarčič & Umek 1994, as in the paper).
+//! Kinematics of the arm model of docs/CONVENTIONS.md (after Lenarčič & Umek 1994, as in the paper).
 //!
 //! * [`frames`]: the torso frame B and the gravity-aligned assessment frame A built from 3-D
 //!   keypoints in the camera frame C;

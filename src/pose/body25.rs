@@ -1,11 +1,13 @@
 //! OpenPose BODY-25 keypoints, the pose module's output type.
 //!
-//! The order and names follow `CONVENTIONS.md` (OpenPose BODY-25). Coordinates are colour-image
+//! The order and names follow `docs/CONVENTIONS.md` (OpenPose BODY-25). Coordinates are colour-image
 //! pixels in librealsense's convention: the centre of pixel column `i` lies at `u = i`. "Right"
 //! and "left" are the subject's own sides. A keypoint a model does not provide, or one it could
 //! not place, has confidence 0 and is *missing* — it is never reported as a point at (0, 0).
 
 use serde::{Deserialize, Serialize};
+
+use crate::camera::PixelRect;
 
 /// Number of keypoints in the BODY-25 layout.
 pub const BODY25_LEN: usize = 25;
@@ -39,35 +41,59 @@ pub const BODY25_NAMES: [&str; BODY25_LEN] = [
     "RHeel",
 ];
 
-/// A BODY-25 keypoint index, named as in `CONVENTIONS.md`.
+/// A BODY-25 keypoint index, named as in `docs/CONVENTIONS.md`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[repr(usize)]
-#[allow(missing_docs)] // the names are the documentation
 pub enum Joint {
+    /// BODY-25 keypoint 0, `Nose`.
     Nose = 0,
+    /// BODY-25 keypoint 1, `Neck`.
     Neck = 1,
+    /// BODY-25 keypoint 2, `RShoulder`.
     RShoulder = 2,
+    /// BODY-25 keypoint 3, `RElbow`.
     RElbow = 3,
+    /// BODY-25 keypoint 4, `RWrist`.
     RWrist = 4,
+    /// BODY-25 keypoint 5, `LShoulder`.
     LShoulder = 5,
+    /// BODY-25 keypoint 6, `LElbow`.
     LElbow = 6,
+    /// BODY-25 keypoint 7, `LWrist`.
     LWrist = 7,
+    /// BODY-25 keypoint 8, `MidHip`.
     MidHip = 8,
+    /// BODY-25 keypoint 9, `RHip`.
     RHip = 9,
+    /// BODY-25 keypoint 10, `RKnee`.
     RKnee = 10,
+    /// BODY-25 keypoint 11, `RAnkle`.
     RAnkle = 11,
+    /// BODY-25 keypoint 12, `LHip`.
     LHip = 12,
+    /// BODY-25 keypoint 13, `LKnee`.
     LKnee = 13,
+    /// BODY-25 keypoint 14, `LAnkle`.
     LAnkle = 14,
+    /// BODY-25 keypoint 15, `REye`.
     REye = 15,
+    /// BODY-25 keypoint 16, `LEye`.
     LEye = 16,
+    /// BODY-25 keypoint 17, `REar`.
     REar = 17,
+    /// BODY-25 keypoint 18, `LEar`.
     LEar = 18,
+    /// BODY-25 keypoint 19, `LBigToe`.
     LBigToe = 19,
+    /// BODY-25 keypoint 20, `LSmallToe`.
     LSmallToe = 20,
+    /// BODY-25 keypoint 21, `LHeel`.
     LHeel = 21,
+    /// BODY-25 keypoint 22, `RBigToe`.
     RBigToe = 22,
+    /// BODY-25 keypoint 23, `RSmallToe`.
     RSmallToe = 23,
+    /// BODY-25 keypoint 24, `RHeel`.
     RHeel = 24,
 }
 
@@ -106,12 +132,12 @@ impl Joint {
         self as usize
     }
 
-    /// The name used in `CONVENTIONS.md`, e.g. `"RShoulder"`.
+    /// The name used in `docs/CONVENTIONS.md`, e.g. `"RShoulder"`.
     pub fn name(self) -> &'static str {
         BODY25_NAMES[self.index()]
     }
 
-    /// Looks a joint up by its `CONVENTIONS.md` name.
+    /// Looks a joint up by its `docs/CONVENTIONS.md` name.
     pub fn from_name(name: &str) -> Option<Joint> {
         BODY25_NAMES
             .iter()
@@ -200,6 +226,34 @@ impl Body25 {
         let l = self.position(Joint::LShoulder)?;
         let mid = [(r[0] + l[0]) * 0.5, (r[1] + l[1]) * 0.5];
         Some((mid, (r[0] - l[0]).hypot(r[1] - l[1])))
+    }
+
+    /// The pixels its present keypoints span, grown by `margin` on every side; `None` when
+    /// no keypoint is present.
+    pub fn pixel_bounds(&self, margin: i32) -> Option<PixelRect> {
+        let present = || self.keypoints.iter().filter(|k| k.is_present());
+        let xs = present().map(|k| k.x);
+        let x0 = xs.clone().fold(f32::INFINITY, f32::min);
+        let x1 = xs.fold(f32::NEG_INFINITY, f32::max);
+        let ys = present().map(|k| k.y);
+        let y0 = ys.clone().fold(f32::INFINITY, f32::min);
+        let y1 = ys.fold(f32::NEG_INFINITY, f32::max);
+        if !(x0.is_finite() && x1.is_finite() && y0.is_finite() && y1.is_finite()) {
+            return None;
+        }
+        Some(PixelRect {
+            x0: x0.floor() as i32 - margin,
+            y0: y0.floor() as i32 - margin,
+            x1: x1.ceil() as i32 + margin,
+            y1: y1.ceil() as i32 + margin,
+        })
+    }
+}
+
+impl std::ops::Index<Joint> for Body25 {
+    type Output = Keypoint;
+    fn index(&self, joint: Joint) -> &Keypoint {
+        self.get(joint)
     }
 }
 

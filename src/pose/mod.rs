@@ -1,7 +1,7 @@
 //! Pose estimation: RGB frames in, BODY-25 keypoints of the subject out.
 //!
 //! - [`body25`]: the output types ([`Body25`], [`Keypoint`], [`Person`]) in OpenPose BODY-25
-//!   order (`CONVENTIONS.md`); a missing keypoint has confidence 0.
+//!   order (`docs/CONVENTIONS.md`); a missing keypoint has confidence 0.
 //! - [`PoseModel`]: the backend trait — one RGB8 frame in, persons out. Backends may keep
 //!   state across frames (tracking); [`PoseModel::reset`] forgets it.
 //! - [`select`]: which person is the subject, and keeping their identity across frames.
@@ -28,6 +28,7 @@ pub mod openpose_json;
 pub mod openpose_synth;
 pub mod roi;
 pub mod select;
+pub mod stage;
 
 pub use batch::{collect_images, draw_skeletons, run_on_images, ImageResult};
 pub use blazepose::{BlazePose, BlazePoseConfig};
@@ -38,6 +39,7 @@ pub use one_euro::{KeypointSmoother, OneEuroParams};
 pub use openpose::{OpenPose, OpenPoseConfig};
 pub use openpose_json::OpenPoseJsonSource;
 pub use select::{SelectionPolicy, SubjectSelector};
+pub use stage::{Detection, PoseStage};
 
 /// A pose backend: one RGB8 frame in, the persons found in it out (pixel coordinates of that
 /// frame, BODY-25 order). Backends may track across frames, so frames of one capture must be

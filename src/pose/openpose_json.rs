@@ -18,7 +18,7 @@
 //! OpenPose's 2D coordinates are corner-based: its NMS adds `0.5 / scale` to each peak in net
 //! pixels before scaling to the source (`poseExtractorCaffe.cpp`, `nmsOffset`), so the centre of
 //! source pixel column `i` is written as `x = i + 0.5`. This crate's convention has that centre
-//! at `x = i` (`CONVENTIONS.md`), so reading subtracts [`PIXEL_OFFSET`] from x and y and
+//! at `x = i` (`docs/CONVENTIONS.md`), so reading subtracts [`PIXEL_OFFSET`] from x and y and
 //! writing adds it back; the JSON files stay exactly OpenPose's. 3D keypoints are metric and
 //! taken as they are.
 //!

@@ -1,13 +1,70 @@
-//! Sinks: where the pipeline's results go.
+//! Sinks: where a session's results go.
 //!
-//! * [`mcap_log`]: the session log — an MCAP file a user opens as is in Foxglove or Lichtblick
-//!   (well-known `foxglove.*` protobuf schemas for images, overlays, 3-D scene and transforms;
-//!   JSON-schema channels with flat numeric fields for plots), crash-safe on request.
+//! The pipeline pushes typed records to a [`SessionSink`] (a frame and what every stage found
+//! in it, then the end of the session) and knows nothing of the format, like ripgrep's
+//! searcher pushing matches to its `Sink`. [`McapSink`] is the session log: an MCAP file a
+//! user opens as is in Foxglove or Lichtblick.
+//!
+//! * [`mcap_log`]: the MCAP writer — well-known `foxglove.*` protobuf schemas, JSON channels,
+//!   crash-safe chunking on request.
+//! * [`session`]: the session log's contents — images, calibration, overlays, the 3-D scene,
+//!   the JSON records (schemas from [`crate::record::schema`]), metadata.
 //! * [`foxglove_msgs`]: builders turning manipulens types into Foxglove messages.
+//! * [`images`]: JPEG and millimetre-depth encodings of the frame's images.
 //! * [`topics`]: the topic layout, shared with readers of the log (the report tool).
 
 pub mod foxglove_msgs;
+pub mod images;
 pub mod mcap_log;
+pub mod session;
 pub mod topics;
 
+use std::path::PathBuf;
+
+use serde::Serialize;
+
 pub use mcap_log::{McapSession, SinkError, SinkOptions};
+pub use session::{ImageLogging, McapSink, McapSinkOptions};
+
+use crate::record::{FrameRecord, StatusCounts, WorldUpSource};
+use crate::source::RgbdFrame;
+
+/// What is known of a session when it starts (the log's `manipulens` metadata).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SessionStart {
+    /// The capture.
+    pub input: PathBuf,
+    /// The options of the run, serialised (JSON).
+    pub options_json: String,
+    /// The capture's calibration, serialised (JSON).
+    pub calibration_json: String,
+    /// The pose backend.
+    pub pose_backend: String,
+}
+
+/// How a session ended (the log's `manipulens.end` metadata).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SessionEnd {
+    /// Frames the source yielded.
+    pub frames_in: u64,
+    /// Where world up came from.
+    pub world_up_source: WorldUpSource,
+    /// Frames per status.
+    pub status_counts: StatusCounts,
+    /// Stopped by the user.
+    pub interrupted: bool,
+    /// The input ended in this error (everything before it is in the log).
+    pub input_error: Option<String>,
+    /// SHA-256 of the input file, or why it is unavailable.
+    pub input_sha256: String,
+}
+
+/// Receives a session's records in frame order.
+pub trait SessionSink: Send {
+    /// One frame and what the stages found in it.
+    fn frame(&mut self, frame: &RgbdFrame, record: &FrameRecord) -> Result<(), SinkError>;
+    /// Makes everything received so far durable (a killed process keeps it).
+    fn flush(&mut self) -> Result<(), SinkError>;
+    /// The end of the session; nothing is received after it.
+    fn finish(&mut self, end: &SessionEnd) -> Result<(), SinkError>;
+}

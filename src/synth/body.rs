@@ -3,7 +3,7 @@
 //! them.
 //!
 //! World frame W: z up, floor at z = 0, the subject's MidHip above the origin, facing +x (so
-//! the torso frame B of CONVENTIONS.md has the axes of W: x forward, y left, z up). The arms use
+//! the torso frame B of docs/CONVENTIONS.md has the axes of W: x forward, y left, z up). The arms use
 //! [`ArmModel::forward`] in B, so the rendered joint centres give back the true angles through
 //! [`crate::kinematics::ArmAngles::from_keypoints`].
 //!
@@ -75,7 +75,7 @@ impl BodyDims {
 /// The 25 BODY-25 joint centres in W, in OpenPose order.
 pub type Keypoints = [Vector3<f64>; BODY25_LEN];
 
-/// Joint centres for the given right and left arm angles (CONVENTIONS.md, radians).
+/// Joint centres for the given right and left arm angles (docs/CONVENTIONS.md, radians).
 pub fn keypoints(dims: &BodyDims, q_right: &[f64; 4], q_left: &[f64; 4]) -> Keypoints {
     let h = dims.height;
     let mut k = [Vector3::zeros(); BODY25_LEN];

@@ -3,7 +3,7 @@
 //!
 //! Paper protocol (Shahriari et al., IROS 2024, "Experiment"): the right arm starts in
 //! configuration 1 or 2; for each clock hour the hand moves `d` = 10 cm along that horizontal
-//! direction (CONVENTIONS.md, in the assessment frame A) in 1 s with the minimum-jerk profile
+//! direction (docs/CONVENTIONS.md, in the assessment frame A) in 1 s with the minimum-jerk profile
 //! `s(τ) = 10τ³ − 15τ⁴ + 6τ⁵`, holds, and returns along the same path (the return stroke is the
 //! exact time reversal of the outgoing one). Per hour: `hold` frames at the start, the outgoing
 //! stroke, `hold` frames at the end, the return stroke.

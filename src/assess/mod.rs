@@ -13,6 +13,10 @@ use thiserror::Error;
 use crate::kinematics::{ArmAngles, ArmModel, ArmModelKind, AssessmentFrame, TorsoFrame};
 use crate::manipulability::{Ellipsoid, ManipulabilityError, Tolerance};
 
+pub mod skeleton;
+
+pub use skeleton::{ArmAssessor, AssessedArm, Lengths};
+
 /// The paper's hand displacement: 10 cm in 1 s.
 pub const DEFAULT_DISPLACEMENT_M: f64 = 0.1;
 
@@ -45,7 +49,7 @@ pub struct Direction {
 }
 
 impl Direction {
-    /// The clock direction of hour `h` (CONVENTIONS.md).
+    /// The clock direction of hour `h` (docs/CONVENTIONS.md).
     pub fn hour(h: f64) -> Self {
         let v = AssessmentFrame::clock_direction(h);
         let label = if h.fract() == 0.0 {

@@ -1,0 +1,89 @@
+//! The arm stage: 2-D keypoints + depth → the 3-D shoulder, elbow and wrist of each arm.
+//!
+//! Every keypoint is first lifted from the depth around its pixel ([`depth`]). That is enough
+//! for the torso, but not for an arm whose forearm points at the camera: then the elbow's and
+//! the wrist's pixels show the hand in front of them. An [`ArmEstimator`] places the arm's
+//! joints from what the camera saw, and says how it placed each one ([`DepthSource`]):
+//!
+//! * [`rays::RaysEstimator`] (`--arm-fit rays`, today's method): each joint stays on the viewing
+//!   ray of its 2-D keypoint; a three-capsule arm model fits the ranges along those rays to the
+//!   depth probed along the 2-D arm, with the subject's segment lengths and the previous frame
+//!   as priors.
+//! * [`given::GivenEstimator`]: the pose backend measured the keypoints in 3-D (e.g. OpenPose
+//!   JSON with `pose_keypoints_3d`); they are used as they are.
+//!
+//! What the session learns about the person (segment lengths) is the [`subject`] model; the
+//! previous-frame state of a method lives in its estimator, one per arm. [`stage::ArmStage`]
+//! runs the lifting, the input checks, the subject model and the estimator for a frame.
+
+pub mod depth;
+pub mod given;
+pub mod keypoint;
+pub mod rays;
+pub mod stage;
+pub mod subject;
+
+pub use depth::{depth_at, lift_keypoint, surface_offset_m, AlignedDepth, DepthWindow};
+pub use keypoint::{ArmJoints, DepthSource, Keypoint3d, Skeleton3d};
+pub use stage::{ArmStage, DepthView};
+pub use subject::{ArmSubject, Length};
+
+use crate::kinematics::Side;
+use crate::pose::Body25;
+use crate::record::Status;
+
+/// What an estimator gets for one arm in one frame.
+#[derive(Debug, Clone, Copy)]
+pub struct ArmInput<'a> {
+    /// Which arm.
+    pub side: Side,
+    /// Its BODY-25 joints.
+    pub joints: ArmJoints,
+    /// The subject's 2-D keypoints (colour pixels).
+    pub body: &'a Body25,
+    /// The 3-D keypoints lifted so far (or given by the backend).
+    pub skeleton: &'a Skeleton3d,
+    /// Depth in the colour camera, with the camera model.
+    pub depth: &'a DepthView<'a>,
+    /// The subject's upper-arm length now.
+    pub upper_arm: Length,
+    /// The subject's forearm length now.
+    pub forearm: Length,
+}
+
+/// What an estimator found: the arm's joints with their provenance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmEstimate {
+    /// Shoulder, elbow and wrist (colour camera frame).
+    pub joints: [Keypoint3d; 3],
+    /// The fit's final cost (sum of squared normalised residuals), when a fit ran.
+    pub residual: Option<f64>,
+}
+
+/// Why an arm could not be estimated: a per-frame status and its reason, never a run error.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ArmFailure {
+    /// The arm's status.
+    pub status: Status,
+    /// Why, in words for the log.
+    pub reason: String,
+}
+
+impl ArmFailure {
+    /// A failure with `status` and `reason`.
+    pub fn new(status: Status, reason: impl Into<String>) -> Self {
+        ArmFailure {
+            status,
+            reason: reason.into(),
+        }
+    }
+}
+
+/// A method that places one arm's joints. One instance per arm: its previous-frame state is
+/// that arm's.
+pub trait ArmEstimator: Send {
+    /// The method's name (`--arm-fit`).
+    fn name(&self) -> &'static str;
+    /// Places the arm's shoulder, elbow and wrist in this frame.
+    fn estimate(&mut self, input: &ArmInput) -> Result<ArmEstimate, ArmFailure>;
+}

@@ -1,0 +1,188 @@
+//! The arm stage of one frame: lift the skeleton, check what each arm needs, let the subject
+//! model learn, and run the arm's estimator.
+
+use nalgebra::Vector3;
+
+use super::depth::{lift_keypoint, AlignedDepth, DepthWindow};
+use super::given::GivenEstimator;
+use super::rays::RaysEstimator;
+use super::{
+    ArmEstimate, ArmEstimator, ArmFailure, ArmInput, ArmJoints, ArmSubject, DepthSource,
+    Keypoint3d, Length, Skeleton3d,
+};
+use crate::camera::{deproject_pixel_to_point, Intrinsics};
+use crate::kinematics::Side;
+use crate::pose::{Body25, Joint};
+use crate::record::Status;
+
+/// Depth aligned to the colour image, with the colour camera's model and the lookup window.
+#[derive(Debug, Clone, Copy)]
+pub struct DepthView<'a> {
+    /// The aligned depth (possibly only around the subject).
+    pub aligned: AlignedDepth<'a>,
+    /// The colour camera.
+    pub intrinsics: Intrinsics,
+    /// How depth is read around a pixel.
+    pub window: DepthWindow,
+}
+
+impl DepthView<'_> {
+    /// The unit viewing ray through colour pixel `px` (librealsense's deprojection).
+    pub fn ray(&self, px: [f64; 2]) -> Vector3<f64> {
+        let r = deproject_pixel_to_point(&self.intrinsics, [px[0] as f32, px[1] as f32], 1.0);
+        Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64).normalize()
+    }
+
+    /// The point at depth `d` (m) behind colour pixel `px`.
+    pub fn deproject(&self, px: [f64; 2], d: f64) -> [f64; 3] {
+        let p = deproject_pixel_to_point(&self.intrinsics, [px[0] as f32, px[1] as f32], d as f32);
+        [p[0] as f64, p[1] as f64, p[2] as f64]
+    }
+
+    /// Every keypoint of `body` lifted from the depth around its pixel.
+    pub fn lift(&self, body: &Body25) -> Skeleton3d {
+        let deproject = |px: [f64; 2], d: f64| self.deproject(px, d);
+        Skeleton3d::from_fn(|j| {
+            let kp = &body[j];
+            let px = kp.is_present().then_some([kp.x as f64, kp.y as f64]);
+            lift_keypoint(j, px, &self.aligned, &deproject, &self.window)
+        })
+    }
+}
+
+impl Skeleton3d {
+    /// The backend's own 3-D keypoints (BODY-25 order; missing where absent).
+    pub fn given(points: &[Option<[f64; 3]>]) -> Self {
+        Skeleton3d::from_fn(|j| match points.get(j.index()).copied().flatten() {
+            Some(p) => Keypoint3d {
+                position: Some(p),
+                source: DepthSource::Given,
+                samples: 0,
+            },
+            None => Keypoint3d::MISSING,
+        })
+    }
+}
+
+/// One arm of the stage: its subject model and its estimators.
+struct ArmSlot {
+    side: Side,
+    subject: ArmSubject,
+    rays: RaysEstimator,
+    given: GivenEstimator,
+}
+
+/// An arm placed in this frame, with the subject's lengths at the time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StagedArm {
+    /// The estimator's result (already written into the skeleton).
+    pub estimate: ArmEstimate,
+    /// The subject's upper-arm length.
+    pub upper_arm: Length,
+    /// The subject's forearm length.
+    pub forearm: Length,
+}
+
+/// The arm stage of a session: one subject model and one estimator set per assessed arm.
+pub struct ArmStage {
+    arms: Vec<ArmSlot>,
+}
+
+/// Keypoints the torso frame needs besides the arm's own.
+const TORSO: [Joint; 3] = [Joint::Neck, Joint::RShoulder, Joint::LShoulder];
+
+impl ArmStage {
+    /// A stage for the arms `sides`, in that order.
+    pub fn new(sides: &[Side]) -> Self {
+        ArmStage {
+            arms: sides
+                .iter()
+                .map(|&side| ArmSlot {
+                    side,
+                    subject: ArmSubject::default(),
+                    rays: RaysEstimator::default(),
+                    given: GivenEstimator,
+                })
+                .collect(),
+        }
+    }
+
+    /// The arms, in order.
+    pub fn sides(&self) -> impl Iterator<Item = Side> + '_ {
+        self.arms.iter().map(|a| a.side)
+    }
+
+    /// What the session learned about arm `k`.
+    pub fn subject(&self, k: usize) -> &ArmSubject {
+        &self.arms[k].subject
+    }
+
+    /// Places arm `k` in this frame and writes its joints into `skeleton`.
+    pub fn estimate(
+        &mut self,
+        k: usize,
+        body: &Body25,
+        skeleton: &mut Skeleton3d,
+        depth: &DepthView,
+    ) -> Result<StagedArm, ArmFailure> {
+        let slot = &mut self.arms[k];
+        let joints = ArmJoints::of(slot.side);
+        check_inputs(body, skeleton, joints)?;
+        let (s, e, w) = (
+            skeleton[joints.shoulder].vector(),
+            skeleton[joints.elbow].vector(),
+            skeleton[joints.wrist].vector(),
+        );
+        if let (Some(s), Some(e), Some(w)) = (s, e, w) {
+            slot.subject.observe(&s, &e, &w);
+        }
+        let input = ArmInput {
+            side: slot.side,
+            joints,
+            body,
+            skeleton,
+            depth,
+            upper_arm: slot.subject.upper_arm(),
+            forearm: slot.subject.forearm(),
+        };
+        // Keypoints measured in 3-D by the pose backend are used as they are.
+        let estimator: &mut dyn ArmEstimator =
+            if skeleton[joints.elbow].source == DepthSource::Given {
+                &mut slot.given
+            } else {
+                &mut slot.rays
+            };
+        let estimate = estimator.estimate(&input)?;
+        let staged = StagedArm {
+            estimate,
+            upper_arm: input.upper_arm,
+            forearm: input.forearm,
+        };
+        for (j, k3) in joints.all().into_iter().zip(estimate.joints) {
+            skeleton[j] = k3;
+        }
+        Ok(staged)
+    }
+}
+
+/// The arm's and the torso's keypoints must be detected, and the torso, the shoulder and the
+/// wrist must have depth (the elbow is the estimator's to place).
+fn check_inputs(body: &Body25, skeleton: &Skeleton3d, arm: ArmJoints) -> Result<(), ArmFailure> {
+    for j in TORSO.into_iter().chain([arm.elbow, arm.wrist]) {
+        if !body[j].is_present() {
+            return Err(ArmFailure::new(
+                Status::MissingKeypoint,
+                format!("{} not detected", j.name()),
+            ));
+        }
+    }
+    for j in TORSO.into_iter().chain([arm.shoulder, arm.wrist]) {
+        if skeleton[j].source == DepthSource::Missing {
+            return Err(ArmFailure::new(
+                Status::NoDepth,
+                format!("no valid depth at {}", j.name()),
+            ));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,800 @@
+//! The `manipulens` command line: arguments (clap), their validation into the library's
+//! plain options, and everything printed. The work is done by the library, which prints
+//! nothing.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Parser, Subcommand};
+use tracing::info;
+
+use manipulens::arm::subject::{DEFAULT_FOREARM, DEFAULT_UPPER_ARM};
+use manipulens::assess::{AssessOptions, Direction};
+use manipulens::kinematics::{ArmModelKind, Side};
+use manipulens::pipeline::{
+    self, AssessConfig, DepthImage, ImageLogging, Lengths, RunProgress, StopFlag, WorldUp,
+};
+use manipulens::pose::{
+    BlazePose, BlazePoseConfig, OneEuroParams, OpenPose, OpenPoseConfig, OpenPoseJsonSource,
+    PoseModel,
+};
+use manipulens::progress::Progress;
+use manipulens::simulate::{heatmap, planar};
+use manipulens::source;
+
+mod synth;
+
+use synth as cli_synth;
+
+/// Robust manipulability assessment of human arms from RGB-D captures
+/// (ellipsoid radius r vs pseudo-ellipsoid radius l, Shahriari et al., IROS 2024).
+#[derive(Parser)]
+/// The command line.
+#[command(name = "manipulens", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Assess a recorded capture: pose → 3-D keypoints → joint angles → r, l, δr, δl per
+    /// direction, logged to MCAP for Foxglove.
+    Assess(AssessArgs),
+    /// Show what a capture holds: format, device, streams, calibration, frame counts, drops.
+    Inspect(InspectArgs),
+    /// Run a pose backend on images (files or folders): OpenPose-format keypoint JSON and an
+    /// overlay PNG per image.
+    Pose(PoseArgs),
+    /// Simulation studies of the paper.
+    #[command(subcommand)]
+    Simulate(Simulate),
+    /// The paper's clock-face experiment on captures with ground truth: δr, δl against the
+    /// true ‖Δq‖ with the bundled model and with exact keypoints, plus a noise sweep.
+    Experiment(ExperimentArgs),
+    /// Turn a session log (MCAP from `assess`) into a report: HTML page with figures, Markdown
+    /// summary, summary.json, optional per-frame CSV; `--compare` for several sessions.
+    Report(ReportArgs),
+    /// Render a synthetic RealSense capture of a humanoid performing a protocol, with ground
+    /// truth (`<output>.gt.json`).
+    Synth(cli_synth::SynthArgs),
+}
+
+/// CLI mirrors of the library's option enums (the library does not depend on clap); each
+/// variant's doc is its `--help` text.
+macro_rules! cli_enum {
+    ($(#[$m:meta])* $name:ident => $lib:path { $($(#[$vm:meta])* $v:ident),* $(,)? }) => {
+        $(#[$m])*
+        #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+        pub enum $name { $($(#[$vm])* $v),* }
+        impl From<$name> for $lib {
+            fn from(v: $name) -> $lib {
+                use $lib as L;
+                match v { $($name::$v => L::$v),* }
+            }
+        }
+    };
+}
+
+cli_enum! {
+    /// `--model`.
+    ModelArg => ArmModelKind {
+        /// The paper's model: q1, q2, q4 with q3 held at 0 (3×3 Jacobian).
+        Reduced,
+        /// All four joints (3×4 Jacobian).
+        Full,
+    }
+}
+
+cli_enum! {
+    /// `--images`.
+    ImagesArg => ImageLogging {
+        /// Colour as JPEG, depth as 16UC1 mm.
+        Jpeg,
+        /// Colour as raw rgb8, depth as 16UC1 mm.
+        Raw,
+        /// No images.
+        None,
+    }
+}
+
+cli_enum! {
+    /// `--depth-image`.
+    DepthImageArg => DepthImage {
+        /// As recorded, in the depth camera's own frame (`camera_depth`, with its calibration and
+        /// transform). The lifting then aligns depth to colour only around the subject.
+        Raw,
+        /// Aligned to the colour camera like `rs2::align`, the whole frame every frame (slower).
+        Aligned,
+    }
+}
+
+cli_enum! {
+    /// `--lengths`.
+    LengthsArg => Lengths {
+        /// This frame's measured |E − S| and |W − E|.
+        Frame,
+        /// The running per-session medians.
+        Session,
+    }
+}
+
+#[derive(Args)]
+struct ExperimentArgs {
+    /// Output folder (experiment.md, experiment.json, noise_sweep.svg, session logs under
+    /// logs/, synthesised captures under captures/).
+    #[arg(short, long, default_value = "out/experiment")]
+    output: PathBuf,
+    /// An existing capture with ground truth (repeatable) instead of synthesising: its ground
+    /// truth is `<capture>.gt.json`, else the name with the extension replaced, unless `--gt`
+    /// gives it (same order).
+    #[arg(long = "capture")]
+    captures: Vec<PathBuf>,
+    /// Start configurations to synthesise (each its own capture), when no --capture is given.
+    #[arg(long, value_delimiter = ',', default_value = "1,2")]
+    config: Vec<u8>,
+    /// Inverse kinematics of the synthesised protocol.
+    #[arg(long, value_enum, default_value_t = cli_synth::IkArg::Reduced)]
+    ik: cli_synth::IkArg,
+    /// Synthesised image size "WxH".
+    #[arg(long, default_value = "640x480")]
+    resolution: String,
+    /// RealSense-like degradations of the synthesised images.
+    #[arg(long, value_enum, default_value_t = cli_synth::NoiseArg::Realsense)]
+    render_noise: cli_synth::NoiseArg,
+    /// Ground-truth JSON of each `--capture`, in the same order.
+    #[arg(long = "gt")]
+    gts: Vec<PathBuf>,
+    /// Arm model: `reduced` (q1, q2, q4; the paper) or `full`.
+    #[arg(long, value_enum, default_value_t = ModelArg::Reduced)]
+    model: ModelArg,
+    /// Pixel noise levels of the sweep (px, comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "0,0.5,1,2,4")]
+    noise_px: Vec<f64>,
+    /// Depth noise added at every sweep level (mm).
+    #[arg(long, default_value_t = 0.0)]
+    noise_depth_mm: f64,
+    /// Noise draws per level.
+    #[arg(long, default_value_t = 3)]
+    repeats: u32,
+    /// Seed of the noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Skip the bundled pose model (the slow part).
+    #[arg(long)]
+    no_bundled: bool,
+}
+
+#[derive(Args)]
+struct ReportArgs {
+    /// The session log (MCAP written by `assess`); may be cut short by a crash.
+    #[arg(required_unless_present = "compare")]
+    session: Option<PathBuf>,
+    /// Output folder (created if missing).
+    #[arg(short, long, default_value = "report")]
+    output: PathBuf,
+    /// Also write the per-frame CSV (one row per frame and arm) and its column documentation.
+    #[arg(long)]
+    csv: bool,
+    /// Compare several session logs side by side (with SESSION, if given, as the first).
+    #[arg(long, num_args = 1.., value_name = "MCAP")]
+    compare: Vec<PathBuf>,
+}
+
+#[derive(Args)]
+struct InspectArgs {
+    /// The capture (RealSense .bag, ...).
+    capture: PathBuf,
+    /// Machine-readable JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Pose backends.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Backend {
+    /// MediaPipe BlazePose GHUM full (bundled ONNX model), mapped to BODY-25.
+    Blazepose,
+    /// OpenPose BODY_25 as ONNX (user-supplied model, see models/README.md).
+    Openpose,
+}
+
+#[derive(Args)]
+struct PoseSelection {
+    /// Pose backend.
+    #[arg(long, value_enum, default_value_t = Backend::Blazepose)]
+    pose: Backend,
+    /// Model file (ONNX) of the backend; default: the bundled BlazePose model, or
+    /// $MANIPULENS_OPENPOSE_MODEL for OpenPose.
+    #[arg(long)]
+    pose_model: Option<PathBuf>,
+    /// OpenPose network input size, as OpenPose's --net_resolution.
+    #[arg(long, default_value = "-1x368")]
+    net_resolution: String,
+}
+
+impl PoseSelection {
+    /// The backend, with `threads` for its inference session.
+    fn build(&self, threads: manipulens::runtime::Threads) -> Result<(Box<dyn PoseModel>, String)> {
+        Ok(match self.pose {
+            Backend::Blazepose => {
+                let model = BlazePose::new(BlazePoseConfig {
+                    model_path: self.pose_model.clone(),
+                    threads,
+                    ..Default::default()
+                })?;
+                let name = model.name().to_string();
+                (Box::new(model), name)
+            }
+            Backend::Openpose => (
+                Box::new(OpenPose::new(OpenPoseConfig {
+                    model_path: self.pose_model.clone(),
+                    net_resolution: self
+                        .net_resolution
+                        .parse()
+                        .map_err(|e| anyhow::anyhow!("--net-resolution: {e}"))?,
+                    // The network takes seconds a frame on a CPU, far more than every other
+                    // stage together: it gets every core even inside the pipeline.
+                    threads: manipulens::runtime::Threads {
+                        intra: manipulens::runtime::Threads::standalone().intra,
+                        ..threads
+                    },
+                    ..Default::default()
+                })?),
+                format!("openpose-body25 {}", self.net_resolution),
+            ),
+        })
+    }
+}
+
+#[derive(Args)]
+struct PoseArgs {
+    /// Images (PNG/JPEG) or folders of them.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// Output folder for `<name>_keypoints.json` and `<name>_pose.png`.
+    #[arg(short, long, default_value = "out/pose")]
+    output: PathBuf,
+    #[command(flatten)]
+    backend: PoseSelection,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ArmChoice {
+    Right,
+    Left,
+    Both,
+}
+
+#[derive(Args)]
+struct AssessArgs {
+    /// The capture (RealSense .bag).
+    capture: PathBuf,
+    /// Output MCAP file.
+    #[arg(short, long, default_value = "session.mcap")]
+    output: PathBuf,
+    /// Which arm (the paper assesses the right one).
+    #[arg(long, value_enum, default_value_t = ArmChoice::Right)]
+    arm: ArmChoice,
+    /// Arm model: `reduced` = q1, q2, q4 with q3 held at 0 (the paper), `full` = q1..q4.
+    #[arg(long, value_enum, default_value_t = ModelArg::Reduced)]
+    model: ModelArg,
+    /// Clock hours of the horizontal directions (comma-separated; 3 = the subject's right,
+    /// 6 = towards the body, 9 = left, 12 = forward).
+    #[arg(long, value_delimiter = ',', default_value = "3,4,5,6,7,8,9")]
+    hours: Vec<f64>,
+    /// Extra custom direction "x,y,z" in the assessment frame (repeatable).
+    #[arg(long = "direction", value_name = "X,Y,Z", value_parser = parse_triple)]
+    directions: Vec<[f64; 3]>,
+    /// Hand displacement d for δr = d/r and δl = d/l (m).
+    #[arg(long, default_value_t = 0.1)]
+    displacement: f64,
+    /// Frame range START:END (indices, END exclusive); other frames are recorded as skipped.
+    #[arg(long, value_parser = parse_range)]
+    frames: Option<(u64, u64)>,
+    /// World up: auto (accelerometer if recorded, else camera upright), accel, camera, or x,y,z
+    /// in the colour camera frame.
+    #[arg(long, default_value = "auto", value_parser = parse_world_up)]
+    world_up: WorldUp,
+    /// How colour/depth images are logged.
+    #[arg(long, value_enum, default_value_t = ImagesArg::Jpeg)]
+    images: ImagesArg,
+    /// Depth image in the log: as recorded in the depth camera's frame (the lifting then
+    /// aligns only around the subject), or aligned to colour for the whole frame (slower).
+    #[arg(long, value_enum, default_value_t = DepthImageArg::Raw)]
+    depth_image: DepthImageArg,
+    /// Segment lengths in the Jacobian: per-session medians or this frame's measurement.
+    #[arg(long, value_enum, default_value_t = LengthsArg::Session)]
+    lengths: LengthsArg,
+    #[command(flatten)]
+    backend: PoseSelection,
+    /// Take the 2-D keypoints from a folder of OpenPose `--write_json` files (one per frame, in
+    /// frame order) instead of running a pose model.
+    #[arg(long, conflicts_with = "pose")]
+    keypoints_json: Option<PathBuf>,
+    /// Write a faster, seekable log instead of the crash-safe one.
+    #[arg(long)]
+    no_crash_safe: bool,
+    /// Smooth the subject's 2-D keypoints over time with a One Euro filter (off by default, as
+    /// in the paper).
+    #[arg(long)]
+    smooth: bool,
+    /// One Euro cutoff at rest (Hz); lower = smoother when still.
+    #[arg(long, default_value_t = OneEuroParams::default().min_cutoff_hz, requires = "smooth")]
+    smooth_min_cutoff: f64,
+    /// One Euro speed coefficient (per px/s); higher = less lag when moving.
+    #[arg(long, default_value_t = OneEuroParams::default().beta, requires = "smooth")]
+    smooth_beta: f64,
+    /// Print the summary as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+fn parse_triple(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    match v.as_slice() {
+        [a, b, c] if v.iter().all(|x| x.is_finite()) => Ok([*a, *b, *c]),
+        _ => Err(format!(
+            "expected three finite comma-separated numbers, got {s:?}"
+        )),
+    }
+}
+
+fn parse_range(s: &str) -> Result<(u64, u64), String> {
+    let (a, b) = s.split_once(':').ok_or("expected START:END")?;
+    let a: u64 = if a.is_empty() {
+        0
+    } else {
+        a.parse().map_err(|e| format!("{a:?}: {e}"))?
+    };
+    let b: u64 = if b.is_empty() {
+        u64::MAX
+    } else {
+        b.parse().map_err(|e| format!("{b:?}: {e}"))?
+    };
+    if a >= b {
+        return Err("START must be below END".into());
+    }
+    Ok((a, b))
+}
+
+fn parse_world_up(s: &str) -> Result<WorldUp, String> {
+    match s {
+        "auto" => Ok(WorldUp::Auto),
+        "accel" | "accelerometer" => Ok(WorldUp::Accelerometer),
+        "camera" => Ok(WorldUp::CameraUpright),
+        v => {
+            let t = parse_triple(v)?;
+            if t.iter().map(|x| x * x).sum::<f64>() == 0.0 {
+                return Err("world up must not be zero".into());
+            }
+            Ok(WorldUp::Vector(t))
+        }
+    }
+}
+
+#[derive(Subcommand)]
+enum Simulate {
+    /// The planar 2-DoF arm study: max |Δr| and |Δl| for configuration estimates off by a few
+    /// degrees (paper Fig. "maxDeviation").
+    Planar(PlanarArgs),
+}
+
+#[derive(Args)]
+struct PlanarArgs {
+    /// True configuration "q1,q2" in degrees; repeat for several. Default: 45,5  45,30  45,90.
+    #[arg(long = "config", value_name = "Q1,Q2", value_parser = parse_pair)]
+    configs: Vec<(f64, f64)>,
+    /// Grid half-width in degrees.
+    #[arg(long, default_value_t = 5.0)]
+    range: f64,
+    /// Grid step in degrees.
+    #[arg(long, default_value_t = 0.5)]
+    step: f64,
+    /// Number of directions θₖ = 2πk/N.
+    #[arg(long, default_value_t = 360)]
+    directions: usize,
+    /// Link lengths "l1,l2" in metres.
+    #[arg(long, value_name = "L1,L2", value_parser = parse_pair, default_value = "0.3,0.3")]
+    links: (f64, f64),
+    /// Directory for the CSV and PNG files (created if missing).
+    #[arg(long, short = 'o', default_value = "out/planar")]
+    out_dir: PathBuf,
+    /// Print the summary as JSON on stdout instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+fn parse_pair(s: &str) -> Result<(f64, f64), String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    match parts.as_slice() {
+        [a, b] => {
+            let a: f64 = a.parse().map_err(|e| format!("{a:?}: {e}"))?;
+            let b: f64 = b.parse().map_err(|e| format!("{b:?}: {e}"))?;
+            if a.is_finite() && b.is_finite() {
+                Ok((a, b))
+            } else {
+                Err("values must be finite".into())
+            }
+        }
+        _ => Err(format!("expected two comma-separated numbers, got {s:?}")),
+    }
+}
+
+/// Runs one command.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Simulate(Simulate::Planar(args)) => simulate_planar(args),
+        Command::Inspect(args) => inspect(args),
+        Command::Assess(args) => assess(args),
+        Command::Pose(args) => pose(args),
+        Command::Experiment(args) => experiment(args),
+        Command::Report(args) => report(args),
+        Command::Synth(args) => cli_synth::run(args),
+    }
+}
+
+fn experiment(args: ExperimentArgs) -> Result<()> {
+    use manipulens::experiment::{run_experiment, ExperimentPlan};
+    if !args.gts.is_empty() && args.gts.len() != args.captures.len() {
+        bail!(
+            "{} --gt for {} --capture: give one per capture or none",
+            args.gts.len(),
+            args.captures.len()
+        );
+    }
+    if args.noise_px.iter().any(|s| !(s.is_finite() && *s >= 0.0))
+        || !(args.noise_depth_mm.is_finite() && args.noise_depth_mm >= 0.0)
+    {
+        bail!("noise levels must be finite and non-negative");
+    }
+    let captures = if args.captures.is_empty() {
+        use manipulens::synth::{Degradations, IkModel, StartConfig, SynthOptions};
+        let configs = args
+            .config
+            .iter()
+            .map(|c| match c {
+                1 => Ok(StartConfig::One),
+                2 => Ok(StartConfig::Two),
+                _ => Err(anyhow::anyhow!("--config takes 1 and/or 2, got {c}")),
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let (w, h) = args
+            .resolution
+            .split_once('x')
+            .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
+            .ok_or_else(|| {
+                anyhow::anyhow!("--resolution must be WxH, got {:?}", args.resolution)
+            })?;
+        let opts = SynthOptions {
+            width: w,
+            height: h,
+            degradations: match args.render_noise {
+                cli_synth::NoiseArg::None => Degradations::none(),
+                cli_synth::NoiseArg::Realsense => Degradations::realsense(),
+            },
+            seed: args.seed,
+            ..SynthOptions::default()
+        };
+        let ik = match args.ik {
+            cli_synth::IkArg::Reduced => IkModel::Reduced,
+            cli_synth::IkArg::Full => IkModel::Full,
+        };
+        info!("synthesising {} capture(s) at {w}x{h}", configs.len());
+        manipulens::experiment::synthesize(&args.output.join("captures"), &configs, ik, &opts)?
+    } else {
+        args.captures
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let gt = args
+                    .gts
+                    .get(i)
+                    .cloned()
+                    .unwrap_or_else(|| manipulens::experiment::ground_truth_path(c));
+                (c.clone(), gt)
+            })
+            .collect()
+    };
+    let plan = ExperimentPlan {
+        captures,
+        model: args.model.into(),
+        bundled: !args.no_bundled,
+        pixel_sigmas: args.noise_px.clone(),
+        depth_sigma_m: args.noise_depth_mm / 1000.0,
+        repeats: args.repeats,
+        seed: args.seed,
+        work_dir: args.output.join("logs"),
+    };
+    let result = run_experiment(&plan, &mut |line| info!("{line}"))?;
+    result
+        .write(&args.output)
+        .with_context(|| format!("cannot write {}", args.output.display()))?;
+    println!("{}", result.markdown());
+    println!("written: {}", args.output.join("experiment.md").display());
+    Ok(())
+}
+
+fn report(args: ReportArgs) -> Result<()> {
+    use manipulens::report;
+    let options = report::ReportOptions { csv: args.csv };
+    let out = if args.compare.is_empty() {
+        let log = args.session.context("a session log is required")?;
+        report::write_report(&log, &args.output, options)?
+    } else {
+        let logs: Vec<PathBuf> = args.session.into_iter().chain(args.compare).collect();
+        report::write_comparison(&logs, &args.output, options)?
+    };
+    for (log, complete, assessed) in &out.sessions {
+        println!(
+            "{}: {} frames assessed{}",
+            log.display(),
+            assessed,
+            if *complete { "" } else { "; INCOMPLETE log" }
+        );
+    }
+    for f in &out.files {
+        println!("wrote {}", f.display());
+    }
+    Ok(())
+}
+
+fn pose(args: PoseArgs) -> Result<()> {
+    let (mut backend, name) = args
+        .backend
+        .build(manipulens::runtime::Threads::standalone())?;
+    let results = manipulens::pose::run_on_images(&args.inputs, backend.as_mut(), &args.output)?;
+    for r in &results {
+        println!(
+            "{}: {} person(s) → {}, {}",
+            r.image.display(),
+            r.persons.len(),
+            r.json.display(),
+            r.overlay.display()
+        );
+    }
+    info!(backend = %name, images = results.len(), "pose done");
+    Ok(())
+}
+
+fn inspect(args: InspectArgs) -> Result<()> {
+    let info = source::inspect::inspect(&args.capture)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&info)?);
+    } else {
+        println!("{info}");
+    }
+    Ok(())
+}
+
+/// The assess options, validated once, with the backend's name.
+fn assess_config(args: &AssessArgs, pose_backend: String) -> Result<AssessConfig> {
+    let mut directions: Vec<Direction> = args.hours.iter().map(|&h| Direction::hour(h)).collect();
+    for (i, v) in args.directions.iter().enumerate() {
+        directions.push(Direction::vector(i, *v)?);
+    }
+    if directions.is_empty() {
+        bail!("no direction to assess");
+    }
+    if !(args.displacement.is_finite() && args.displacement > 0.0) {
+        bail!("--displacement must be a positive number of metres");
+    }
+    let smoothing = args.smooth.then_some(OneEuroParams {
+        min_cutoff_hz: args.smooth_min_cutoff,
+        beta: args.smooth_beta,
+        ..OneEuroParams::default()
+    });
+    if let Some(p) = &smoothing {
+        if !(p.min_cutoff_hz > 0.0 && p.min_cutoff_hz.is_finite() && p.beta >= 0.0) {
+            bail!("--smooth-min-cutoff must be positive and --smooth-beta non-negative");
+        }
+    }
+    Ok(AssessConfig {
+        input: args.capture.clone(),
+        output: args.output.clone(),
+        arms: match args.arm {
+            ArmChoice::Right => vec![Side::Right],
+            ArmChoice::Left => vec![Side::Left],
+            ArmChoice::Both => vec![Side::Right, Side::Left],
+        },
+        assess: AssessOptions {
+            model: args.model.into(),
+            directions,
+            displacement: args.displacement,
+        },
+        frames: args.frames,
+        world_up: args.world_up,
+        images: args.images.into(),
+        depth_image: args.depth_image.into(),
+        lengths: args.lengths.into(),
+        crash_safe: !args.no_crash_safe,
+        pose_backend,
+        smoothing,
+    })
+}
+
+/// The progress line: redrawn on a terminal twice a second, else logged every 10 s.
+fn progress_printer() -> impl FnMut(RunProgress) {
+    let is_tty = std::io::stderr().is_terminal();
+    let every_s = if is_tty { 0.5 } else { 10.0 };
+    let mut last = Instant::now();
+    move |p: RunProgress| {
+        if last.elapsed().as_secs_f64() <= every_s {
+            return;
+        }
+        let fps = p.frames as f64 / p.elapsed_s;
+        let progress = Progress::new(p.share, p.elapsed_s);
+        if is_tty {
+            eprint!("\r{}", progress.bar(p.frames, fps));
+        } else {
+            info!(
+                frames = p.frames,
+                fps = format!("{fps:.1}"),
+                done = progress.percent(),
+                eta = progress.eta(),
+                "progress"
+            );
+        }
+        last = Instant::now();
+    }
+}
+
+fn assess(args: AssessArgs) -> Result<()> {
+    // Options first: a mistake in them is reported before a model is loaded.
+    assess_config(&args, String::new())?;
+    let (mut pose, backend_name): (Box<dyn PoseModel>, String) = match &args.keypoints_json {
+        Some(dir) => (
+            Box::new(OpenPoseJsonSource::open(dir)?),
+            format!("openpose-json {}", dir.display()),
+        ),
+        None => args
+            .backend
+            .build(manipulens::runtime::Threads::pipelined())?,
+    };
+    let config = assess_config(&args, backend_name)?;
+    let stop = StopFlag::default();
+    let handler_stop = stop.clone();
+    ctrlc::set_handler(move || handler_stop.stop()).context("cannot install the Ctrl-C handler")?;
+    info!(input = %config.input.display(), output = %config.output.display(), "assessing");
+    let result = pipeline::run_assess(&config, pose.as_mut(), &stop, &mut progress_printer());
+    if std::io::stderr().is_terminal() {
+        eprintln!();
+    }
+    let summary = result?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        print_summary(&summary, &config);
+    }
+    if summary.interrupted {
+        bail!(
+            "interrupted after {} frames; the log {} is finished and holds all of them",
+            summary.frames_in,
+            config.output.display()
+        );
+    }
+    if let Some(e) = &summary.input_error {
+        bail!(
+            "the input ended with an error after {} frames (all of them are in {}): {e}",
+            summary.frames_in,
+            config.output.display()
+        );
+    }
+    Ok(())
+}
+
+fn print_summary(s: &pipeline::SessionSummary, config: &AssessConfig) {
+    println!(
+        "{} frames in {:.1} s ({:.1} frames/s); world up: {}{}",
+        s.frames_in,
+        s.seconds,
+        s.fps,
+        s.world_up_source.name(),
+        if s.interrupted { "; INTERRUPTED" } else { "" }
+    );
+    let counts: Vec<String> = s
+        .status_counts
+        .iter()
+        .map(|(k, v)| format!("{k} {v}"))
+        .collect();
+    println!("frame status: {}", counts.join(", "));
+    for arm in &s.arms {
+        println!();
+        println!(
+            "{:?} arm ({:?} model): {} frames assessed, upper arm {} m, forearm {} m, elbow constrained in {} frames",
+            arm.side,
+            config.assess.model,
+            arm.assessed,
+            arm.upper_arm_m.map_or(format!("{} (default: never seen side-on)", DEFAULT_UPPER_ARM), |v| format!("{v:.3}")),
+            arm.forearm_m.map_or(format!("{} (default: never seen side-on)", DEFAULT_FOREARM), |v| format!("{v:.3}")),
+            arm.elbow_constrained
+        );
+        println!(
+            "{:>6} {:>12} {:>12} {:>12} {:>12} {:>8}",
+            "dir", "median r", "median l", "median δr", "median δl", "r = 0"
+        );
+        println!(
+            "{:>6} {:>12} {:>12} {:>12} {:>12} {:>8}",
+            "", "[m/rad]", "[m/rad]", "[deg]", "[deg]", "[frames]"
+        );
+        for d in &arm.directions {
+            let deg = |v: Option<f64>| v.map_or("∞".to_string(), |x| format!("{x:.1}"));
+            println!(
+                "{:>6} {:>12.4} {:>12.4} {:>12} {:>12} {:>8}",
+                d.label,
+                d.r_median,
+                d.l_median,
+                deg(d.delta_r_median_deg),
+                deg(d.delta_l_median_deg),
+                d.r_zero_frames
+            );
+        }
+    }
+    println!();
+    println!("log: {}", config.output.display());
+}
+
+fn simulate_planar(args: PlanarArgs) -> Result<()> {
+    let study = planar::PlanarStudy {
+        arm: planar::PlanarArm {
+            l1: args.links.0,
+            l2: args.links.1,
+        },
+        range_deg: args.range,
+        step_deg: args.step,
+        directions: args.directions,
+    };
+    let configs = if args.configs.is_empty() {
+        planar::DEFAULT_CONFIGURATIONS_DEG.to_vec()
+    } else {
+        args.configs
+    };
+    study.offsets_deg()?;
+    std::fs::create_dir_all(&args.out_dir)
+        .with_context(|| format!("cannot create {}", args.out_dir.display()))?;
+    let mut summaries = Vec::new();
+    for q in configs {
+        let grid = study.run(q)?;
+        let stem = grid.file_stem();
+        let csv = args.out_dir.join(format!("{stem}.csv"));
+        std::fs::write(&csv, grid.to_csv())
+            .with_context(|| format!("cannot write {}", csv.display()))?;
+        let png = args.out_dir.join(format!("{stem}.png"));
+        heatmap::write_heatmap(&grid, study.directions, &png)
+            .with_context(|| format!("cannot write {}", png.display()))?;
+        info!(csv = %csv.display(), png = %png.display(), "configuration ({}, {}) deg done", q.0, q.1);
+        summaries.push(grid.summary());
+    }
+    if summaries.is_empty() {
+        bail!("no configuration to simulate");
+    }
+    if args.json {
+        let doc = serde_json::json!({
+            "study": study,
+            "summary": summaries,
+        });
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+    } else {
+        println!(
+            "planar 2-DoF arm, links {} m / {} m, offsets ±{}° step {}°, {} directions",
+            study.arm.l1, study.arm.l2, study.range_deg, study.step_deg, study.directions
+        );
+        println!(
+            "{:>9} {:>9} {:>15} {:>15} {:>11}",
+            "q1 [deg]", "q2 [deg]", "max|Δr| [m]", "max|Δl| [m]", "Δr/Δl"
+        );
+        for s in &summaries {
+            println!(
+                "{:>9} {:>9} {:>15.9} {:>15.9} {:>11.3}",
+                s.q1_deg, s.q2_deg, s.max_abs_dr, s.max_abs_dl, s.ratio
+            );
+        }
+        println!("CSV and PNG heatmaps in {}", args.out_dir.display());
+    }
+    Ok(())
+}

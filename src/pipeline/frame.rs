@@ -1,0 +1,444 @@
+//! One frame through the stages after the pose model: world up, depth in the colour camera,
+//! the arm stage and the assessment of each arm, merged into the frame's record.
+
+use std::borrow::Cow;
+
+use super::summary::ArmTally;
+use super::{AssessConfig, PipelineError};
+use crate::arm::{AlignedDepth, ArmFailure, ArmStage, DepthView, DepthWindow, Skeleton3d};
+use crate::assess::ArmAssessor;
+use crate::camera::{AlignContext, AlignMethod, PixelRect};
+use crate::kinematics::Side;
+use crate::pose::{Body25, Detection};
+use crate::record::{
+    ArmGeometry, ArmNumbers, ArmOutcome, ArmRecord, FrameRecord, FrameStatusRecord, JointRecord,
+    Status, StatusCounts,
+};
+use crate::sink::session::DepthImage;
+use crate::sink::ImageLogging;
+use crate::source::{Calibration, RgbdFrame};
+use crate::world_up::WorldUpEstimator;
+
+/// The stages' state across the frames of a session, and what they add up to.
+pub struct FrameStages<'c> {
+    config: &'c AssessConfig,
+    calibration: &'c Calibration,
+    /// Built on the first frame, which carries the depth scale.
+    align: Option<AlignContext>,
+    window: DepthWindow,
+    /// World up.
+    pub world_up: WorldUpEstimator,
+    /// The arm stage.
+    pub arms: ArmStage,
+    assessors: Vec<ArmAssessor>,
+    /// Per arm, what its frames add up to.
+    pub tallies: Vec<ArmTally>,
+    /// Frames per status.
+    pub counts: StatusCounts,
+}
+
+impl<'c> FrameStages<'c> {
+    /// The stages of a session with `config` on a capture with `calibration`.
+    pub fn new(config: &'c AssessConfig, calibration: &'c Calibration) -> Self {
+        let n = config.assess.directions.len();
+        FrameStages {
+            config,
+            calibration,
+            align: None,
+            window: DepthWindow::default(),
+            world_up: WorldUpEstimator::new(config.world_up, calibration.depth_to_color),
+            arms: ArmStage::new(&config.arms),
+            assessors: config
+                .arms
+                .iter()
+                .map(|&s| ArmAssessor::new(s, config.lengths))
+                .collect(),
+            tallies: config.arms.iter().map(|&s| ArmTally::new(s, n)).collect(),
+            counts: StatusCounts::default(),
+        }
+    }
+
+    /// The record of one frame.
+    pub fn process(
+        &mut self,
+        frame: &RgbdFrame,
+        detection: Detection,
+    ) -> Result<FrameRecord, PipelineError> {
+        let accel: Vec<(f64, [f32; 3])> = frame
+            .accel
+            .iter()
+            .map(|s| (s.timestamp_ms, s.xyz))
+            .collect();
+        let up = self.world_up.next_frame(&accel)?;
+        if self.align.is_none() && !self.calibration.depth_aligned_to_color {
+            let c = self.calibration;
+            self.align = Some(AlignContext::new(
+                c.depth,
+                c.color,
+                c.depth_to_color,
+                frame.depth.scale,
+                AlignMethod::default(),
+            ));
+        }
+        let mut record = FrameRecord {
+            time_ns: (frame.color_timestamp_ms.max(0.0) * 1e6).round() as u64,
+            status: FrameStatusRecord {
+                frame: frame.index,
+                status: Status::Assessed,
+                reason: String::new(),
+            },
+            aligned_depth: None,
+            body: None,
+            skeleton: None,
+            arms: Vec::new(),
+        };
+        match detection {
+            Detection::Skipped => self.set_status(&mut record, Status::Skipped, "outside --frames"),
+            Detection::NoPerson => {
+                self.align_whole(frame, &mut record);
+                let reason = "the pose model found nobody";
+                for side in self.config.arms.clone() {
+                    let r = ArmRecord::failed(frame.index, side, Status::NoPerson, reason);
+                    record.arms.push(ArmOutcome {
+                        record: r,
+                        geometry: None,
+                    });
+                }
+                self.set_status(&mut record, Status::NoPerson, reason);
+            }
+            Detection::Subject { body, given_3d } => {
+                self.align_whole(frame, &mut record);
+                self.subject(frame, *body, given_3d, &up, &mut record);
+            }
+        }
+        self.counts.add(record.status.status);
+        Ok(record)
+    }
+
+    fn set_status(&self, record: &mut FrameRecord, status: Status, reason: &str) {
+        record.status.status = status;
+        record.status.reason = reason.into();
+    }
+
+    /// The whole frame's depth in colour, when an aligned depth image is logged.
+    fn align_whole(&self, frame: &RgbdFrame, record: &mut FrameRecord) {
+        let logged = self.config.images != ImageLogging::None
+            && self.config.depth_image == DepthImage::Aligned;
+        if let (Some(ctx), true) = (&self.align, logged) {
+            match ctx.align(&frame.depth.data) {
+                Ok(d) => record.aligned_depth = Some(d),
+                Err(e) => self.set_status(record, Status::NoDepth, &format!("depth: {e}")),
+            }
+        }
+    }
+
+    /// The subject's frame: skeleton, then each arm in turn (an arm's estimate may move joints
+    /// the next arm's torso frame uses, so the order is the session's arm order).
+    fn subject(
+        &mut self,
+        frame: &RgbdFrame,
+        body: Body25,
+        given_3d: Option<Vec<Option<[f64; 3]>>>,
+        up: &nalgebra::Vector3<f64>,
+        record: &mut FrameRecord,
+    ) {
+        if record.status.status != Status::Assessed {
+            return; // the depth could not be aligned
+        }
+        let aligned_whole = record.aligned_depth.take();
+        let Some((data, valid)) = self.depth_in_color(frame, &body, aligned_whole.as_deref())
+        else {
+            let reason = "the depth image does not match its calibration";
+            self.set_status(record, Status::NoDepth, reason);
+            return;
+        };
+        let depth = DepthView {
+            aligned: AlignedDepth {
+                width: frame.color.width,
+                height: frame.color.height,
+                data: &data,
+                scale: frame.depth.scale,
+                valid,
+            },
+            intrinsics: frame.calibration.color,
+            window: self.window,
+        };
+        let mut skeleton = match &given_3d {
+            Some(g) => Skeleton3d::given(g),
+            None => depth.lift(&body),
+        };
+        let mut first_failure: Option<(Side, ArmFailure)> = None;
+        let mut assessed_any = false;
+        for k in 0..self.config.arms.len() {
+            let side = self.config.arms[k];
+            let outcome = self.arm(k, frame.index, &body, &mut skeleton, &depth, up);
+            match &outcome.geometry {
+                Some(_) => assessed_any = true,
+                None if first_failure.is_none() => {
+                    let r = &outcome.record;
+                    first_failure = Some((side, ArmFailure::new(r.status, r.reason.clone())));
+                }
+                None => {}
+            }
+            record.arms.push(outcome);
+        }
+        if let Some((side, f)) = first_failure {
+            let status = if assessed_any {
+                Status::Partial
+            } else {
+                f.status
+            };
+            self.set_status(
+                record,
+                status,
+                &format!("{} arm: {}", side.as_str(), f.reason),
+            );
+        }
+        drop(data);
+        record.aligned_depth = aligned_whole;
+        record.body = Some(body);
+        record.skeleton = Some(skeleton);
+    }
+
+    /// Depth in colour for the lifting: as recorded when aligned, the whole frame when it was
+    /// aligned for the log, else aligned only around the subject (`None` when it cannot be).
+    fn depth_in_color<'f>(
+        &self,
+        frame: &'f RgbdFrame,
+        body: &Body25,
+        aligned_whole: Option<&'f [u16]>,
+    ) -> Option<(Cow<'f, [u16]>, PixelRect)> {
+        let whole = PixelRect::whole(frame.color.width, frame.color.height);
+        let Some(ctx) = &self.align else {
+            return Some((Cow::Borrowed(&frame.depth.data), whole));
+        };
+        if let Some(d) = aligned_whole {
+            return Some((Cow::Borrowed(d), whole));
+        }
+        // Every depth lookup is a window around a keypoint or a point between two of them.
+        let region = body
+            .pixel_bounds(self.window.window_radius + 2)
+            .unwrap_or(whole);
+        ctx.align_region(&frame.depth.data, region)
+            .ok()
+            .map(|d| (Cow::Owned(d), region))
+    }
+
+    /// Arm `k`: placed by the arm stage, then assessed.
+    fn arm(
+        &mut self,
+        k: usize,
+        index: u64,
+        body: &Body25,
+        skeleton: &mut Skeleton3d,
+        depth: &DepthView,
+        up: &nalgebra::Vector3<f64>,
+    ) -> ArmOutcome {
+        let side = self.config.arms[k];
+        let failed = |f: ArmFailure| ArmOutcome {
+            record: ArmRecord::failed(index, side, f.status, f.reason),
+            geometry: None,
+        };
+        let staged = match self.arms.estimate(k, body, skeleton, depth) {
+            Ok(s) => s,
+            Err(f) => return failed(f),
+        };
+        self.tallies[k].placed(staged.estimate.joints[1].source);
+        let lengths = (staged.upper_arm.m, staged.forearm.m);
+        let a = match self.assessors[k].assess(skeleton, up, lengths, &self.config.assess) {
+            Ok(a) => a,
+            Err(f) => return failed(f),
+        };
+        self.tallies[k].assessed(&a.assessment);
+        let joints = crate::arm::ArmJoints::of(side).all().map(|j| JointRecord {
+            camera_m: skeleton[j].position,
+            depth: skeleton[j].source,
+        });
+        let numbers = ArmNumbers::new(
+            &a.assessment,
+            &a.angles,
+            self.config.assess.model,
+            a.lengths_m,
+            joints,
+        );
+        ArmOutcome {
+            record: ArmRecord {
+                frame: index,
+                side,
+                status: Status::Assessed,
+                reason: String::new(),
+                numbers: Some(numbers),
+            },
+            geometry: Some(ArmGeometry {
+                shoulder_c: a.shoulder_c,
+                wrist_c: a.wrist_c,
+                torso_rotation: a.torso_rotation,
+                assessment_rotation: a.assessment_rotation,
+            }),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use super::*;
+    use crate::assess::{AssessOptions, Lengths};
+    use crate::camera::{DistortionModel, Extrinsics, Intrinsics};
+    use crate::pose::{Joint, Keypoint};
+    use crate::source::{DepthImage as DepthPixels, RgbImage};
+    use crate::world_up::WorldUp;
+
+    const W: u32 = 160;
+    const H: u32 = 120;
+
+    fn intrinsics() -> Intrinsics {
+        Intrinsics {
+            width: W,
+            height: H,
+            fx: 150.0,
+            fy: 150.0,
+            ppx: 80.0,
+            ppy: 60.0,
+            model: DistortionModel::None,
+            coeffs: [0.0; 5],
+        }
+    }
+
+    fn calibration() -> Calibration {
+        Calibration {
+            color: intrinsics(),
+            depth: intrinsics(),
+            depth_to_color: Extrinsics::identity(),
+            depth_aligned_to_color: true,
+        }
+    }
+
+    fn config(arms: Vec<Side>) -> AssessConfig {
+        AssessConfig {
+            input: "in.bag".into(),
+            output: "out.mcap".into(),
+            arms,
+            assess: AssessOptions::default(),
+            frames: None,
+            world_up: WorldUp::CameraUpright,
+            images: ImageLogging::None,
+            depth_image: DepthImage::Raw,
+            lengths: Lengths::Session,
+            crash_safe: true,
+            pose_backend: "test".into(),
+            smoothing: None,
+        }
+    }
+
+    /// A wall 2 m away, seen by an aligned camera.
+    fn frame(calibration: &Arc<Calibration>) -> RgbdFrame {
+        RgbdFrame {
+            index: 7,
+            color: RgbImage {
+                width: W,
+                height: H,
+                data: vec![0; (W * H * 3) as usize],
+            },
+            depth: DepthPixels {
+                width: W,
+                height: H,
+                data: vec![2000; (W * H) as usize],
+                scale: 0.001,
+            },
+            calibration: calibration.clone(),
+            color_timestamp_ms: 1000.0,
+            depth_timestamp_ms: 1000.0,
+            color_frame_number: 7,
+            depth_frame_number: 7,
+            accel: Vec::new(),
+            gyro: Vec::new(),
+            pixels: true,
+        }
+    }
+
+    /// A frontal subject without its right elbow.
+    fn body_without_right_elbow() -> Body25 {
+        let mut b = Body25::default();
+        for (j, x, y) in [
+            (Joint::Neck, 80.0, 30.0),
+            (Joint::RShoulder, 65.0, 32.0),
+            (Joint::LShoulder, 95.0, 32.0),
+            (Joint::RWrist, 60.0, 80.0),
+            (Joint::LElbow, 100.0, 55.0),
+            (Joint::LWrist, 102.0, 80.0),
+            (Joint::MidHip, 80.0, 90.0),
+        ] {
+            b.set(j, Keypoint::new(x, y, 0.9));
+        }
+        b
+    }
+
+    /// The frame's reason names the arm and the joint as the log spells them.
+    #[test]
+    fn a_missing_joint_is_named_in_the_frame_reason() {
+        let calib = Arc::new(calibration());
+        let config = config(vec![Side::Right]);
+        let mut stages = FrameStages::new(&config, &calib);
+        let detection = Detection::Subject {
+            body: Box::new(body_without_right_elbow()),
+            given_3d: None,
+        };
+        let record = stages.process(&frame(&calib), detection).unwrap();
+        assert_eq!(record.status.status, Status::MissingKeypoint);
+        assert_eq!(record.status.reason, "right arm: RElbow not detected");
+        assert_eq!(record.arms.len(), 1);
+        assert_eq!(record.arms[0].record.reason, "RElbow not detected");
+        assert!(record.arms[0].geometry.is_none());
+        assert!(
+            record.skeleton.is_some(),
+            "the lifted skeleton is still logged"
+        );
+        assert_eq!(stages.counts.get(Status::MissingKeypoint), 1);
+    }
+
+    /// Outside `--frames` nothing is looked at; no person gives every arm a record.
+    #[test]
+    fn skipped_and_empty_frames_are_accounted_for() {
+        let calib = Arc::new(calibration());
+        let config = config(vec![Side::Right, Side::Left]);
+        let mut stages = FrameStages::new(&config, &calib);
+        let skipped = stages.process(&frame(&calib), Detection::Skipped).unwrap();
+        assert_eq!(skipped.status.status, Status::Skipped);
+        assert!(skipped.arms.is_empty() && skipped.body.is_none());
+        let nobody = stages.process(&frame(&calib), Detection::NoPerson).unwrap();
+        assert_eq!(nobody.status.status, Status::NoPerson);
+        let sides: Vec<_> = nobody.arms.iter().map(|a| a.record.side).collect();
+        assert_eq!(sides, [Side::Right, Side::Left]);
+        assert!(nobody
+            .arms
+            .iter()
+            .all(|a| a.record.status == Status::NoPerson && a.record.numbers.is_none()));
+        assert_eq!(stages.counts.total(), 2);
+    }
+
+    /// A depth image whose size does not match its calibration is a frame status, not the
+    /// end of the run.
+    #[test]
+    fn a_depth_image_of_the_wrong_size_is_a_frame_status() {
+        let mut calib = calibration();
+        calib.depth_aligned_to_color = false;
+        let calib = Arc::new(calib);
+        let config = config(vec![Side::Right]);
+        let mut stages = FrameStages::new(&config, &calib);
+        let mut f = frame(&calib);
+        f.depth.data.truncate(100);
+        let detection = Detection::Subject {
+            body: Box::new(body_without_right_elbow()),
+            given_3d: None,
+        };
+        let record = stages.process(&f, detection).unwrap();
+        assert_eq!(record.status.status, Status::NoDepth);
+        assert!(
+            record.status.reason.contains("does not match"),
+            "{}",
+            record.status.reason
+        );
+    }
+}

@@ -1,0 +1,354 @@
+//! The `assess` pipeline: wires source → pose → arm (3-D) → assessment → sink, and nothing
+//! else: the stages' work lives with the stages ([`crate::pose::stage`], [`crate::arm`],
+//! [`crate::assess`], [`crate::sink`]).
+//!
+//! Threads: a reader thread decodes frames ahead of the pose model (bounded channel), the
+//! caller's thread runs the pose model, a lift thread runs the arm stage and the assessment
+//! behind it ([`frame::FrameStages`]), and a writer thread hands each frame to the sink
+//! (bounded channel); a hash thread computes the input's SHA-256 meanwhile. Every frame that
+//! the source yields gets exactly one `/frame/status` record, so frames in = frames
+//! accounted for. A source error ends the run after everything before it was written; Ctrl-C
+//! (see [`StopFlag`]) finishes the file.
+
+pub mod frame;
+pub mod summary;
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{mpsc, Arc};
+use std::thread::JoinHandle;
+use std::time::Instant;
+
+use serde::Serialize;
+use thiserror::Error;
+use tracing::warn;
+
+use crate::assess::AssessOptions;
+use crate::kinematics::Side;
+use crate::pose::{Detection, OneEuroParams, PoseModel, PoseStage};
+use crate::record::FrameRecord;
+use crate::sink::{McapSink, McapSinkOptions, SessionEnd, SessionSink, SessionStart, SinkError};
+use crate::source::{self, PairingStats, RgbdFrame, SourceError};
+use crate::world_up::NoAccelerometer;
+
+// The types of [`AssessConfig`]'s fields, where its users look for them.
+pub use crate::assess::Lengths;
+pub use crate::sink::session::{DepthImage, ImageLogging};
+pub use crate::world_up::WorldUp;
+pub use frame::FrameStages;
+pub use summary::{ArmSummary, DirectionSummary, SessionSummary};
+
+/// Failures that end a run (per-frame problems are recorded as statuses instead).
+#[derive(Debug, Error)]
+pub enum PipelineError {
+    /// The capture could not be opened.
+    #[error(transparent)]
+    Source(#[from] SourceError),
+    /// The log could not be written.
+    #[error(transparent)]
+    Sink(#[from] SinkError),
+    /// The pose model failed on a frame.
+    #[error("pose model failed")]
+    Pose(#[from] crate::pose::PoseError),
+    /// `--world-up accelerometer` on a capture without one.
+    #[error(transparent)]
+    NoAccelerometer(#[from] NoAccelerometer),
+    /// A configuration value is invalid.
+    #[error("invalid configuration: {0}")]
+    Config(String),
+    /// A pipeline thread could not be started.
+    #[error("cannot start the {name} thread")]
+    ThreadStart {
+        /// The thread.
+        name: &'static str,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// A pipeline thread panicked (a bug: please report it).
+    #[error("the {0} thread panicked")]
+    ThreadPanic(&'static str),
+    /// The options or calibration could not be serialised for the log's metadata.
+    #[error("cannot serialise the session metadata")]
+    Metadata(#[source] serde_json::Error),
+}
+
+/// Everything `assess` needs, validated (see the CLI for the user-facing options).
+#[derive(Debug, Clone, Serialize)]
+pub struct AssessConfig {
+    /// The capture.
+    pub input: PathBuf,
+    /// The MCAP log to write.
+    pub output: PathBuf,
+    /// Arms to assess, in this order.
+    pub arms: Vec<Side>,
+    /// Model, directions, displacement.
+    pub assess: AssessOptions,
+    /// Frames `[start, end)` by index; others are recorded as skipped.
+    pub frames: Option<(u64, u64)>,
+    /// World-up source.
+    pub world_up: WorldUp,
+    /// Image logging.
+    pub images: ImageLogging,
+    /// Which depth image is logged (ignored for a capture whose depth is already aligned).
+    pub depth_image: DepthImage,
+    /// Segment lengths for the Jacobian.
+    pub lengths: Lengths,
+    /// Crash-safe log (never seeks; a chunk closed every 30 frames).
+    pub crash_safe: bool,
+    /// Name of the pose backend (for the metadata).
+    pub pose_backend: String,
+    /// One Euro smoothing of the subject's 2-D keypoints; `None` = raw detections (the paper).
+    pub smoothing: Option<OneEuroParams>,
+}
+
+/// Set from a signal handler to stop reading and finish the log.
+#[derive(Debug, Clone, Default)]
+pub struct StopFlag(Arc<AtomicBool>);
+
+impl StopFlag {
+    /// Requests a stop.
+    pub fn stop(&self) {
+        self.0.store(true, Ordering::SeqCst);
+    }
+    /// True once a stop was requested.
+    pub fn is_set(&self) -> bool {
+        self.0.load(Ordering::SeqCst)
+    }
+}
+
+/// How far a run is, after each frame the pose model has seen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunProgress {
+    /// Frames read so far.
+    pub frames: u64,
+    /// Seconds since the start.
+    pub elapsed_s: f64,
+    /// Share of the input read (NaN when the format cannot tell).
+    pub share: f64,
+}
+
+/// Frames between two flushes of the log (a killed run loses at most these).
+const FLUSH_EVERY: u64 = 30;
+
+fn spawn<T: Send + 'static>(
+    name: &'static str,
+    f: impl FnOnce() -> T + Send + 'static,
+) -> Result<JoinHandle<T>, PipelineError> {
+    std::thread::Builder::new()
+        .name(name.into())
+        .spawn(f)
+        .map_err(|source| PipelineError::ThreadStart { name, source })
+}
+
+fn join<T>(name: &'static str, h: JoinHandle<T>) -> Result<T, PipelineError> {
+    h.join().map_err(|_| PipelineError::ThreadPanic(name))
+}
+
+/// Runs the whole assessment. `pose` is the backend; `stop` ends the run early but cleanly;
+/// `progress` hears after every frame.
+pub fn run_assess(
+    config: &AssessConfig,
+    pose: &mut dyn PoseModel,
+    stop: &StopFlag,
+    progress: &mut dyn FnMut(RunProgress),
+) -> Result<SessionSummary, PipelineError> {
+    if config.arms.is_empty() {
+        return Err(PipelineError::Config("no arm to assess".into()));
+    }
+    let started = Instant::now();
+    let mut src = source::open(&config.input)?;
+    let calib = src.calibration().clone();
+    if let Some((start, end)) = config.frames {
+        // Frames outside the range are only accounted for: read, not decoded.
+        src.decode_only(start..end);
+    }
+    let (frame_rx, read_share, reader) = start_reader(src, stop.clone())?;
+    let start = SessionStart {
+        input: config.input.clone(),
+        options_json: serde_json::to_string(config).map_err(PipelineError::Metadata)?,
+        calibration_json: serde_json::to_string(&*calib).map_err(PipelineError::Metadata)?,
+        pose_backend: config.pose_backend.clone(),
+    };
+    let sink = McapSink::create(
+        &config.output,
+        McapSinkOptions {
+            images: config.images,
+            crash_safe: config.crash_safe,
+            directions: config.assess.directions.clone(),
+        },
+        &calib,
+        &start,
+    )?;
+    let (out_tx, out_rx) = mpsc::sync_channel::<(RgbdFrame, FrameRecord)>(8);
+    let writer = spawn("writer", move || write_all(sink, out_rx))?;
+    let hash_input = config.input.clone();
+    let hasher = spawn("hash", move || file_sha256(&hash_input))?;
+
+    let mut pose = PoseStage::new(pose, config.frames, config.smoothing);
+    let mut frames_in = 0u64;
+    let mut input_error = None;
+    let (det_tx, det_rx) = mpsc::sync_channel::<(RgbdFrame, Detection)>(2);
+    let stages = std::thread::scope(|scope| -> Result<FrameStages, PipelineError> {
+        let calib = &calib;
+        // The arm stage and the assessment run behind the pose model, so inference never
+        // waits for them.
+        let lift = std::thread::Builder::new()
+            .name("lift".into())
+            .spawn_scoped(scope, move || lift_all(config, calib, det_rx, out_tx))
+            .map_err(|source| PipelineError::ThreadStart {
+                name: "lift",
+                source,
+            })?;
+        let mut pose_error = None;
+        for item in frame_rx.iter() {
+            let frame = match item {
+                Ok(f) => f,
+                Err(e) => {
+                    warn!("input ended with an error: {e}");
+                    input_error = Some(e.to_string());
+                    break;
+                }
+            };
+            frames_in += 1;
+            let detection = match pose.detect(&frame) {
+                Ok(d) => d,
+                Err(e) => {
+                    pose_error = Some(e);
+                    break;
+                }
+            };
+            if det_tx.send((frame, detection)).is_err() {
+                break;
+            }
+            progress(RunProgress {
+                frames: frames_in,
+                elapsed_s: started.elapsed().as_secs_f64(),
+                share: f64::from_bits(read_share.load(Ordering::Relaxed)),
+            });
+            if stop.is_set() {
+                break;
+            }
+        }
+        drop(det_tx);
+        let stages = lift
+            .join()
+            .map_err(|_| PipelineError::ThreadPanic("lift"))??;
+        match pose_error {
+            Some(e) => Err(e.into()),
+            None => Ok(stages),
+        }
+    })?;
+    drop(frame_rx);
+    let stats = join("reader", reader)?;
+    let mut sink = join("writer", writer)??;
+    let input_sha256 = match hasher.join() {
+        Ok(Ok(h)) => h,
+        Ok(Err(e)) => format!("unavailable: {e}"),
+        Err(_) => "unavailable: hash thread panicked".into(),
+    };
+    let end = SessionEnd {
+        frames_in,
+        world_up_source: stages.world_up.source(),
+        status_counts: stages.counts,
+        interrupted: stop.is_set(),
+        input_error,
+        input_sha256,
+    };
+    sink.finish(&end)?;
+    let seconds = started.elapsed().as_secs_f64();
+    let FrameStages { arms, tallies, .. } = stages;
+    let arms = tallies
+        .into_iter()
+        .enumerate()
+        .map(|(k, t)| t.summary(arms.subject(k), &config.assess.directions))
+        .collect();
+    Ok(SessionSummary {
+        frames_in,
+        status_counts: end.status_counts,
+        arms,
+        world_up_source: end.world_up_source,
+        seconds,
+        fps: frames_in as f64 / seconds.max(1e-9),
+        input_error: end.input_error,
+        interrupted: end.interrupted,
+        source_stats: serde_json::to_value(stats).map_err(PipelineError::Metadata)?,
+    })
+}
+
+type FrameReceiver = mpsc::Receiver<Result<RgbdFrame, SourceError>>;
+
+/// The reader thread: frames ahead of the pose model, and the share of the input read (f64
+/// bits; NaN when the format cannot tell) for the ETA.
+fn start_reader(
+    mut src: Box<dyn source::Source>,
+    stop: StopFlag,
+) -> Result<(FrameReceiver, Arc<AtomicU64>, JoinHandle<PairingStats>), PipelineError> {
+    let (tx, rx) = mpsc::sync_channel(4);
+    let share = Arc::new(AtomicU64::new(f64::NAN.to_bits()));
+    let reader_share = share.clone();
+    let handle = spawn("reader", move || {
+        while !stop.is_set() {
+            let next = src.next_frame();
+            let s = src.progress().unwrap_or(f64::NAN);
+            reader_share.store(s.to_bits(), Ordering::Relaxed);
+            let item = match next {
+                Ok(Some(f)) => Ok(f),
+                Ok(None) => break,
+                Err(e) => Err(e),
+            };
+            let last = item.is_err();
+            if tx.send(item).is_err() || last {
+                break;
+            }
+        }
+        src.stats()
+    })?;
+    Ok((rx, share, handle))
+}
+
+/// The writer thread: every frame to the sink, flushed every [`FLUSH_EVERY`] frames.
+fn write_all(
+    mut sink: McapSink,
+    frames: mpsc::Receiver<(RgbdFrame, FrameRecord)>,
+) -> Result<McapSink, SinkError> {
+    for (n, (frame, record)) in frames.into_iter().enumerate() {
+        sink.frame(&frame, &record)?;
+        if (n as u64 + 1).is_multiple_of(FLUSH_EVERY) {
+            sink.flush()?;
+        }
+    }
+    Ok(sink)
+}
+
+/// The lift thread: every detected frame through [`FrameStages`], in order, to the writer.
+fn lift_all<'c>(
+    config: &'c AssessConfig,
+    calib: &'c source::Calibration,
+    frames: mpsc::Receiver<(RgbdFrame, Detection)>,
+    out: mpsc::SyncSender<(RgbdFrame, FrameRecord)>,
+) -> Result<FrameStages<'c>, PipelineError> {
+    let mut stages = FrameStages::new(config, calib);
+    for (frame, detection) in frames {
+        let record = stages.process(&frame, detection)?;
+        if out.send((frame, record)).is_err() {
+            break;
+        }
+    }
+    Ok(stages)
+}
+
+fn file_sha256(path: &std::path::Path) -> std::io::Result<String> {
+    use sha2::Digest;
+    use std::io::Read;
+    let mut f = std::fs::File::open(path)?;
+    let mut h = sha2::Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let n = f.read(&mut buf)?;
+        if n == 0 {
+            break;
+        }
+        h.update(&buf[..n]);
+    }
+    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+}

@@ -1,0 +1,145 @@
+//! The end-of-run summary: status counts, and per arm the frames assessed, the subject's
+//! lengths and the medians of r, l, δr and δl per direction (in bounded memory).
+
+use serde::Serialize;
+
+use crate::arm::{ArmSubject, DepthSource};
+use crate::assess::{ArmAssessment, Direction};
+use crate::kinematics::Side;
+use crate::record::{StatusCounts, WorldUpSource};
+use crate::stats::SessionMedian;
+
+/// Per-direction statistics of a session.
+#[derive(Debug, Clone, Serialize)]
+pub struct DirectionSummary {
+    /// Direction label.
+    pub label: String,
+    /// Median r (m/rad), to [`SessionMedian::RELATIVE_ERROR`] (as every median here).
+    pub r_median: f64,
+    /// Median l (m/rad).
+    pub l_median: f64,
+    /// Median δr (deg) over frames where r > 0.
+    pub delta_r_median_deg: Option<f64>,
+    /// Median δl (deg).
+    pub delta_l_median_deg: Option<f64>,
+    /// Frames where r = 0 (δr infinite).
+    pub r_zero_frames: u64,
+}
+
+/// Per-arm statistics of a session.
+#[derive(Debug, Clone, Serialize)]
+pub struct ArmSummary {
+    /// The arm.
+    pub side: Side,
+    /// Frames assessed for this arm.
+    pub assessed: u64,
+    /// Session median upper-arm length (m), from the side-on views.
+    pub upper_arm_m: Option<f64>,
+    /// Session median forearm length (m), likewise.
+    pub forearm_m: Option<f64>,
+    /// Elbows placed by constraints instead of measured depth.
+    pub elbow_constrained: u64,
+    /// Per direction.
+    pub directions: Vec<DirectionSummary>,
+}
+
+/// The end-of-run summary.
+#[derive(Debug, Clone, Serialize)]
+pub struct SessionSummary {
+    /// Frames the source yielded.
+    pub frames_in: u64,
+    /// Status counts (sum = frames_in).
+    pub status_counts: StatusCounts,
+    /// Per-arm statistics.
+    pub arms: Vec<ArmSummary>,
+    /// Which world-up source was used.
+    pub world_up_source: WorldUpSource,
+    /// Wall-clock seconds.
+    pub seconds: f64,
+    /// Frames per second overall.
+    pub fps: f64,
+    /// Set when the input ended in an error (everything before it is in the log).
+    pub input_error: Option<String>,
+    /// Set when the run was interrupted.
+    pub interrupted: bool,
+    /// Unpaired / dropped frames reported by the source.
+    pub source_stats: serde_json::Value,
+}
+
+/// Per-direction values of the session, for the medians.
+#[derive(Debug, Clone, Default)]
+struct DirectionSamples {
+    r: SessionMedian,
+    l: SessionMedian,
+    delta_r: SessionMedian,
+    delta_l: SessionMedian,
+    r_zero: u64,
+}
+
+/// What one arm's frames add up to.
+#[derive(Debug, Clone)]
+pub struct ArmTally {
+    side: Side,
+    assessed: u64,
+    elbow_constrained: u64,
+    per_direction: Vec<DirectionSamples>,
+}
+
+impl ArmTally {
+    /// An empty tally for `side` over `directions` directions.
+    pub fn new(side: Side, directions: usize) -> Self {
+        ArmTally {
+            side,
+            assessed: 0,
+            elbow_constrained: 0,
+            per_direction: vec![DirectionSamples::default(); directions],
+        }
+    }
+
+    /// An arm placed by the arm stage, with its elbow's provenance.
+    pub fn placed(&mut self, elbow: DepthSource) {
+        if elbow == DepthSource::Constrained {
+            self.elbow_constrained += 1;
+        }
+    }
+
+    /// An assessed frame.
+    pub fn assessed(&mut self, a: &ArmAssessment) {
+        self.assessed += 1;
+        for (acc, d) in self.per_direction.iter_mut().zip(&a.directions) {
+            acc.r.add(d.r);
+            acc.l.add(d.l);
+            match d.delta_r {
+                Some(v) => acc.delta_r.add(v),
+                None => acc.r_zero += 1,
+            }
+            if let Some(v) = d.delta_l {
+                acc.delta_l.add(v);
+            }
+        }
+    }
+
+    /// The arm's summary, with what the subject model learned.
+    pub fn summary(self, subject: &ArmSubject, directions: &[Direction]) -> ArmSummary {
+        let (upper_arm_m, forearm_m) = subject.session_lengths();
+        ArmSummary {
+            side: self.side,
+            assessed: self.assessed,
+            upper_arm_m,
+            forearm_m,
+            elbow_constrained: self.elbow_constrained,
+            directions: directions
+                .iter()
+                .zip(self.per_direction)
+                .map(|(d, v)| DirectionSummary {
+                    label: d.label.clone(),
+                    r_median: v.r.median().unwrap_or(0.0),
+                    l_median: v.l.median().unwrap_or(0.0),
+                    delta_r_median_deg: v.delta_r.median().map(f64::to_degrees),
+                    delta_l_median_deg: v.delta_l.median().map(f64::to_degrees),
+                    r_zero_frames: v.r_zero,
+                })
+                .collect(),
+        }
+    }
+}

@@ -1,0 +1,93 @@
+//! Field names of the log's JSON messages: the one place they are spelled.
+//!
+//! The writer ([`super::ArmRecord::emit`]) and every reader (`report`, its CSV, `experiment`,
+//! the examples) call these, so renaming a field is a change here (and a layout version bump,
+//! [`crate::sink::topics::LAYOUT_VERSION`]).
+
+/// Frame index (both messages).
+pub const FRAME: &str = "frame";
+/// Arm side (`right`/`left`).
+pub const SIDE: &str = "side";
+/// Status name ([`super::Status::name`]).
+pub const STATUS: &str = "status";
+/// Why not assessed.
+pub const REASON: &str = "reason";
+/// q1 undefined flag.
+pub const Q1_UNDEFINED: &str = "q1_undefined";
+/// q3 undefined flag.
+pub const Q3_UNDEFINED: &str = "q3_undefined";
+/// Arm model of the Jacobian (`reduced`/`full`).
+pub const MODEL: &str = "model";
+/// Upper-arm length in the Jacobian (m).
+pub const UPPER_ARM_M: &str = "upper_arm_m";
+/// Forearm length in the Jacobian (m).
+pub const FOREARM_M: &str = "forearm_m";
+/// Numerical rank.
+pub const RANK: &str = "rank";
+/// Rank below 3.
+pub const SINGULAR: &str = "singular";
+/// Yoshikawa's measure.
+pub const YOSHIKAWA: &str = "yoshikawa";
+/// `r_min / r_max`.
+pub const INVERSE_CONDITION_NUMBER: &str = "inverse_condition_number";
+/// `r_max / r_min`.
+pub const CONDITION_NUMBER: &str = "condition_number";
+/// Core matrix in A.
+pub const CORE_A: &str = "core_a";
+/// Principal axes in A.
+pub const AXES_A: &str = "axes_a";
+/// Jacobian in B.
+pub const JACOBIAN_B: &str = "jacobian_b";
+
+/// Joint angle `i` (1…4) in radians: `q2_rad`.
+pub fn q_rad(i: usize) -> String {
+    format!("q{i}_rad")
+}
+/// Joint angle `i` (1…4) in degrees: `q2_deg`.
+pub fn q_deg(i: usize) -> String {
+    format!("q{i}_deg")
+}
+/// Principal radius `i` (1…3): `radius_1`.
+pub fn radius(i: usize) -> String {
+    format!("radius_{i}")
+}
+/// A joint's camera-frame position (m): `elbow_camera_m`.
+pub fn joint_camera_m(joint: &str) -> String {
+    format!("{joint}_camera_m")
+}
+/// How a joint's depth was obtained: `elbow_depth`.
+pub fn joint_depth(joint: &str) -> String {
+    format!("{joint}_depth")
+}
+/// Ellipsoid radius along a direction: `r_h3`.
+pub fn r(label: &str) -> String {
+    format!("r_{label}")
+}
+/// Pseudo-ellipsoid radius along a direction: `l_h3`.
+pub fn l(label: &str) -> String {
+    format!("l_{label}")
+}
+/// δr is infinite (r = 0): `delta_r_h3_infinite`.
+pub fn delta_r_infinite(label: &str) -> String {
+    format!("delta_r_{label}_infinite")
+}
+/// δr in radians: `delta_r_h3_rad`.
+pub fn delta_r_rad(label: &str) -> String {
+    format!("delta_r_{label}_rad")
+}
+/// δr in degrees: `delta_r_h3_deg`.
+pub fn delta_r_deg(label: &str) -> String {
+    format!("delta_r_{label}_deg")
+}
+/// δl in radians: `delta_l_h3_rad`.
+pub fn delta_l_rad(label: &str) -> String {
+    format!("delta_l_{label}_rad")
+}
+/// δl in degrees: `delta_l_h3_deg`.
+pub fn delta_l_deg(label: &str) -> String {
+    format!("delta_l_{label}_deg")
+}
+/// The direction label of an `r_<label>` field name, if it is one.
+pub fn r_label(name: &str) -> Option<&str> {
+    name.strip_prefix("r_")
+}
