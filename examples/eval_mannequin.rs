@@ -7,6 +7,7 @@
 //! (`EVAL_GT_ONLY=1`: only the ground-truth-2-D run, for quick iterations on the lifting;
 //! `EVAL_POSE_MODEL=model.onnx`: another BlazePose landmark model instead of the bundled one)
 
+use manipulens::record::field;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -284,7 +285,7 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
                 .map(|k| (got[k].as_f64().unwrap() - truth[k].as_f64().unwrap()).powi(2))
                 .sum::<f64>()
                 .sqrt();
-            let how = v[format!("{name}_depth")].as_str().unwrap_or("?");
+            let how = v[field::joint_depth(name)].as_str().unwrap_or("?");
             pos_err
                 .entry(format!("{name} ({how})"))
                 .or_default()
@@ -292,7 +293,7 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         }
         for (slot, k) in [0usize, 1, 3].iter().enumerate() {
             let truth = f["q_right_rad"][*k].as_f64().unwrap().to_degrees();
-            let got = v[format!("q{}_deg", k + 1)].as_f64().unwrap();
+            let got = v[field::q_deg(k + 1)].as_f64().unwrap();
             err[slot].push((got - truth).abs());
         }
     }
@@ -344,10 +345,10 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
             );
             continue;
         };
-        let dr = v[format!("delta_r_{label}_deg")]
+        let dr = v[field::delta_r_deg(&label)]
             .as_f64()
             .unwrap_or(f64::INFINITY);
-        let dl = v[format!("delta_l_{label}_deg")]
+        let dl = v[field::delta_l_deg(&label)]
             .as_f64()
             .unwrap_or(f64::INFINITY);
         println!(

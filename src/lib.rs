@@ -28,3 +28,16 @@ pub mod source;
 pub mod stats;
 pub mod synth;
 pub mod world_up;
+
+/// An error and its causes in one line, `"message: cause: cause"`: each error type prints its
+/// own message only, so this is how an error is shown or recorded (the log's `input_error`).
+pub fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut out = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        out.push_str(": ");
+        out.push_str(&c.to_string());
+        cause = c.source();
+    }
+    out
+}

@@ -3,9 +3,7 @@
 //! back-mapping must make the accuracy check fail, and bad model files / frames must give
 //! typed errors.
 
-mod common;
-
-use common::{arm_errors, load_photo, Photo};
+use crate::common::{self, arm_errors, load_photo, Photo};
 use manipulens::pose::blazepose::{
     bundled_model_path, BlazePose, BlazePoseConfig, FaultRange, Faults,
 };

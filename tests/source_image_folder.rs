@@ -2,7 +2,7 @@
 //! back pixel for pixel, with the calibration of `calibration.toml`, pairing by stem, counted
 //! gaps, and errors naming the file and the key.
 
-mod sourcecheck;
+use crate::sourcecheck;
 
 use std::path::Path;
 

@@ -4,7 +4,7 @@
 //! below (XCDR1 little-endian, alignment counted after the 4-byte encapsulation header), not
 //! from the crate's decoder.
 
-mod sourcecheck;
+use crate::sourcecheck;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -2,7 +2,7 @@
 //! SDK: every frame is still delivered with its timing and motion samples; only the pixels
 //! outside the range are not decoded.
 
-mod sourcecheck;
+use crate::sourcecheck;
 
 use std::path::{Path, PathBuf};
 

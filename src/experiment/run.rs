@@ -1,5 +1,6 @@
 //! One assessment run of a capture with ground truth, and its comparison with the truth.
 
+use crate::record::field;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -9,7 +10,7 @@ use crate::assess::{AssessOptions, Direction};
 use crate::kinematics::{ArmModelKind, Side};
 use crate::pipeline::{self, AssessConfig, ImageLogging, Lengths, StopFlag, WorldUp};
 use crate::pose::PoseModel;
-use crate::report::read::{ArmLog, ArmRecord};
+use crate::report::read::{ArmLog, ArmRow};
 
 use super::{ExperimentError, KeypointNoise, NoisyTruthPose, Truth};
 
@@ -164,7 +165,7 @@ pub fn run_capture(
         what: e.to_string(),
     })?;
     let arm = session.arm("right");
-    let records: BTreeMap<u64, &ArmRecord> = arm
+    let records: BTreeMap<u64, &ArmRow> = arm
         .map(|a| {
             a.records
                 .iter()
@@ -173,14 +174,14 @@ pub fn run_capture(
                 .collect()
         })
         .unwrap_or_default();
-    let num = |rec: &ArmRecord, key: &str| arm.and_then(|a| ArmLog::num(rec, a.column_index(key)));
+    let num = |rec: &ArmRow, key: &str| arm.and_then(|a| ArmLog::num(rec, a.column_index(key)));
     let mut errors: [Vec<f64>; 4] = Default::default();
     for (frame, rec) in &records {
         let Some(Some(q)) = truth.q_right.get(*frame as usize) else {
             continue;
         };
         for (k, e) in errors.iter_mut().enumerate() {
-            if let Some(got) = num(rec, &format!("q{}_deg", k + 1)) {
+            if let Some(got) = num(rec, &field::q_deg(k + 1)) {
                 e.push((got - q[k].to_degrees()).abs());
             }
         }
@@ -209,8 +210,8 @@ pub fn run_capture(
                 start_frame: s.start_frame,
                 dq_true_deg: dq.to_degrees(),
                 delta_r_true_deg: true_r.map(f64::to_degrees),
-                delta_r_deg: deg(format!("delta_r_{label}_deg")),
-                delta_l_deg: deg(format!("delta_l_{label}_deg")),
+                delta_r_deg: deg(field::delta_r_deg(&label)),
+                delta_l_deg: deg(field::delta_l_deg(&label)),
             }
         })
         .collect();

@@ -162,33 +162,21 @@ pub fn run_assess(
         // Frames outside the range are only accounted for: read, not decoded.
         src.decode_only(start..end);
     }
-    let (frame_rx, read_share, reader) = start_reader(src, stop.clone())?;
-    let start = SessionStart {
-        input: config.input.clone(),
-        options_json: serde_json::to_string(config).map_err(PipelineError::Metadata)?,
-        calibration_json: serde_json::to_string(&*calib).map_err(PipelineError::Metadata)?,
-        pose_backend: config.pose_backend.clone(),
-    };
-    let sink = McapSink::create(
-        &config.output,
-        McapSinkOptions {
-            images: config.images,
-            crash_safe: config.crash_safe,
-            directions: config.assess.directions.clone(),
-        },
-        &calib,
-        &start,
-    )?;
+    let (frames, share, reader) = start_reader(src, stop.clone())?;
+    let sink = open_sink(config, &calib)?;
     let (out_tx, out_rx) = mpsc::sync_channel::<(RgbdFrame, FrameRecord)>(8);
     let writer = spawn("writer", move || write_all(sink, out_rx))?;
     let hash_input = config.input.clone();
     let hasher = spawn("hash", move || file_sha256(&hash_input))?;
-
     let mut pose = PoseStage::new(pose, config.frames, config.smoothing);
-    let mut frames_in = 0u64;
-    let mut input_error = None;
     let (det_tx, det_rx) = mpsc::sync_channel::<(RgbdFrame, Detection)>(2);
-    let stages = std::thread::scope(|scope| -> Result<FrameStages, PipelineError> {
+    let feed = Feed {
+        frames,
+        share,
+        started,
+        stop,
+    };
+    let (stages, fed) = std::thread::scope(|scope| {
         let calib = &calib;
         // The arm stage and the assessment run behind the pose model, so inference never
         // waits for them.
@@ -199,62 +187,58 @@ pub fn run_assess(
                 name: "lift",
                 source,
             })?;
-        let mut pose_error = None;
-        for item in frame_rx.iter() {
-            let frame = match item {
-                Ok(f) => f,
-                Err(e) => {
-                    warn!("input ended with an error: {e}");
-                    input_error = Some(e.to_string());
-                    break;
-                }
-            };
-            frames_in += 1;
-            let detection = match pose.detect(&frame) {
-                Ok(d) => d,
-                Err(e) => {
-                    pose_error = Some(e);
-                    break;
-                }
-            };
-            if det_tx.send((frame, detection)).is_err() {
-                break;
-            }
-            progress(RunProgress {
-                frames: frames_in,
-                elapsed_s: started.elapsed().as_secs_f64(),
-                share: f64::from_bits(read_share.load(Ordering::Relaxed)),
-            });
-            if stop.is_set() {
-                break;
-            }
-        }
-        drop(det_tx);
+        let fed = feed.run(&mut pose, det_tx, progress);
         let stages = lift
             .join()
             .map_err(|_| PipelineError::ThreadPanic("lift"))??;
-        match pose_error {
-            Some(e) => Err(e.into()),
-            None => Ok(stages),
-        }
+        Ok::<_, PipelineError>((stages, fed?))
     })?;
-    drop(frame_rx);
+    drop(feed);
     let stats = join("reader", reader)?;
     let mut sink = join("writer", writer)??;
-    let input_sha256 = match hasher.join() {
-        Ok(Ok(h)) => h,
-        Ok(Err(e)) => format!("unavailable: {e}"),
-        Err(_) => "unavailable: hash thread panicked".into(),
-    };
     let end = SessionEnd {
-        frames_in,
+        frames_in: fed.frames_in,
         world_up_source: stages.world_up.source(),
         status_counts: stages.counts,
         interrupted: stop.is_set(),
-        input_error,
-        input_sha256,
+        input_error: fed.input_error,
+        input_sha256: match hasher.join() {
+            Ok(Ok(h)) => h,
+            Ok(Err(e)) => format!("unavailable: {e}"),
+            Err(_) => "unavailable: hash thread panicked".into(),
+        },
     };
     sink.finish(&end)?;
+    summarize(config, stages, end, stats, started)
+}
+
+/// The log for `config`, with the session's start metadata written.
+fn open_sink(
+    config: &AssessConfig,
+    calib: &source::Calibration,
+) -> Result<McapSink, PipelineError> {
+    let start = SessionStart {
+        input: config.input.clone(),
+        options_json: serde_json::to_string(config).map_err(PipelineError::Metadata)?,
+        calibration_json: serde_json::to_string(calib).map_err(PipelineError::Metadata)?,
+        pose_backend: config.pose_backend.clone(),
+    };
+    let options = McapSinkOptions {
+        images: config.images,
+        crash_safe: config.crash_safe,
+        directions: config.assess.directions.clone(),
+    };
+    Ok(McapSink::create(&config.output, options, calib, &start)?)
+}
+
+/// The end-of-run summary from what the stages added up.
+fn summarize(
+    config: &AssessConfig,
+    stages: FrameStages,
+    end: SessionEnd,
+    stats: PairingStats,
+    started: Instant,
+) -> Result<SessionSummary, PipelineError> {
     let seconds = started.elapsed().as_secs_f64();
     let FrameStages { arms, tallies, .. } = stages;
     let arms = tallies
@@ -263,16 +247,71 @@ pub fn run_assess(
         .map(|(k, t)| t.summary(arms.subject(k), &config.assess.directions))
         .collect();
     Ok(SessionSummary {
-        frames_in,
+        frames_in: end.frames_in,
         status_counts: end.status_counts,
         arms,
         world_up_source: end.world_up_source,
         seconds,
-        fps: frames_in as f64 / seconds.max(1e-9),
+        fps: end.frames_in as f64 / seconds.max(1e-9),
         input_error: end.input_error,
         interrupted: end.interrupted,
         source_stats: serde_json::to_value(stats).map_err(PipelineError::Metadata)?,
     })
+}
+
+/// The frames from the reader, and what the progress line needs.
+struct Feed<'s> {
+    frames: FrameReceiver,
+    share: Arc<AtomicU64>,
+    started: Instant,
+    stop: &'s StopFlag,
+}
+
+/// What the pose loop saw.
+struct Fed {
+    frames_in: u64,
+    input_error: Option<String>,
+}
+
+impl Feed<'_> {
+    /// Runs the pose stage on every frame, in order, and hands the detections to the lift
+    /// thread, until the input ends, fails, or a stop is requested.
+    fn run(
+        &self,
+        pose: &mut PoseStage,
+        detections: mpsc::SyncSender<(RgbdFrame, Detection)>,
+        progress: &mut dyn FnMut(RunProgress),
+    ) -> Result<Fed, PipelineError> {
+        let mut fed = Fed {
+            frames_in: 0,
+            input_error: None,
+        };
+        for item in self.frames.iter() {
+            let frame = match item {
+                Ok(f) => f,
+                Err(e) => {
+                    let e = crate::error_chain(&e);
+                    warn!("input ended with an error: {e}");
+                    fed.input_error = Some(e);
+                    break;
+                }
+            };
+            fed.frames_in += 1;
+            let detection = pose.detect(&frame)?;
+            if detections.send((frame, detection)).is_err() {
+                break;
+            }
+            progress(RunProgress {
+                frames: fed.frames_in,
+                elapsed_s: self.started.elapsed().as_secs_f64(),
+                share: f64::from_bits(self.share.load(Ordering::Relaxed)),
+            });
+            if self.stop.is_set() {
+                break;
+            }
+        }
+        Ok(fed)
+    }
 }
 
 type FrameReceiver = mpsc::Receiver<Result<RgbdFrame, SourceError>>;

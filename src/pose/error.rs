@@ -42,10 +42,10 @@ pub enum PoseError {
         len: usize,
     },
     /// Inference failed at run time.
-    #[error("pose inference failed: {0}")]
+    #[error("pose inference failed")]
     Inference(#[from] ort::Error),
     /// An OpenCV operation (crop, resize, drawing, image I/O) failed.
-    #[error("OpenCV: {0}")]
+    #[error("OpenCV")]
     Crop(#[from] opencv::Error),
     /// The network output could not be decoded.
     #[error(transparent)]
@@ -59,7 +59,7 @@ pub enum PoseError {
         message: String,
     },
     /// Reading or writing a file failed.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// The file or folder.
         path: PathBuf,

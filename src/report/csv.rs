@@ -1,6 +1,7 @@
 //! CSV export: one row per (frame, arm), every scalar of the arm record, floats written with
 //! Rust's shortest round-trip formatting so the values equal the log's exactly.
 
+use crate::record::{field, ARM_JOINTS};
 use std::collections::{BTreeSet, HashMap};
 use std::fmt::Write as _;
 
@@ -28,50 +29,50 @@ pub fn field_columns(s: &Session) -> Vec<String> {
         .collect();
     let mut order: Vec<String> = Vec::new();
     for i in 1..=4 {
-        order.push(format!("q{i}_deg"));
+        order.push(field::q_deg(i));
     }
     for i in 1..=4 {
-        order.push(format!("q{i}_rad"));
+        order.push(field::q_rad(i));
     }
     for k in [
-        "q1_undefined",
-        "q3_undefined",
-        "model",
-        "upper_arm_m",
-        "forearm_m",
-        "shoulder_depth",
-        "elbow_depth",
-        "wrist_depth",
+        field::Q1_UNDEFINED,
+        field::Q3_UNDEFINED,
+        field::MODEL,
+        field::UPPER_ARM_M,
+        field::FOREARM_M,
     ] {
         order.push(k.into());
     }
-    for j in ["shoulder", "elbow", "wrist"] {
+    for j in ARM_JOINTS {
+        order.push(field::joint_depth(j));
+    }
+    for j in ARM_JOINTS {
         for a in ["x", "y", "z"] {
-            order.push(format!("{j}_camera_m_{a}"));
+            order.push(format!("{}_{a}", field::joint_camera_m(j)));
         }
     }
+    for i in 1..=3 {
+        order.push(field::radius(i));
+    }
     for k in [
-        "radius_1",
-        "radius_2",
-        "radius_3",
-        "rank",
-        "singular",
-        "yoshikawa",
-        "inverse_condition_number",
-        "condition_number",
+        field::RANK,
+        field::SINGULAR,
+        field::YOSHIKAWA,
+        field::INVERSE_CONDITION_NUMBER,
+        field::CONDITION_NUMBER,
     ] {
         order.push(k.into());
     }
     for d in &s.directions {
         let l = &d.label;
         for k in [
-            format!("r_{l}"),
-            format!("l_{l}"),
-            format!("delta_r_{l}_deg"),
-            format!("delta_l_{l}_deg"),
-            format!("delta_r_{l}_rad"),
-            format!("delta_l_{l}_rad"),
-            format!("delta_r_{l}_infinite"),
+            field::r(l),
+            field::l(l),
+            field::delta_r_deg(l),
+            field::delta_l_deg(l),
+            field::delta_r_rad(l),
+            field::delta_l_rad(l),
+            field::delta_r_infinite(l),
         ] {
             order.push(k);
         }
@@ -256,7 +257,7 @@ pub fn describe(col: &str) -> String {
             return format!("δl = d / l in direction {d}: joint motion for the hand displacement d, robust estimate ({unit})");
         }
     }
-    if let Some(d) = col.strip_prefix("r_") {
+    if let Some(d) = field::r_label(col) {
         return format!("ellipsoid radius r in direction {d} (m/rad)");
     }
     if let Some(d) = col.strip_prefix("l_") {

@@ -1,5 +1,6 @@
 //! The self-contained HTML page: inline CSS and SVG, no scripts, nothing fetched.
 
+use crate::record::field;
 use std::fmt::Write as _;
 
 use super::plots::{self, DirectionSeries};
@@ -63,7 +64,7 @@ impl Figures {
                 .map(|i| {
                     (
                         Q_NAMES[i - 1].to_string(),
-                        all.get(&format!("q{i}_deg")).clone(),
+                        all.get(&field::q_deg(i)).clone(),
                     )
                 })
                 .filter(|(_, v)| !v.is_empty())
@@ -74,10 +75,10 @@ impl Figures {
                 .map(|d| {
                     let l = &d.label;
                     [
-                        all.get(&format!("r_{l}")).clone(),
-                        all.get(&format!("l_{l}")).clone(),
-                        all.get(&format!("delta_r_{l}_deg")).clone(),
-                        all.get(&format!("delta_l_{l}_deg")).clone(),
+                        all.get(&field::r(l)).clone(),
+                        all.get(&field::l(l)).clone(),
+                        all.get(&field::delta_r_deg(l)).clone(),
+                        all.get(&field::delta_l_deg(l)).clone(),
                     ]
                 })
                 .collect();

@@ -26,7 +26,7 @@ use stats::{ArmStats, Quality};
 #[derive(Debug, Error)]
 pub enum ReportError {
     /// The log could not be opened or read.
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}")]
     Open {
         /// The log.
         path: PathBuf,
@@ -42,7 +42,7 @@ pub enum ReportError {
         message: String,
     },
     /// An output file could not be written.
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}")]
     Write {
         /// The output.
         path: PathBuf,

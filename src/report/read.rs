@@ -1,11 +1,12 @@
 //! MCAP session log → per-frame rows, read by topic and JSON field name only (layout
-//! [`crate::sink::topics`], version 1), so logs of older tool versions keep working and custom
+//! [`crate::sink::topics`], version 2 and earlier; field names from [`crate::record::field`]), so logs of older tool versions keep working and custom
 //! directions are discovered from the field names.
 //!
 //! The file is streamed record by record (it may be far larger than memory would like and may
 //! have been cut short by a crash): everything up to the first damaged or missing byte is
 //! kept, and [`Session::problems`] says why the log is incomplete.
 
+use crate::record::{field, Status};
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::Read;
@@ -31,7 +32,7 @@ pub enum Scalar {
 
 /// One `/frame/status` message.
 #[derive(Debug, Clone)]
-pub struct FrameRecord {
+pub struct FrameRow {
     /// Frame index in the capture.
     pub frame: u64,
     /// Log time (ns, the frame's capture time).
@@ -44,7 +45,7 @@ pub struct FrameRecord {
 
 /// One `/arm/<side>/assessment` message.
 #[derive(Debug, Clone)]
-pub struct ArmRecord {
+pub struct ArmRow {
     /// Frame index.
     pub frame: u64,
     /// Log time (ns).
@@ -57,10 +58,10 @@ pub struct ArmRecord {
     pub values: Vec<(u32, Scalar)>,
 }
 
-impl ArmRecord {
+impl ArmRow {
     /// True when the arm was assessed in this frame.
     pub fn assessed(&self) -> bool {
-        self.status == "assessed"
+        self.status == Status::Assessed.name()
     }
 }
 
@@ -73,7 +74,7 @@ pub struct ArmLog {
     pub columns: Vec<String>,
     index: HashMap<String, u32>,
     /// Records in file order.
-    pub records: Vec<ArmRecord>,
+    pub records: Vec<ArmRow>,
 }
 
 impl ArmLog {
@@ -93,7 +94,7 @@ impl ArmLog {
     }
 
     /// The numeric value of column `col` in `rec`.
-    pub fn num(rec: &ArmRecord, col: Option<u32>) -> Option<f64> {
+    pub fn num(rec: &ArmRow, col: Option<u32>) -> Option<f64> {
         match Self::get(rec, col)? {
             Scalar::Num(x) => Some(*x),
             _ => None,
@@ -101,7 +102,7 @@ impl ArmLog {
     }
 
     /// The value of column `col` in `rec`.
-    pub fn get(rec: &ArmRecord, col: Option<u32>) -> Option<&Scalar> {
+    pub fn get(rec: &ArmRow, col: Option<u32>) -> Option<&Scalar> {
         let col = col?;
         let i = rec.values.binary_search_by_key(&col, |v| v.0).ok()?;
         Some(&rec.values[i].1)
@@ -129,7 +130,7 @@ pub struct Session {
     /// The `manipulens.end` metadata record (written at the end; absent after a crash).
     pub end: Option<BTreeMap<String, String>>,
     /// `/frame/status` messages in file order.
-    pub frames: Vec<FrameRecord>,
+    pub frames: Vec<FrameRow>,
     /// Per arm (right first, then left, then others by name).
     pub arms: Vec<ArmLog>,
     /// Directions, in the order of the session options (else as discovered).
@@ -708,12 +709,12 @@ impl ReadState {
     }
 }
 
-fn parse_status(v: &JsonObject, time_ns: u64) -> Option<FrameRecord> {
-    Some(FrameRecord {
-        frame: v.index("frame")?,
+fn parse_status(v: &JsonObject, time_ns: u64) -> Option<FrameRow> {
+    Some(FrameRow {
+        frame: v.index(field::FRAME)?,
         time_ns,
-        status: v.str("status")?.to_string(),
-        reason: v.str("reason").unwrap_or("").to_string(),
+        status: v.str(field::STATUS)?.to_string(),
+        reason: v.str(field::REASON).unwrap_or("").to_string(),
     })
 }
 
@@ -721,18 +722,18 @@ fn parse_status(v: &JsonObject, time_ns: u64) -> Option<FrameRecord> {
 const AXES: [&str; 3] = ["x", "y", "z"];
 
 fn parse_arm(v: JsonObject, time_ns: u64, arm: &mut ArmLog) -> bool {
-    let Some(frame) = v.index("frame") else {
+    let Some(frame) = v.index(field::FRAME) else {
         return false;
     };
-    let mut rec = ArmRecord {
+    let mut rec = ArmRow {
         frame,
         time_ns,
-        status: v.str("status").unwrap_or("").to_string(),
-        reason: v.str("reason").unwrap_or("").to_string(),
+        status: v.str(field::STATUS).unwrap_or("").to_string(),
+        reason: v.str(field::REASON).unwrap_or("").to_string(),
         values: Vec::with_capacity(v.0.len()),
     };
     for (k, val) in v.0 {
-        if matches!(k.as_str(), "frame" | "status" | "reason" | "side") {
+        if [field::FRAME, field::STATUS, field::REASON, field::SIDE].contains(&k.as_str()) {
             continue;
         }
         let c = arm.column(&k);
@@ -773,8 +774,8 @@ fn directions(s: &Session) -> Vec<DirectionInfo> {
     let mut found = Vec::new();
     for arm in &s.arms {
         for c in &arm.columns {
-            if let Some(label) = c.strip_prefix("r_") {
-                if arm.column_index(&format!("l_{label}")).is_some()
+            if let Some(label) = field::r_label(c) {
+                if arm.column_index(&field::l(label)).is_some()
                     && !out.iter().any(|d| d.label == label)
                     && !found.iter().any(|d: &DirectionInfo| d.label == label)
                 {

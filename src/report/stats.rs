@@ -3,6 +3,7 @@
 //! Quantiles are linearly interpolated between order statistics (numpy's default, "type 7"):
 //! the median of an even count is the mean of the two middle values.
 
+use crate::record::{field, Status, ARM_JOINTS};
 use std::collections::{BTreeMap, HashMap};
 
 use serde::Serialize;
@@ -150,14 +151,14 @@ pub struct ArmSeries(HashMap<String, Series>);
 impl ArmSeries {
     /// Gathers the series of `arm`.
     pub fn gather(s: &Session, arm: &ArmLog) -> ArmSeries {
-        let mut fields: Vec<String> = (1..=4).map(|i| format!("q{i}_deg")).collect();
+        let mut fields: Vec<String> = (1..=4).map(field::q_deg).collect();
         for d in &s.directions {
             let l = &d.label;
             fields.extend([
-                format!("r_{l}"),
-                format!("l_{l}"),
-                format!("delta_r_{l}_deg"),
-                format!("delta_l_{l}_deg"),
+                field::r(l),
+                field::l(l),
+                field::delta_r_deg(l),
+                field::delta_l_deg(l),
             ]);
         }
         let cols: Vec<Option<u32>> = fields.iter().map(|f| arm.column_index(f)).collect();
@@ -203,9 +204,9 @@ pub fn arm_stats(s: &Session, arm: &ArmLog) -> ArmStats {
     let mut status_counts = BTreeMap::new();
     let mut reasons = BTreeMap::new();
     let mut depth_sources: BTreeMap<String, BTreeMap<String, u64>> = BTreeMap::new();
-    let depth_cols: Vec<(&str, Option<u32>)> = ["shoulder", "elbow", "wrist"]
+    let depth_cols: Vec<(&str, Option<u32>)> = ARM_JOINTS
         .iter()
-        .map(|k| (*k, arm.column_index(&format!("{k}_depth"))))
+        .map(|k| (*k, arm.column_index(&field::joint_depth(k))))
         .collect();
     for r in &arm.records {
         bump(&mut status_counts, r.status.clone());
@@ -225,11 +226,11 @@ pub fn arm_stats(s: &Session, arm: &ArmLog) -> ArmStats {
         .iter()
         .map(|d| {
             let l = &d.label;
-            let r = all.get(&format!("r_{l}"));
-            let lv = all.get(&format!("l_{l}"));
-            let dr = all.get(&format!("delta_r_{l}_deg"));
-            let dl = all.get(&format!("delta_l_{l}_deg"));
-            let inf_col = arm.column_index(&format!("delta_r_{l}_infinite"));
+            let r = all.get(&field::r(l));
+            let lv = all.get(&field::l(l));
+            let dr = all.get(&field::delta_r_deg(l));
+            let dl = all.get(&field::delta_l_deg(l));
+            let inf_col = arm.column_index(&field::delta_r_infinite(l));
             let delta_r_infinite = arm
                 .records
                 .iter()
@@ -257,7 +258,7 @@ pub fn arm_stats(s: &Session, arm: &ArmLog) -> ArmStats {
         .collect();
     let angles_deg = (1..=4)
         .filter_map(|i| {
-            let name = format!("q{i}_deg");
+            let name = field::q_deg(i);
             Spread::of(&values(all.get(&name))).map(|sp| (name, sp))
         })
         .collect();
@@ -279,12 +280,18 @@ pub fn quality(s: &Session) -> Quality {
     let mut reasons = BTreeMap::new();
     for f in &s.frames {
         bump(&mut status_counts, f.status.clone());
-        if f.status != "assessed" {
+        if f.status != Status::Assessed.name() {
             bump(&mut reasons, format!("{}: {}", f.status, f.reason));
         }
     }
-    let assessed_any = status_counts.get("assessed").copied().unwrap_or(0)
-        + status_counts.get("partial").copied().unwrap_or(0);
+    let assessed_any = status_counts
+        .get(Status::Assessed.name())
+        .copied()
+        .unwrap_or(0)
+        + status_counts
+            .get(Status::Partial.name())
+            .copied()
+            .unwrap_or(0);
     let t = s.frames.iter().map(|f| f.time_ns);
     let duration_s = match (t.clone().min(), t.max()) {
         (Some(a), Some(b)) => (b - a) as f64 * 1e-9,

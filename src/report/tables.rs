@@ -187,7 +187,7 @@ pub fn arm_quality(r: &SessionReport) -> Table {
                 a.assessed.to_string(),
                 pct(a.assessed as u64, total),
             ];
-            for k in ["shoulder", "elbow", "wrist"] {
+            for k in crate::record::ARM_JOINTS {
                 let m = a.depth_sources.get(k);
                 let txt = match m {
                     Some(m) if !m.is_empty() => m

@@ -131,7 +131,7 @@ pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
             Ok(Some(m)) => m,
             Ok(None) => break,
             Err(e) => {
-                error = Some(e.to_string());
+                error = Some(crate::error_chain(&e));
                 break;
             }
         };
@@ -313,7 +313,7 @@ fn inspect_db3(path: &Path) -> Result<CaptureInfo, SourceError> {
             while pairer.pop().is_some() {}
         }
     });
-    let error = scan.err().map(|e| e.to_string());
+    let error = scan.err().map(|e| crate::error_chain(&e));
     pairer.finish();
     while pairer.pop().is_some() {}
     let size = std::fs::metadata(path).map_or(0, |m| m.len());

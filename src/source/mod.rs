@@ -50,7 +50,7 @@ pub use rosbag2::RealSenseDb3;
 #[derive(Debug, thiserror::Error)]
 pub enum SourceError {
     /// The file could not be opened or read.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// File.
         path: PathBuf,
@@ -58,7 +58,7 @@ pub enum SourceError {
         source: std::io::Error,
     },
     /// The SQLite database (rosbag2 `.db3`) could not be read.
-    #[error("{path}: sqlite: {source}")]
+    #[error("{path}: sqlite")]
     Sqlite {
         /// File.
         path: PathBuf,
@@ -66,7 +66,7 @@ pub enum SourceError {
         source: rusqlite::Error,
     },
     /// The MCAP container could not be read (truncation, corrupt record …).
-    #[error("{path}: mcap: {source}")]
+    #[error("{path}: mcap")]
     Mcap {
         /// File.
         path: PathBuf,

@@ -1059,7 +1059,7 @@ pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
             Ok(Some(m)) => m,
             Ok(None) => break,
             Err(e) => {
-                error = Some(e.to_string());
+                error = Some(crate::error_chain(&e));
                 break;
             }
         };

@@ -30,7 +30,7 @@ const MAGIC: &[u8] = b"#ROSBAG V2.0\n";
 #[derive(Debug, thiserror::Error)]
 pub enum BagError {
     /// The file could not be opened or read.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// File.
         path: PathBuf,

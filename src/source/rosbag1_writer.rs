@@ -56,7 +56,7 @@ pub struct ConnectionSpec {
 #[derive(Debug, thiserror::Error)]
 pub enum BagWriteError {
     /// The file could not be written.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// File.
         path: PathBuf,

@@ -455,9 +455,10 @@ impl GroundTruth {
             format: FORMAT,
             conventions: [
                 ("camera_frame", "colour camera optical frame: x right, y down, z forward (m)"),
+                // These strings are part of every written ground truth: kept as they are.
                 ("pixels", "librealsense: u = fx*x/z + ppx, v = fy*y/z + ppy; pixel centre i at u = i; no distortion"),
                 ("world", "z up, floor z = 0, subject MidHip above the origin facing +x"),
-                ("torso_frame_B", "x forward, y left, z up (docs/CONVENTIONS.md); equals A for this upright subject"),
+                ("torso_frame_B", "x forward, y left, z up (CONVENTIONS.md); equals A for this upright subject"),
                 ("joint_angles", "CONVENTIONS.md q1 abduction, q2 flexion, q3 humeral rotation, q4 elbow flexion (rad)"),
                 ("keypoints_3d", "joint centres inside the body, not surface points"),
                 ("segment_frames", "start_frame = last frame before the stroke; end_frame = first frame at its end"),

@@ -43,7 +43,7 @@ pub const GRAVITY: f64 = 9.80665;
 #[derive(Debug, thiserror::Error)]
 pub enum SynthError {
     /// A file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// File.
         path: PathBuf,
