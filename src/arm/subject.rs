@@ -145,7 +145,43 @@ impl SegmentLength {
 
 #[cfg(test)]
 mod tests {
-    use super::SegmentLength;
+    use super::*;
+
+    /// Lengths are learned only side-on, and replace the defaults after five such views.
+    #[test]
+    fn the_subject_calibrates_from_side_on_views_only() {
+        let mut arm = ArmSubject::default();
+        let s = Vector3::new(0.0, 0.0, 2.0);
+        // Upper arm 0.32 m straight down (side-on); forearm 0.25 m towards the camera.
+        let e = s + Vector3::new(0.0, 0.32, 0.0);
+        let w = e + Vector3::new(0.0, 0.05, -0.245);
+        for n in 1..=MIN_CALIBRATION_SAMPLES {
+            arm.observe(&s, &e, &w);
+            let upper = arm.upper_arm();
+            assert_eq!(upper.calibrated, n == MIN_CALIBRATION_SAMPLES, "after {n}");
+            let want = if upper.calibrated {
+                0.32
+            } else {
+                DEFAULT_UPPER_ARM
+            };
+            assert!((upper.m - want).abs() < 1e-12, "{upper:?}");
+        }
+        // The foreshortened forearm taught nothing.
+        assert_eq!(
+            arm.forearm(),
+            Length {
+                m: DEFAULT_FOREARM,
+                calibrated: false
+            }
+        );
+        let (u, f) = arm.session_lengths();
+        assert!((u.unwrap() - 0.32).abs() < 1e-12);
+        assert_eq!(f, None);
+        // An implausible length (a mislabelled keypoint) is not learned.
+        let mut other = ArmSubject::default();
+        other.observe(&s, &(s + Vector3::new(0.0, 0.6, 0.0)), &w);
+        assert_eq!(other.session_lengths().0, None);
+    }
 
     /// The running median equals `sorted[n / 2]` of the accepted samples after every sample,
     /// with repeats and rejected values mixed in.

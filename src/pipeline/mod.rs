@@ -202,11 +202,7 @@ pub fn run_assess(
         status_counts: stages.counts,
         interrupted: stop.is_set(),
         input_error: fed.input_error,
-        input_sha256: match hasher.join() {
-            Ok(Ok(h)) => h,
-            Ok(Err(e)) => format!("unavailable: {e}"),
-            Err(_) => "unavailable: hash thread panicked".into(),
-        },
+        input_sha256: hash_or_why(hasher),
     };
     sink.finish(&end)?;
     summarize(config, stages, end, stats, started)
@@ -374,6 +370,15 @@ fn lift_all<'c>(
         }
     }
     Ok(stages)
+}
+
+/// The hash thread's SHA-256, or why there is none (the log says so instead of failing).
+fn hash_or_why(hasher: JoinHandle<std::io::Result<String>>) -> String {
+    match hasher.join() {
+        Ok(Ok(h)) => h,
+        Ok(Err(e)) => format!("unavailable: {e}"),
+        Err(_) => "unavailable: hash thread panicked".into(),
+    }
 }
 
 fn file_sha256(path: &std::path::Path) -> std::io::Result<String> {

@@ -30,12 +30,18 @@ pub enum SinkError {
         source: std::io::Error,
     },
     /// The MCAP library failed.
-    #[error("MCAP write to {path} failed: {message}")]
+    #[error("MCAP write to {path} failed")]
     Mcap {
         /// Output path.
         path: PathBuf,
         /// What failed.
-        message: String,
+        source: mcap::McapError,
+    },
+    /// A write after the log was finished (a bug of the caller).
+    #[error("MCAP write to {path} failed: the log is already finished")]
+    Finished {
+        /// Output path.
+        path: PathBuf,
     },
     /// A message could not be encoded.
     #[error("cannot encode a message for {topic}: {message}")]
@@ -91,9 +97,9 @@ impl McapSession {
             .disable_seeking(options.crash_safe);
         let writer = opts
             .create(BufWriter::new(file))
-            .map_err(|e| SinkError::Mcap {
+            .map_err(|source| SinkError::Mcap {
                 path: path.to_path_buf(),
-                message: e.to_string(),
+                source,
             })?;
         Ok(McapSession {
             path: path.to_path_buf(),
@@ -108,19 +114,16 @@ impl McapSession {
         &self.path
     }
 
-    fn mcap_err(&self, e: impl std::fmt::Display) -> SinkError {
+    fn mcap_err(&self, e: impl Into<mcap::McapError>) -> SinkError {
         SinkError::Mcap {
             path: self.path.clone(),
-            message: e.to_string(),
+            source: e.into(),
         }
     }
 
     fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>, SinkError> {
         let path = self.path.clone();
-        self.writer.as_mut().ok_or(SinkError::Mcap {
-            path,
-            message: "the log is already finished".into(),
-        })
+        self.writer.as_mut().ok_or(SinkError::Finished { path })
     }
 
     fn channel(
