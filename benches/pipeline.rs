@@ -100,6 +100,7 @@ fn main() {
         crash_safe: true,
         pose_backend: "blazepose-full".into(),
         smoothing: None,
+        subject: Default::default(),
     };
     let n = frames.len() as f64;
     for round in 1..=rounds {

@@ -235,6 +235,13 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         crash_safe: false,
         pose_backend: label.into(),
         smoothing: None,
+        // EVAL_SUBJECT_HEIGHT=1.70: the subject's height as the lengths' prior.
+        subject: manipulens::arm::SubjectPriors {
+            height_m: std::env::var("EVAL_SUBJECT_HEIGHT")
+                .ok()
+                .and_then(|v| v.parse().ok()),
+            ..Default::default()
+        },
     };
     let summary =
         pipeline::run_assess(&config, pose, &StopFlag::default(), &mut |_| {}).expect("assess");

@@ -454,3 +454,54 @@ fn a_session_opening_without_a_person_registers_the_full_arm_schema() {
     assert_eq!(msgs.len(), 3);
     assert!(msgs.iter().all(|(_, d)| json(d)["status"] == "no_person"));
 }
+
+/// What the user measured beats the height, which beats the session's side-on views; the
+/// summary and the log's end record say which source each length came from, and an
+/// implausible value is refused before anything runs.
+#[test]
+fn subject_lengths_come_with_their_source() {
+    let out = tmp("subject.mcap");
+    let o = assess(&[
+        SAMPLE,
+        "-o",
+        out.to_str().unwrap(),
+        "--frames",
+        "0:20",
+        "--images",
+        "none",
+        "--upper-arm",
+        "0.33",
+        "--subject-height",
+        "1.70",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let arm = &summary["arms"][0];
+    assert_eq!(arm["upper_arm_m"], 0.33);
+    assert_eq!(arm["upper_arm_source"], "measured");
+    assert_eq!(arm["forearm_source"], "height");
+    assert!((arm["forearm_m"].as_f64().unwrap() - 0.146 * 1.70).abs() < 1e-12);
+    let bytes = std::fs::read(&out).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let end = summary
+        .metadata_indexes
+        .iter()
+        .find(|m| m.name == "manipulens.end")
+        .expect("end record");
+    let end = mcap::read::metadata(&bytes, end).unwrap();
+    let lengths: serde_json::Value = serde_json::from_str(&end.metadata["arm_lengths"]).unwrap();
+    assert_eq!(lengths[0]["upper_arm_source"], "measured");
+    assert_eq!(lengths[0]["side"], "right");
+
+    let bad = assess(&[
+        SAMPLE,
+        "-o",
+        out.to_str().unwrap(),
+        "--subject-height",
+        "0.3",
+    ]);
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("--subject-height = 0.3 m is outside"), "{err}");
+}

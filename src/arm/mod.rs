@@ -26,7 +26,7 @@ pub mod subject;
 pub use depth::{depth_at, lift_keypoint, surface_offset_m, AlignedDepth, DepthWindow};
 pub use keypoint::{ArmJoints, DepthSource, Keypoint3d, Skeleton3d};
 pub use stage::{ArmStage, DepthView};
-pub use subject::{ArmSubject, Length};
+pub use subject::{ArmSubject, Length, LengthSource, SubjectPriors};
 
 use crate::kinematics::Side;
 use crate::pose::Body25;

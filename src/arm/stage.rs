@@ -6,6 +6,7 @@ use nalgebra::Vector3;
 use super::depth::{lift_keypoint, AlignedDepth, DepthWindow};
 use super::given::GivenEstimator;
 use super::rays::RaysEstimator;
+use super::subject::SubjectPriors;
 use super::{
     ArmEstimate, ArmEstimator, ArmFailure, ArmInput, ArmJoints, ArmSubject, DepthSource,
     Keypoint3d, Length, Skeleton3d,
@@ -92,14 +93,14 @@ pub struct ArmStage {
 const TORSO: [Joint; 3] = [Joint::Neck, Joint::RShoulder, Joint::LShoulder];
 
 impl ArmStage {
-    /// A stage for the arms `sides`, in that order.
-    pub fn new(sides: &[Side]) -> Self {
+    /// A stage for the arms `sides`, in that order, of a subject the user told `priors` about.
+    pub fn new(sides: &[Side], priors: SubjectPriors) -> Self {
         ArmStage {
             arms: sides
                 .iter()
                 .map(|&side| ArmSlot {
                     side,
-                    subject: ArmSubject::default(),
+                    subject: ArmSubject::new(priors),
                     rays: RaysEstimator::default(),
                     given: GivenEstimator,
                 })

@@ -1,12 +1,23 @@
-//! The subject model: what the session knows about this person's arms, learned as it goes.
+//! The subject model: what the session knows about this person's arms.
 //!
-//! Segment lengths are learned only from frames where a segment is seen roughly side-on (its
-//! depth change at most half its in-image extent): there an occluding hand or the depth noise
-//! cannot bias the measured |E − S| and |W − E|. Until five such frames were seen, typical
-//! adult lengths stand in ([`DEFAULT_UPPER_ARM`], [`DEFAULT_FOREARM`]), held loosely by the
-//! estimators.
+//! Segment lengths come from, in order of trust:
+//! 1. what the user measured (`--upper-arm`, `--forearm`, metres);
+//! 2. the subject's height (`--subject-height`) times published segment proportions: Winter,
+//!    *Biomechanics and Motor Control of Human Movement* (4th ed., 2009), Fig. 4.1, after
+//!    Drillis & Contini (1966): upper arm 0.186 H, forearm 0.146 H (joint centre to joint
+//!    centre). De Leva (1996, J. Biomech. 29:1223) gives 0.16 H for the upper arm from the
+//!    glenohumeral centre; the two tables differ in where they put the shoulder, and Winter's
+//!    matches the acromial shoulder a BODY-25 model marks;
+//! 3. frames where the segment is seen roughly side-on (its depth change at most half its
+//!    in-image extent): there an occluding hand or the depth noise cannot bias the measured
+//!    |E − S| and |W − E|; five such frames replace the default;
+//! 4. typical adult lengths ([`DEFAULT_UPPER_ARM`], [`DEFAULT_FOREARM`]), held loosely by the
+//!    estimators.
+//!
+//! Nothing here is fitted to a capture: shape and lengths come from the subject.
 
 use nalgebra::Vector3;
+use serde::Serialize;
 
 /// Anthropometric bounds (m) for accepting a measured upper-arm length into the session median.
 pub const UPPER_ARM_RANGE: (f64, f64) = (0.18, 0.45);
@@ -18,24 +29,113 @@ pub const DEFAULT_UPPER_ARM: f64 = 0.30;
 pub const DEFAULT_FOREARM: f64 = 0.26;
 /// Side-on views needed before a learned length replaces the default.
 pub const MIN_CALIBRATION_SAMPLES: usize = 5;
+/// Upper arm / stature (Winter 2009, Fig. 4.1, after Drillis & Contini 1966).
+pub const UPPER_ARM_PER_HEIGHT: f64 = 0.186;
+/// Forearm / stature (same table).
+pub const FOREARM_PER_HEIGHT: f64 = 0.146;
+/// Statures (m) `--subject-height` accepts.
+pub const HEIGHT_RANGE: (f64, f64) = (1.0, 2.3);
+
+/// What the user told about the subject (all optional).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct SubjectPriors {
+    /// Measured upper-arm length (m), shoulder to elbow joint centre.
+    pub upper_arm_m: Option<f64>,
+    /// Measured forearm length (m), elbow to wrist joint centre.
+    pub forearm_m: Option<f64>,
+    /// Stature (m).
+    pub height_m: Option<f64>,
+}
+
+/// A subject prior outside its plausible range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{what} = {value} m is outside {lo}–{hi} m")]
+pub struct ImplausibleSubject {
+    /// Which option.
+    pub what: &'static str,
+    /// The value given.
+    pub value: f64,
+    /// Lowest accepted.
+    pub lo: f64,
+    /// Highest accepted.
+    pub hi: f64,
+}
+
+impl SubjectPriors {
+    /// Nothing was told.
+    pub fn is_empty(&self) -> bool {
+        *self == SubjectPriors::default()
+    }
+
+    /// Checks every given value against its anthropometric range.
+    pub fn validate(&self) -> Result<(), ImplausibleSubject> {
+        for (what, v, (lo, hi)) in [
+            ("--upper-arm", self.upper_arm_m, UPPER_ARM_RANGE),
+            ("--forearm", self.forearm_m, FOREARM_RANGE),
+            ("--subject-height", self.height_m, HEIGHT_RANGE),
+        ] {
+            if let Some(value) = v {
+                if !(value.is_finite() && (lo..=hi).contains(&value)) {
+                    return Err(ImplausibleSubject {
+                        what,
+                        value,
+                        lo,
+                        hi,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Where a segment length came from, most trusted first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LengthSource {
+    /// Measured by the user.
+    Measured,
+    /// The subject's height times Winter's proportions.
+    Height,
+    /// The session's side-on views.
+    SideOn,
+    /// A typical adult's, not yet calibrated.
+    Default,
+}
 
 /// What the session knows of one arm of the subject.
 #[derive(Debug, Clone, Default)]
 pub struct ArmSubject {
+    priors: SubjectPriors,
     upper: SegmentLength,
     fore: SegmentLength,
 }
 
-/// A segment length and whether the session has calibrated it (else it is the default).
+/// A segment length and where it came from.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Length {
     /// Metres.
     pub m: f64,
-    /// Learned from at least [`MIN_CALIBRATION_SAMPLES`] side-on views.
-    pub calibrated: bool,
+    /// Its source.
+    pub source: LengthSource,
+}
+
+impl Length {
+    /// True unless it is the default.
+    pub fn calibrated(&self) -> bool {
+        self.source != LengthSource::Default
+    }
 }
 
 impl ArmSubject {
+    /// A subject with what the user told about it.
+    pub fn new(priors: SubjectPriors) -> Self {
+        ArmSubject {
+            priors,
+            ..ArmSubject::default()
+        }
+    }
+
     /// Learns from this frame's measured shoulder, elbow and wrist (camera frame): each segment
     /// seen side-on adds its length.
     pub fn observe(&mut self, shoulder: &Vector3<f64>, elbow: &Vector3<f64>, wrist: &Vector3<f64>) {
@@ -58,31 +158,58 @@ impl ArmSubject {
 
     /// The upper-arm length to use now.
     pub fn upper_arm(&self) -> Length {
-        Self::length(&self.upper, DEFAULT_UPPER_ARM)
+        self.length(
+            self.priors.upper_arm_m,
+            UPPER_ARM_PER_HEIGHT,
+            &self.upper,
+            DEFAULT_UPPER_ARM,
+        )
     }
 
     /// The forearm length to use now.
     pub fn forearm(&self) -> Length {
-        Self::length(&self.fore, DEFAULT_FOREARM)
+        self.length(
+            self.priors.forearm_m,
+            FOREARM_PER_HEIGHT,
+            &self.fore,
+            DEFAULT_FOREARM,
+        )
     }
 
-    fn length(seg: &SegmentLength, default: f64) -> Length {
-        match seg.median(MIN_CALIBRATION_SAMPLES) {
-            Some(m) => Length {
-                m,
-                calibrated: true,
-            },
-            None => Length {
-                m: default,
-                calibrated: false,
-            },
-        }
+    fn length(
+        &self,
+        measured: Option<f64>,
+        per_height: f64,
+        seg: &SegmentLength,
+        default: f64,
+    ) -> Length {
+        let (m, source) = if let Some(m) = measured {
+            (m, LengthSource::Measured)
+        } else if let Some(h) = self.priors.height_m {
+            (per_height * h, LengthSource::Height)
+        } else if let Some(m) = seg.median(MIN_CALIBRATION_SAMPLES) {
+            (m, LengthSource::SideOn)
+        } else {
+            (default, LengthSource::Default)
+        };
+        Length { m, source }
     }
 
-    /// The session medians of the upper arm and forearm, from every side-on view (the
-    /// summary's values; `None` when never seen side-on).
-    pub fn session_lengths(&self) -> (Option<f64>, Option<f64>) {
-        (self.upper.median(1), self.fore.median(1))
+    /// The session's upper-arm and forearm lengths for the summary: the user's or the
+    /// height's when given, else the median of every side-on view (`None` when never seen
+    /// side-on), each with its source.
+    pub fn session_lengths(&self) -> [(Option<f64>, LengthSource); 2] {
+        let summary = |now: Length, seg: &SegmentLength| match now.source {
+            LengthSource::Measured | LengthSource::Height => (Some(now.m), now.source),
+            _ => match seg.median(1) {
+                Some(m) => (Some(m), now.source.min(LengthSource::SideOn)),
+                None => (None, LengthSource::Default),
+            },
+        };
+        [
+            summary(self.upper_arm(), &self.upper),
+            summary(self.forearm(), &self.fore),
+        ]
     }
 }
 
@@ -158,8 +285,12 @@ mod tests {
         for n in 1..=MIN_CALIBRATION_SAMPLES {
             arm.observe(&s, &e, &w);
             let upper = arm.upper_arm();
-            assert_eq!(upper.calibrated, n == MIN_CALIBRATION_SAMPLES, "after {n}");
-            let want = if upper.calibrated {
+            assert_eq!(
+                upper.calibrated(),
+                n == MIN_CALIBRATION_SAMPLES,
+                "after {n}"
+            );
+            let want = if upper.calibrated() {
                 0.32
             } else {
                 DEFAULT_UPPER_ARM
@@ -171,16 +302,75 @@ mod tests {
             arm.forearm(),
             Length {
                 m: DEFAULT_FOREARM,
-                calibrated: false
+                source: LengthSource::Default
             }
         );
-        let (u, f) = arm.session_lengths();
+        let [(u, us), (f, fs)] = arm.session_lengths();
         assert!((u.unwrap() - 0.32).abs() < 1e-12);
-        assert_eq!(f, None);
+        assert_eq!(us, LengthSource::SideOn);
+        assert_eq!((f, fs), (None, LengthSource::Default));
         // An implausible length (a mislabelled keypoint) is not learned.
         let mut other = ArmSubject::default();
         other.observe(&s, &(s + Vector3::new(0.0, 0.6, 0.0)), &w);
-        assert_eq!(other.session_lengths().0, None);
+        assert_eq!(other.session_lengths()[0].0, None);
+    }
+
+    /// Measured beats height beats side-on beats the default, per segment.
+    #[test]
+    fn calibration_precedence() {
+        let s = Vector3::new(0.0, 0.0, 2.0);
+        let e = s + Vector3::new(0.0, 0.30, 0.0);
+        let w = e + Vector3::new(0.25, 0.0, 0.0);
+        let side_on = |priors| {
+            let mut a = ArmSubject::new(priors);
+            for _ in 0..MIN_CALIBRATION_SAMPLES {
+                a.observe(&s, &e, &w);
+            }
+            a
+        };
+        let seen = side_on(SubjectPriors::default());
+        assert_eq!(seen.upper_arm().source, LengthSource::SideOn);
+        assert!((seen.forearm().m - 0.25).abs() < 1e-12);
+        let tall = side_on(SubjectPriors {
+            height_m: Some(1.80),
+            ..Default::default()
+        });
+        let u = tall.upper_arm();
+        assert_eq!(u.source, LengthSource::Height);
+        assert!((u.m - 0.186 * 1.80).abs() < 1e-12, "{u:?}");
+        assert!((tall.forearm().m - 0.146 * 1.80).abs() < 1e-12);
+        let measured = side_on(SubjectPriors {
+            upper_arm_m: Some(0.33),
+            forearm_m: None,
+            height_m: Some(1.80),
+        });
+        assert_eq!(
+            measured.upper_arm(),
+            Length {
+                m: 0.33,
+                source: LengthSource::Measured
+            }
+        );
+        assert_eq!(measured.forearm().source, LengthSource::Height);
+        assert_eq!(
+            measured.session_lengths(),
+            [
+                (Some(0.33), LengthSource::Measured),
+                (Some(0.146 * 1.80), LengthSource::Height)
+            ]
+        );
+        assert!(SubjectPriors {
+            height_m: Some(0.4),
+            ..Default::default()
+        }
+        .validate()
+        .is_err());
+        assert!(SubjectPriors {
+            upper_arm_m: Some(f64::NAN),
+            ..Default::default()
+        }
+        .validate()
+        .is_err());
     }
 
     /// The running median equals `sorted[n / 2]` of the accepted samples after every sample,

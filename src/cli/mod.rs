@@ -11,6 +11,7 @@ use clap::{Args, Parser, Subcommand};
 use tracing::info;
 
 use manipulens::arm::subject::{DEFAULT_FOREARM, DEFAULT_UPPER_ARM};
+use manipulens::arm::{LengthSource, SubjectPriors};
 use manipulens::assess::{AssessOptions, Direction};
 use manipulens::kinematics::{ArmModelKind, Side};
 use manipulens::pipeline::{
@@ -330,6 +331,17 @@ struct AssessArgs {
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     json: bool,
+    /// The subject's measured upper-arm length, shoulder to elbow joint centre (m): trusted
+    /// over everything else.
+    #[arg(long, value_name = "M")]
+    upper_arm: Option<f64>,
+    /// The subject's measured forearm length, elbow to wrist joint centre (m).
+    #[arg(long, value_name = "M")]
+    forearm: Option<f64>,
+    /// The subject's height (m): segment lengths from published proportions (Winter) where
+    /// not measured, instead of learning them from side-on views.
+    #[arg(long, value_name = "M")]
+    subject_height: Option<f64>,
 }
 
 fn parse_triple(s: &str) -> Result<[f64; 3], String> {
@@ -594,7 +606,14 @@ fn assess_config(args: &AssessArgs, pose_backend: String) -> Result<AssessConfig
             bail!("--smooth-min-cutoff must be positive and --smooth-beta non-negative");
         }
     }
+    let subject = SubjectPriors {
+        upper_arm_m: args.upper_arm,
+        forearm_m: args.forearm,
+        height_m: args.subject_height,
+    };
+    subject.validate()?;
     Ok(AssessConfig {
+        subject,
         input: args.capture.clone(),
         output: args.output.clone(),
         arms: match args.arm {
@@ -688,6 +707,17 @@ fn assess(args: AssessArgs) -> Result<()> {
     Ok(())
 }
 
+/// A session length for the summary table, with its source unless learned side-on (as the
+/// table always showed those).
+fn length_text(m: Option<f64>, source: LengthSource, default: f64) -> String {
+    match (m, source) {
+        (None, _) => format!("{default} (default: never seen side-on)"),
+        (Some(v), LengthSource::Measured) => format!("{v:.3} (measured)"),
+        (Some(v), LengthSource::Height) => format!("{v:.3} (from the height)"),
+        (Some(v), _) => format!("{v:.3}"),
+    }
+}
+
 fn print_summary(s: &pipeline::SessionSummary, config: &AssessConfig) {
     println!(
         "{} frames in {:.1} s ({:.1} frames/s); world up: {}{}",
@@ -710,8 +740,8 @@ fn print_summary(s: &pipeline::SessionSummary, config: &AssessConfig) {
             arm.side,
             config.assess.model,
             arm.assessed,
-            arm.upper_arm_m.map_or(format!("{} (default: never seen side-on)", DEFAULT_UPPER_ARM), |v| format!("{v:.3}")),
-            arm.forearm_m.map_or(format!("{} (default: never seen side-on)", DEFAULT_FOREARM), |v| format!("{v:.3}")),
+            length_text(arm.upper_arm_m, arm.upper_arm_source, DEFAULT_UPPER_ARM),
+            length_text(arm.forearm_m, arm.forearm_source, DEFAULT_FOREARM),
             arm.elbow_constrained
         );
         println!(

@@ -156,6 +156,7 @@ pub fn run_capture(
         crash_safe: false,
         pose_backend: pose.name().to_string(),
         smoothing: None,
+        subject: Default::default(),
     };
     let summary = pipeline::run_assess(&config, pose.as_mut(), &StopFlag::default(), &mut |_| {})
         .map_err(ExperimentError::Assess)?;

@@ -47,7 +47,7 @@ impl<'c> FrameStages<'c> {
             align: None,
             window: DepthWindow::default(),
             world_up: WorldUpEstimator::new(config.world_up, calibration.depth_to_color),
-            arms: ArmStage::new(&config.arms),
+            arms: ArmStage::new(&config.arms, config.subject),
             assessors: config
                 .arms
                 .iter()
@@ -329,6 +329,7 @@ mod tests {
             crash_safe: true,
             pose_backend: "test".into(),
             smoothing: None,
+            subject: Default::default(),
         }
     }
 

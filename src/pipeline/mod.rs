@@ -23,11 +23,14 @@ use serde::Serialize;
 use thiserror::Error;
 use tracing::warn;
 
+use crate::arm::SubjectPriors;
 use crate::assess::AssessOptions;
 use crate::kinematics::Side;
 use crate::pose::{Detection, OneEuroParams, PoseModel, PoseStage};
 use crate::record::FrameRecord;
-use crate::sink::{McapSink, McapSinkOptions, SessionEnd, SessionSink, SessionStart, SinkError};
+use crate::sink::{
+    ArmLengths, McapSink, McapSinkOptions, SessionEnd, SessionSink, SessionStart, SinkError,
+};
 use crate::source::{self, PairingStats, RgbdFrame, SourceError};
 use crate::world_up::NoAccelerometer;
 
@@ -99,6 +102,9 @@ pub struct AssessConfig {
     pub pose_backend: String,
     /// One Euro smoothing of the subject's 2-D keypoints; `None` = raw detections (the paper).
     pub smoothing: Option<OneEuroParams>,
+    /// What the user told about the subject (segment lengths, height).
+    #[serde(skip_serializing_if = "SubjectPriors::is_empty")]
+    pub subject: SubjectPriors,
 }
 
 /// Set from a signal handler to stop reading and finish the log.
@@ -155,6 +161,10 @@ pub fn run_assess(
     if config.arms.is_empty() {
         return Err(PipelineError::Config("no arm to assess".into()));
     }
+    config
+        .subject
+        .validate()
+        .map_err(|e| PipelineError::Config(e.to_string()))?;
     let started = Instant::now();
     let mut src = source::open(&config.input)?;
     let calib = src.calibration().clone();
@@ -197,6 +207,9 @@ pub fn run_assess(
     let stats = join("reader", reader)?;
     let mut sink = join("writer", writer)??;
     let end = SessionEnd {
+        arm_lengths: (0..config.arms.len())
+            .map(|k| ArmLengths::of(config.arms[k], stages.arms.subject(k)))
+            .collect(),
         frames_in: fed.frames_in,
         world_up_source: stages.world_up.source(),
         status_counts: stages.counts,

@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 
-use crate::arm::{ArmSubject, DepthSource};
+use crate::arm::{ArmSubject, DepthSource, LengthSource};
 use crate::assess::{ArmAssessment, Direction};
 use crate::kinematics::Side;
 use crate::record::{StatusCounts, WorldUpSource};
@@ -33,10 +33,15 @@ pub struct ArmSummary {
     pub side: Side,
     /// Frames assessed for this arm.
     pub assessed: u64,
-    /// Session median upper-arm length (m), from the side-on views.
+    /// The session's upper-arm length (m): measured, from the height, or the median of the
+    /// side-on views.
     pub upper_arm_m: Option<f64>,
-    /// Session median forearm length (m), likewise.
+    /// Where it came from.
+    pub upper_arm_source: LengthSource,
+    /// The session's forearm length (m), likewise.
     pub forearm_m: Option<f64>,
+    /// Where it came from.
+    pub forearm_source: LengthSource,
     /// Elbows placed by constraints instead of measured depth.
     pub elbow_constrained: u64,
     /// Per direction.
@@ -121,12 +126,15 @@ impl ArmTally {
 
     /// The arm's summary, with what the subject model learned.
     pub fn summary(self, subject: &ArmSubject, directions: &[Direction]) -> ArmSummary {
-        let (upper_arm_m, forearm_m) = subject.session_lengths();
+        let [(upper_arm_m, upper_arm_source), (forearm_m, forearm_source)] =
+            subject.session_lengths();
         ArmSummary {
             side: self.side,
             assessed: self.assessed,
             upper_arm_m,
+            upper_arm_source,
             forearm_m,
+            forearm_source,
             elbow_constrained: self.elbow_constrained,
             directions: directions
                 .iter()

@@ -432,7 +432,7 @@ impl FieldSink for JsonFields {
 
 /// How many frames ended with each status; serialised as `{name: count}` in name order,
 /// statuses that never occurred left out (as the summary and `manipulens.end` write it).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Default, PartialEq, Eq)]
 pub struct StatusCounts([u64; Status::ALL.len()]);
 
 impl StatusCounts {
@@ -459,6 +459,14 @@ impl StatusCounts {
             .into_iter()
             .map(|s| (s, self.get(s)))
             .filter(|(_, n)| *n > 0)
+    }
+}
+
+impl std::fmt::Debug for StatusCounts {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_map()
+            .entries(self.iter().map(|(k, v)| (k.name(), v)))
+            .finish()
     }
 }
 

@@ -53,6 +53,29 @@ pub fn direction_name(label: &str, hour: Option<f64>) -> String {
     }
 }
 
+/// The end record's `arm_lengths` (each length and where it came from: `measured`, `height`,
+/// `side_on`, `default`); "–" for a log without them.
+fn arm_lengths(json: Option<String>) -> String {
+    let Some(Value::Array(arms)) = json.and_then(|j| serde_json::from_str(&j).ok()) else {
+        return "–".into();
+    };
+    let one = |a: &Value, seg: &str| {
+        let src = a[format!("{seg}_source")].as_str().unwrap_or("?");
+        match a[format!("{seg}_m")].as_f64() {
+            Some(m) => format!("{m:.3} m ({src})"),
+            None => format!("– ({src})"),
+        }
+    };
+    arms.iter()
+        .map(|a| {
+            let side = a["side"].as_str().unwrap_or("?");
+            let (u, f) = (one(a, "upper_arm"), one(a, "forearm"));
+            format!("{side}: upper arm {u}, forearm {f}")
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
 /// Session metadata as (what, value) pairs.
 pub fn metadata(r: &SessionReport) -> Vec<(String, String)> {
     let s = &r.session;
@@ -120,6 +143,10 @@ pub fn metadata(r: &SessionReport) -> Vec<(String, String)> {
             ),
         ),
         ("Segment lengths".into(), opt("/lengths")),
+        (
+            "Subject's arm lengths".into(),
+            arm_lengths(end("arm_lengths")),
+        ),
         ("Duration".into(), format!("{:.1} s", r.quality.duration_s)),
         (
             "Report by".into(),

@@ -26,6 +26,8 @@ use serde::Serialize;
 pub use mcap_log::{McapSession, SinkError, SinkOptions};
 pub use session::{ImageLogging, McapSink, McapSinkOptions};
 
+use crate::arm::{ArmSubject, LengthSource};
+use crate::kinematics::Side;
 use crate::record::{FrameRecord, StatusCounts, WorldUpSource};
 use crate::source::RgbdFrame;
 
@@ -42,9 +44,41 @@ pub struct SessionStart {
     pub pose_backend: String,
 }
 
+/// One arm's segment lengths at the end of a session and where they came from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ArmLengths {
+    /// The arm.
+    pub side: Side,
+    /// Upper arm (m), `None` when never calibrated.
+    pub upper_arm_m: Option<f64>,
+    /// Its source.
+    pub upper_arm_source: LengthSource,
+    /// Forearm (m), `None` when never calibrated.
+    pub forearm_m: Option<f64>,
+    /// Its source.
+    pub forearm_source: LengthSource,
+}
+
+impl ArmLengths {
+    /// The lengths of `subject`'s `side` arm.
+    pub fn of(side: Side, subject: &ArmSubject) -> Self {
+        let [(upper_arm_m, upper_arm_source), (forearm_m, forearm_source)] =
+            subject.session_lengths();
+        ArmLengths {
+            side,
+            upper_arm_m,
+            upper_arm_source,
+            forearm_m,
+            forearm_source,
+        }
+    }
+}
+
 /// How a session ended (the log's `manipulens.end` metadata).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SessionEnd {
+    /// Per arm, the subject's segment lengths and their sources.
+    pub arm_lengths: Vec<ArmLengths>,
     /// Frames the source yielded.
     pub frames_in: u64,
     /// Where world up came from.

@@ -367,6 +367,11 @@ impl SessionSink for McapSink {
             m.insert("input_error".into(), e.clone());
         }
         m.insert("input_sha256".into(), end.input_sha256.clone());
+        let lengths = serde_json::to_string(&end.arm_lengths).map_err(|e| SinkError::Encode {
+            topic: "manipulens.end".into(),
+            message: e.to_string(),
+        })?;
+        m.insert("arm_lengths".into(), lengths);
         self.session.write_metadata("manipulens.end", m)?;
         self.session.finish()
     }

@@ -12,6 +12,7 @@
 //! at the back) and the clothing contrast (short-sleeved shirt, bare forearms and hands,
 //! trousers, shoes) let a pose model tell front from back and find the arm segments.
 
+use crate::arm::ArmJoints;
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 
@@ -226,8 +227,13 @@ pub fn primitives(dims: &BodyDims, k: &Keypoints) -> Vec<Primitive> {
         mat(TROUSERS),
     ));
     // Arms: shirt sleeve to above the elbow, bare forearm, hand along the forearm.
-    for (s, e, w) in [(2, 3, 4), (5, 6, 7)] {
-        let (sh, el, wr) = (k[s], k[e], k[w]);
+    for side in [Side::Right, Side::Left] {
+        let j = ArmJoints::of(side);
+        let (sh, el, wr) = (
+            k[j.shoulder.index()],
+            k[j.elbow.index()],
+            k[j.wrist.index()],
+        );
         p.push(Primitive::sphere(sh, 0.034 * h, mat(SHIRT)));
         let sleeve_end = sh + (el - sh) * 0.62;
         p.push(Primitive::capsule(sh, sleeve_end, 0.03 * h, mat(SHIRT)));

@@ -18,6 +18,7 @@ pub use fit::{fit_arm, ray_capsule, ArmFit, ArmObservation, ArmPriors, ArmShape,
 pub use resolve::{ray_sphere, resolve_on_ray};
 
 use super::depth::{depth_at, surface_offset_m};
+use super::subject::LengthSource;
 use super::{ArmEstimate, ArmEstimator, ArmFailure, ArmInput, DepthSource, Keypoint3d, Length};
 use crate::record::Status;
 
@@ -30,8 +31,12 @@ pub const PROBES_PER_SEGMENT: usize = 4;
 /// The fit's noise model: how far each prior may be off (m, one standard deviation).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RaysPriors {
-    /// A segment length the session has calibrated.
+    /// A segment length the user measured or the session learned side-on.
     pub calibrated_length_sigma: f64,
+    /// A segment length from the subject's height: people of one height differ by about 5 %
+    /// per segment, and the published tables by 13 % for the upper arm (where they put the
+    /// shoulder), so this is held nearly as loosely as the default.
+    pub height_length_sigma: f64,
     /// A default segment length (not yet calibrated).
     pub default_length_sigma: f64,
     /// A joint range's change from the previous frame.
@@ -44,6 +49,7 @@ impl Default for RaysPriors {
     fn default() -> Self {
         RaysPriors {
             calibrated_length_sigma: 0.01,
+            height_length_sigma: 0.025,
             default_length_sigma: 0.03,
             previous_sigma: 0.05,
             depth_sigma: 0.015,
@@ -64,10 +70,10 @@ pub struct RaysEstimator {
 
 impl RaysEstimator {
     fn length_prior(&self, l: Length) -> (f64, f64) {
-        let sigma = if l.calibrated {
-            self.priors.calibrated_length_sigma
-        } else {
-            self.priors.default_length_sigma
+        let sigma = match l.source {
+            LengthSource::Measured | LengthSource::SideOn => self.priors.calibrated_length_sigma,
+            LengthSource::Height => self.priors.height_length_sigma,
+            LengthSource::Default => self.priors.default_length_sigma,
         };
         (l.m, sigma)
     }
