@@ -206,7 +206,20 @@ pub fn run_assess(
     drop(feed);
     let stats = join("reader", reader)?;
     let mut sink = join("writer", writer)??;
-    let end = SessionEnd {
+    let end = session_end(config, &stages, fed, stop, hasher);
+    sink.finish(&end)?;
+    summarize(config, stages, end, stats, started)
+}
+
+/// How the session ended, from what the stages and the pose loop saw.
+fn session_end(
+    config: &AssessConfig,
+    stages: &FrameStages,
+    fed: Fed,
+    stop: &StopFlag,
+    hasher: JoinHandle<std::io::Result<String>>,
+) -> SessionEnd {
+    SessionEnd {
         arm_lengths: (0..config.arms.len())
             .map(|k| ArmLengths::of(config.arms[k], stages.arms.subject(k)))
             .collect(),
@@ -216,9 +229,7 @@ pub fn run_assess(
         interrupted: stop.is_set(),
         input_error: fed.input_error,
         input_sha256: hash_or_why(hasher),
-    };
-    sink.finish(&end)?;
-    summarize(config, stages, end, stats, started)
+    }
 }
 
 /// The log for `config`, with the session's start metadata written.
