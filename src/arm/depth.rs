@@ -35,6 +35,20 @@ pub struct AlignedDepth<'a> {
     pub valid: PixelRect,
 }
 
+impl AlignedDepth<'_> {
+    /// The depth (m, the SDK's f32 `raw * scale`) at pixel `(x, y)`, if it holds a valid one
+    /// within `window`'s depth range.
+    pub fn meters(&self, x: i64, y: i64, window: &DepthWindow) -> Option<f64> {
+        let (w, h) = (self.width as i64, self.height as i64);
+        if x < 0 || y < 0 || x >= w || y >= h || !self.valid.contains(x, y) {
+            return None;
+        }
+        let raw = *self.data.get((y * w + x) as usize)?;
+        let m = (raw as f32 * self.scale) as f64;
+        (raw != 0 && m >= window.min_depth_m && m <= window.max_depth_m).then_some(m)
+    }
+}
+
 /// Parameters of the depth lookup: the window around a pixel and how it is split into surfaces.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct DepthWindow {
@@ -90,14 +104,7 @@ pub fn depth_at(depth: &AlignedDepth, u: f64, v: f64, opts: &DepthWindow) -> Opt
     if cu < 0 || cv < 0 || cu >= w || cv >= h {
         return None;
     }
-    let at = |x: i64, y: i64| -> Option<f64> {
-        if x < 0 || y < 0 || x >= w || y >= h || !depth.valid.contains(x, y) {
-            return None;
-        }
-        let raw = *depth.data.get((y * w + x) as usize)?;
-        let m = (raw as f32 * depth.scale) as f64;
-        (raw != 0 && m >= opts.min_depth_m && m <= opts.max_depth_m).then_some(m)
-    };
+    let at = |x: i64, y: i64| depth.meters(x, y, opts);
     let r = opts.window_radius as i64;
     let mut samples: Vec<f64> = Vec::with_capacity(((2 * r + 1) * (2 * r + 1)) as usize);
     for y in cv - r..=cv + r {

@@ -20,6 +20,7 @@ pub mod depth;
 pub mod given;
 pub mod keypoint;
 pub mod rays;
+pub mod segment;
 pub mod stage;
 pub mod subject;
 
