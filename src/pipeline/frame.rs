@@ -7,7 +7,7 @@ use super::summary::ArmTally;
 use super::{AssessConfig, PipelineError};
 use crate::arm::{AlignedDepth, ArmFailure, ArmStage, DepthView, DepthWindow, Skeleton3d};
 use crate::assess::ArmAssessor;
-use crate::camera::{AlignContext, AlignMethod, PixelRect};
+use crate::camera::{AlignContext, AlignMethod, CameraError, PixelRect};
 use crate::kinematics::Side;
 use crate::pose::{Body25, Detection};
 use crate::record::{
@@ -146,11 +146,12 @@ impl<'c> FrameStages<'c> {
             return; // the depth could not be aligned
         }
         let aligned_whole = record.aligned_depth.take();
-        let Some((data, valid)) = self.depth_in_color(frame, &body, aligned_whole.as_deref())
-        else {
-            let reason = "the depth image does not match its calibration";
-            self.set_status(record, Status::NoDepth, reason);
-            return;
+        let (data, valid) = match self.depth_in_color(frame, &body, aligned_whole.as_deref()) {
+            Ok(d) => d,
+            Err(e) => {
+                self.set_status(record, Status::NoDepth, &format!("depth: {e}"));
+                return;
+            }
         };
         let depth = DepthView {
             aligned: AlignedDepth {
@@ -201,27 +202,28 @@ impl<'c> FrameStages<'c> {
     }
 
     /// Depth in colour for the lifting: as recorded when aligned, the whole frame when it was
-    /// aligned for the log, else aligned only around the subject (`None` when it cannot be).
+    /// aligned for the log, else aligned only around the subject
     fn depth_in_color<'f>(
         &self,
         frame: &'f RgbdFrame,
         body: &Body25,
         aligned_whole: Option<&'f [u16]>,
-    ) -> Option<(Cow<'f, [u16]>, PixelRect)> {
+    ) -> Result<(Cow<'f, [u16]>, PixelRect), CameraError> {
         let whole = PixelRect::whole(frame.color.width, frame.color.height);
         let Some(ctx) = &self.align else {
-            return Some((Cow::Borrowed(&frame.depth.data), whole));
+            return Ok((Cow::Borrowed(&frame.depth.data), whole));
         };
         if let Some(d) = aligned_whole {
-            return Some((Cow::Borrowed(d), whole));
+            return Ok((Cow::Borrowed(d), whole));
         }
         // Every depth lookup is a window around a keypoint or a point between two of them.
         let region = body
             .pixel_bounds(self.window.window_radius + 2)
             .unwrap_or(whole);
-        ctx.align_region(&frame.depth.data, region)
-            .ok()
-            .map(|d| (Cow::Owned(d), region))
+        Ok((
+            Cow::Owned(ctx.align_region(&frame.depth.data, region)?),
+            region,
+        ))
     }
 
     /// Arm `k`: placed by the arm stage, then assessed.
@@ -436,10 +438,10 @@ mod tests {
         };
         let record = stages.process(&f, detection).unwrap();
         assert_eq!(record.status.status, Status::NoDepth);
+        let reason = &record.status.reason;
         assert!(
-            record.status.reason.contains("does not match"),
-            "{}",
-            record.status.reason
+            reason.starts_with("depth: image buffer has 100 pixels"),
+            "{reason}"
         );
     }
 }
