@@ -321,23 +321,14 @@ fn pieces_on_the_core(
 mod tests {
     use super::*;
     use crate::arm::{AlignedDepth, DepthWindow};
-    use crate::camera::{DistortionModel, Intrinsics, PixelRect};
+    use crate::camera::{Intrinsics, PixelRect};
     use crate::pose::Keypoint;
 
     const W: u32 = 200;
     const H: u32 = 160;
 
     fn intrinsics() -> Intrinsics {
-        Intrinsics {
-            width: W,
-            height: H,
-            fx: 180.0,
-            fy: 180.0,
-            ppx: 100.0,
-            ppy: 80.0,
-            model: DistortionModel::None,
-            coeffs: [0.0; 5],
-        }
+        Intrinsics::pinhole(W, H, 180.0)
     }
 
     /// What each pixel of the rendered scene is.

@@ -93,6 +93,21 @@ pub struct Intrinsics {
 }
 
 impl Intrinsics {
+    /// An ideal camera: focal length `f` (px) in both directions, the principal point at the
+    /// image centre, no distortion.
+    pub fn pinhole(width: u32, height: u32, f: f32) -> Self {
+        Intrinsics {
+            width,
+            height,
+            fx: f,
+            fy: f,
+            ppx: width as f32 / 2.0,
+            ppy: height as f32 / 2.0,
+            model: DistortionModel::None,
+            coeffs: [0.0; 5],
+        }
+    }
+
     /// Number of pixels, `width * height`.
     pub fn pixel_count(&self) -> usize {
         self.width as usize * self.height as usize

@@ -287,7 +287,7 @@ mod tests {
 
     use super::*;
     use crate::assess::{AssessOptions, Lengths};
-    use crate::camera::{DistortionModel, Extrinsics, Intrinsics};
+    use crate::camera::{Extrinsics, Intrinsics};
     use crate::pose::{Joint, Keypoint};
     use crate::source::{DepthImage as DepthPixels, RgbImage};
     use crate::world_up::WorldUp;
@@ -296,16 +296,7 @@ mod tests {
     const H: u32 = 120;
 
     fn intrinsics() -> Intrinsics {
-        Intrinsics {
-            width: W,
-            height: H,
-            fx: 150.0,
-            fy: 150.0,
-            ppx: 80.0,
-            ppy: 60.0,
-            model: DistortionModel::None,
-            coeffs: [0.0; 5],
-        }
+        Intrinsics::pinhole(W, H, 150.0)
     }
 
     fn calibration() -> Calibration {
