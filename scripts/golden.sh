@@ -42,7 +42,11 @@ job() {
 }
 
 SAMPLE=fixtures/sample/dev_D1_c2_h369.bag
+# The developer mannequin captures live beside the checkout (../shared); a clone without them
+# runs the other jobs.
+shopt -s nullglob
 MANNEQUIN=(../shared/fixtures/mannequin/*.bag)
+shopt -u nullglob
 REALSENSE=(fixtures/realsense/*.bag fixtures/realsense/dev_D1_c2_h369_first15.db3)
 stem() { local b; b=$(basename "$1"); echo "${b%.*}"; }
 
