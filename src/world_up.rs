@@ -69,11 +69,11 @@ impl WorldUpEstimator {
         }
     }
 
-    /// Up for the next frame, given that frame's accelerometer samples `(ms, xyz)`. Until up
-    /// is decided this is the upright camera's.
+    /// Up for the next frame, given that frame's accelerometer samples `(ms, xyz)` (read only
+    /// until up is decided). Until then this is the upright camera's.
     pub fn next_frame(
         &mut self,
-        accel: &[(f64, [f32; 3])],
+        accel: impl IntoIterator<Item = (f64, [f32; 3])>,
     ) -> Result<Vector3<f64>, NoAccelerometer> {
         self.frames += 1;
         if self.decided.is_none() {
@@ -82,8 +82,13 @@ impl WorldUpEstimator {
         Ok(self.decided.map_or(CAMERA_UP, |d| d.0))
     }
 
-    fn decide(&mut self, accel: &[(f64, [f32; 3])]) -> Result<(), NoAccelerometer> {
-        self.samples.extend_from_slice(accel);
+    fn decide(
+        &mut self,
+        accel: impl IntoIterator<Item = (f64, [f32; 3])>,
+    ) -> Result<(), NoAccelerometer> {
+        let before = self.samples.len();
+        self.samples.extend(accel);
+        let none_this_frame = self.samples.len() == before;
         let have = !self.samples.is_empty();
         let span = self.samples.last().map_or(0.0, |l| l.0 - self.samples[0].0);
         match (self.mode, have) {
@@ -99,7 +104,7 @@ impl WorldUpEstimator {
                 });
                 self.samples = Vec::new();
             }
-            (WorldUp::Auto, false) if self.frames > 1 || accel.is_empty() => {
+            (WorldUp::Auto, false) if self.frames > 1 || none_this_frame => {
                 self.decided = Some((CAMERA_UP, WorldUpSource::CameraUpright));
             }
             (WorldUp::Accelerometer, false) if self.frames > 1 => return Err(NoAccelerometer),
@@ -160,7 +165,7 @@ mod tests {
             let s: Vec<_> = (0..7)
                 .map(|k| (t + k as f64 * 5.0, at_rest(pitch)))
                 .collect();
-            up = est.next_frame(&s).unwrap();
+            up = est.next_frame(s.iter().copied()).unwrap();
             assert_eq!(up == CAMERA_UP, f + 1 < DECIDE_BY_FRAME, "frame {f}: {up}");
         }
         let truth = nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), pitch) * CAMERA_UP;
@@ -180,7 +185,7 @@ mod tests {
         let s: Vec<_> = (0..300)
             .map(|k| (k as f64 * 5.0, [9.81f32, 0.0, 0.0]))
             .collect();
-        let up = est.next_frame(&s).unwrap();
+        let up = est.next_frame(s.iter().copied()).unwrap();
         // R·(1,0,0) = first column = (0,1,0).
         assert!((up - Vector3::new(0.0, 1.0, 0.0)).norm() < 1e-9, "{up}");
     }
@@ -188,25 +193,25 @@ mod tests {
     #[test]
     fn without_an_accelerometer() {
         let mut auto = WorldUpEstimator::new(WorldUp::Auto, identity());
-        assert_eq!(auto.next_frame(&[]).unwrap(), CAMERA_UP);
+        assert_eq!(auto.next_frame([]).unwrap(), CAMERA_UP);
         assert_eq!(auto.source(), WorldUpSource::CameraUpright);
         let mut accel = WorldUpEstimator::new(WorldUp::Accelerometer, identity());
         assert_eq!(
-            accel.next_frame(&[]),
+            accel.next_frame([]),
             Ok(CAMERA_UP),
             "the first frame may lack samples"
         );
-        assert_eq!(accel.next_frame(&[]), Err(NoAccelerometer));
+        assert_eq!(accel.next_frame([]), Err(NoAccelerometer));
     }
 
     #[test]
     fn zero_readings_and_given_up() {
         let mut est = WorldUpEstimator::new(WorldUp::Auto, identity());
         let s: Vec<_> = (0..300).map(|k| (k as f64 * 5.0, [0.0f32; 3])).collect();
-        assert_eq!(est.next_frame(&s).unwrap(), CAMERA_UP);
+        assert_eq!(est.next_frame(s.iter().copied()).unwrap(), CAMERA_UP);
         assert_eq!(est.source(), WorldUpSource::CameraUpright);
         let mut given = WorldUpEstimator::new(WorldUp::Vector([0.0, 0.0, 2.0]), identity());
-        assert_eq!(given.next_frame(&[]).unwrap(), Vector3::new(0.0, 0.0, 1.0));
+        assert_eq!(given.next_frame([]).unwrap(), Vector3::new(0.0, 0.0, 1.0));
         assert_eq!(given.source(), WorldUpSource::Given);
     }
 }

@@ -64,12 +64,8 @@ impl<'c> FrameStages<'c> {
         frame: &RgbdFrame,
         detection: Detection,
     ) -> Result<FrameRecord, PipelineError> {
-        let accel: Vec<(f64, [f32; 3])> = frame
-            .accel
-            .iter()
-            .map(|s| (s.timestamp_ms, s.xyz))
-            .collect();
-        let up = self.world_up.next_frame(&accel)?;
+        let accel = frame.accel.iter().map(|s| (s.timestamp_ms, s.xyz));
+        let up = self.world_up.next_frame(accel)?;
         if self.align.is_none() && !self.calibration.depth_aligned_to_color {
             let c = self.calibration;
             self.align = Some(AlignContext::new(
@@ -97,7 +93,7 @@ impl<'c> FrameStages<'c> {
             Detection::NoPerson => {
                 self.align_whole(frame, &mut record);
                 let reason = "the pose model found nobody";
-                for side in self.config.arms.clone() {
+                for &side in &self.config.arms {
                     let r = ArmRecord::failed(frame.index, side, Status::NoPerson, reason);
                     record.arms.push(ArmOutcome {
                         record: r,

@@ -15,7 +15,7 @@ pub mod schema;
 
 pub use frame::{ArmGeometry, ArmOutcome, FrameRecord};
 
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use serde_json::{json, Value};
 
 use crate::arm::DepthSource;
@@ -23,8 +23,7 @@ use crate::assess::ArmAssessment;
 use crate::kinematics::{ArmAngles, ArmModelKind, Side};
 
 /// Outcome of one frame (`/frame/status`), or of one arm in one frame.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Status {
     /// Every requested arm was assessed.
     Assessed,
@@ -66,10 +65,12 @@ impl Status {
             Status::Degenerate => "degenerate",
         }
     }
+}
 
-    /// The status of a logged name, `None` for a name this version does not know.
-    pub fn from_name(name: &str) -> Option<Status> {
-        Status::ALL.into_iter().find(|s| s.name() == name)
+impl Serialize for Status {
+    /// As [`Status::name`]: the one spelling of each status.
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
     }
 }
 
@@ -80,8 +81,7 @@ impl std::fmt::Display for Status {
 }
 
 /// Where the world's up direction came from (the summary and `manipulens.end` metadata).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum WorldUpSource {
     /// The camera is taken as upright: up = −y of the colour camera.
     CameraUpright,
@@ -99,6 +99,13 @@ impl WorldUpSource {
             WorldUpSource::Accelerometer => "accelerometer",
             WorldUpSource::Given => "given",
         }
+    }
+}
+
+impl Serialize for WorldUpSource {
+    /// As [`WorldUpSource::name`].
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
     }
 }
 

@@ -15,7 +15,6 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use foxglove::Encode;
-use serde::Serialize;
 use thiserror::Error;
 
 /// Failures writing the session log.
@@ -181,32 +180,34 @@ impl McapSession {
         self.write_raw(channel, time_ns, &buf)
     }
 
-    /// Writes a JSON message on a channel with the given JSON schema. Non-finite numbers cannot
-    /// occur: serde_json refuses them (they would turn into null).
-    pub fn write_json<T: Serialize>(
+    /// Writes a JSON message on a channel with the given JSON schema (serialised only when the
+    /// channel is new). A non-finite number has become null on its way into a `Value`, and is
+    /// refused here rather than logged as a silent hole.
+    pub fn write_json(
         &mut self,
         topic: &str,
         schema_name: &str,
         schema: &serde_json::Value,
         time_ns: u64,
-        msg: &T,
+        value: &serde_json::Value,
     ) -> Result<(), SinkError> {
-        let value = serde_json::to_value(msg).map_err(|e| SinkError::Encode {
-            topic: topic.into(),
-            message: e.to_string(),
-        })?;
-        if contains_null_number(&value) {
+        if contains_null_number(value) {
             return Err(SinkError::Encode {
                 topic: topic.into(),
                 message: "a numeric field is not finite".into(),
             });
         }
-        let schema_bytes = serde_json::to_vec(schema).map_err(|e| SinkError::Encode {
-            topic: topic.into(),
-            message: e.to_string(),
-        })?;
-        let channel = self.channel(topic, (schema_name, "jsonschema", &schema_bytes), "json")?;
-        let data = serde_json::to_vec(&value).map_err(|e| SinkError::Encode {
+        let channel = match self.channels.get(topic) {
+            Some(&id) => id,
+            None => {
+                let schema_bytes = serde_json::to_vec(schema).map_err(|e| SinkError::Encode {
+                    topic: topic.into(),
+                    message: e.to_string(),
+                })?;
+                self.channel(topic, (schema_name, "jsonschema", &schema_bytes), "json")?
+            }
+        };
+        let data = serde_json::to_vec(value).map_err(|e| SinkError::Encode {
             topic: topic.into(),
             message: e.to_string(),
         })?;

@@ -57,6 +57,12 @@ impl Default for RaysPriors {
     }
 }
 
+/// The colour pixel of `joint`'s 2-D keypoint.
+fn pixel(input: &ArmInput, joint: crate::pose::Joint) -> [f64; 2] {
+    let k = &input.body[joint];
+    [k.x as f64, k.y as f64]
+}
+
 /// Today's estimator, one per arm.
 #[derive(Debug, Clone, Default)]
 pub struct RaysEstimator {
@@ -81,12 +87,12 @@ impl RaysEstimator {
     /// The depth probes along the 2-D arm and the fit's view of this arm.
     fn observe(&self, input: &ArmInput, shoulder: Vector3<f64>) -> ArmObservation {
         let j = input.joints;
-        let pixel = |joint| {
-            let k = &input.body[joint];
-            [k.x as f64, k.y as f64]
-        };
         let ray_of = |px: [f64; 2]| input.depth.ray(px);
-        let (ps, pe, pw) = (pixel(j.shoulder), pixel(j.elbow), pixel(j.wrist));
+        let (ps, pe, pw) = (
+            pixel(input, j.shoulder),
+            pixel(input, j.elbow),
+            pixel(input, j.wrist),
+        );
         let mut probes = Vec::with_capacity(2 * PROBES_PER_SEGMENT + 1);
         for (a, b, first) in [(ps, pe, 1), (pe, pw, 0)] {
             for k in first..=PROBES_PER_SEGMENT {
@@ -146,13 +152,9 @@ impl RaysEstimator {
         let j = input.joints;
         let k3 = input.skeleton;
         let mut out = j.all().map(|joint| k3[joint]);
-        let pixel = |joint| {
-            let k = &input.body[joint];
-            [k.x as f64, k.y as f64]
-        };
         let (ray_e, ray_w) = (
-            input.depth.ray(pixel(j.elbow)),
-            input.depth.ray(pixel(j.wrist)),
+            input.depth.ray(pixel(input, j.elbow)),
+            input.depth.ray(pixel(input, j.wrist)),
         );
         let prefer_e = self.previous_elbow_range.or(Some(s.norm()));
         let elbow = resolve_on_ray(
