@@ -101,6 +101,7 @@ fn main() {
         pose_backend: "blazepose-full".into(),
         smoothing: None,
         subject: Default::default(),
+        arm_fit: Default::default(),
     };
     let n = frames.len() as f64;
     for round in 1..=rounds {

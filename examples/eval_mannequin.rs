@@ -242,6 +242,11 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
                 .and_then(|v| v.parse().ok()),
             ..Default::default()
         },
+        // EVAL_ARM_FIT=rays: the first method, for comparison.
+        arm_fit: match std::env::var("EVAL_ARM_FIT").as_deref() {
+            Ok("rays") => manipulens::arm::ArmFit::Rays,
+            _ => manipulens::arm::ArmFit::Dense,
+        },
     };
     let summary =
         pipeline::run_assess(&config, pose, &StopFlag::default(), &mut |_| {}).expect("assess");

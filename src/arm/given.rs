@@ -15,6 +15,7 @@ impl ArmEstimator for GivenEstimator {
         Ok(ArmEstimate {
             joints: input.joints.all().map(|j| input.skeleton[j]),
             residual: None,
+            covariance: None,
         })
     }
 }

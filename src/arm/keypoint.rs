@@ -17,6 +17,8 @@ pub enum DepthSource {
     Measured,
     /// Placed on its viewing ray from segment-length constraints (occluded or inconsistent).
     Constrained,
+    /// Placed by the dense fit of the arm model to the arm's depth pixels.
+    Fitted,
     /// Given directly in 3-D (e.g. ground-truth or OpenPose 3-D keypoints).
     Given,
     /// No usable depth: the keypoint is missing.

@@ -5,7 +5,9 @@
 //! the wrist's pixels show the hand in front of them. An [`ArmEstimator`] places the arm's
 //! joints from what the camera saw, and says how it placed each one ([`DepthSource`]):
 //!
-//! * [`rays::RaysEstimator`] (`--arm-fit rays`, today's method): each joint stays on the viewing
+//! * [`dense::DenseEstimator`] (`--arm-fit dense`, the default): an articulated three-capsule
+//!   arm fitted to the arm's own depth pixels, the 2-D keypoints only guiding it.
+//! * [`rays::RaysEstimator`] (`--arm-fit rays`, the first method): each joint stays on the viewing
 //!   ray of its 2-D keypoint; a three-capsule arm model fits the ranges along those rays to the
 //!   depth probed along the 2-D arm, with the subject's segment lengths and the previous frame
 //!   as priors.
@@ -16,6 +18,7 @@
 //! previous-frame state of a method lives in its estimator, one per arm. [`stage::ArmStage`]
 //! runs the lifting, the input checks, the subject model and the estimator for a frame.
 
+pub mod dense;
 pub mod depth;
 pub mod given;
 pub mod keypoint;
@@ -26,8 +29,10 @@ pub mod subject;
 
 pub use depth::{depth_at, lift_keypoint, surface_offset_m, AlignedDepth, DepthWindow};
 pub use keypoint::{ArmJoints, DepthSource, Keypoint3d, Skeleton3d};
-pub use stage::{ArmStage, DepthView};
+pub use stage::{ArmFit, ArmStage, DepthView};
 pub use subject::{ArmSubject, Length, LengthSource, SubjectPriors};
+
+use nalgebra::Vector3;
 
 use crate::kinematics::Side;
 use crate::pose::Body25;
@@ -50,6 +55,8 @@ pub struct ArmInput<'a> {
     pub upper_arm: Length,
     /// The subject's forearm length now.
     pub forearm: Length,
+    /// World up in the colour camera frame (the torso frame's z when the mid-hip is missing).
+    pub up: Vector3<f64>,
 }
 
 /// What an estimator found: the arm's joints with their provenance.
@@ -59,6 +66,8 @@ pub struct ArmEstimate {
     pub joints: [Keypoint3d; 3],
     /// The fit's final cost (sum of squared normalised residuals), when a fit ran.
     pub residual: Option<f64>,
+    /// Covariance of q1…q4 (rad²) from the fit's normal matrix, when the fit constrained them.
+    pub covariance: Option<[[f64; 4]; 4]>,
 }
 
 /// Why an arm could not be estimated: a per-frame status and its reason, never a run error.

@@ -3,6 +3,7 @@
 
 use nalgebra::Vector3;
 
+use super::dense::DenseEstimator;
 use super::depth::{lift_keypoint, AlignedDepth, DepthWindow};
 use super::given::GivenEstimator;
 use super::rays::RaysEstimator;
@@ -65,11 +66,32 @@ impl Skeleton3d {
     }
 }
 
+/// Which estimator places the arms (`--arm-fit`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ArmFit {
+    /// The arm model fitted to the arm's depth pixels ([`DenseEstimator`]).
+    #[default]
+    Dense,
+    /// Each joint on its keypoint's viewing ray ([`RaysEstimator`]).
+    Rays,
+}
+
+impl ArmFit {
+    /// `"dense"` or `"rays"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ArmFit::Dense => "dense",
+            ArmFit::Rays => "rays",
+        }
+    }
+}
+
 /// One arm of the stage: its subject model and its estimators.
 struct ArmSlot {
     side: Side,
     subject: ArmSubject,
-    rays: RaysEstimator,
+    fitted: Box<dyn ArmEstimator>,
     given: GivenEstimator,
 }
 
@@ -93,15 +115,19 @@ pub struct ArmStage {
 const TORSO: [Joint; 3] = [Joint::Neck, Joint::RShoulder, Joint::LShoulder];
 
 impl ArmStage {
-    /// A stage for the arms `sides`, in that order, of a subject the user told `priors` about.
-    pub fn new(sides: &[Side], priors: SubjectPriors) -> Self {
+    /// A stage for the arms `sides`, in that order, of a subject the user told `priors` about,
+    /// placed by `fit`.
+    pub fn new(sides: &[Side], priors: SubjectPriors, fit: ArmFit) -> Self {
         ArmStage {
             arms: sides
                 .iter()
                 .map(|&side| ArmSlot {
                     side,
                     subject: ArmSubject::new(priors),
-                    rays: RaysEstimator::default(),
+                    fitted: match fit {
+                        ArmFit::Dense => Box::new(DenseEstimator::default()),
+                        ArmFit::Rays => Box::new(RaysEstimator::default()),
+                    },
                     given: GivenEstimator,
                 })
                 .collect(),
@@ -118,13 +144,15 @@ impl ArmStage {
         &self.arms[k].subject
     }
 
-    /// Places arm `k` in this frame and writes its joints into `skeleton`.
+    /// Places arm `k` in this frame and writes its joints into `skeleton`; `up` is the world
+    /// up in the colour camera frame.
     pub fn estimate(
         &mut self,
         k: usize,
         body: &Body25,
         skeleton: &mut Skeleton3d,
         depth: &DepthView,
+        up: &Vector3<f64>,
     ) -> Result<StagedArm, ArmFailure> {
         let slot = &mut self.arms[k];
         let joints = ArmJoints::of(slot.side);
@@ -145,13 +173,14 @@ impl ArmStage {
             depth,
             upper_arm: slot.subject.upper_arm(),
             forearm: slot.subject.forearm(),
+            up: *up,
         };
         // Keypoints measured in 3-D by the pose backend are used as they are.
         let estimator: &mut dyn ArmEstimator =
             if skeleton[joints.elbow].source == DepthSource::Given {
                 &mut slot.given
             } else {
-                &mut slot.rays
+                slot.fitted.as_mut()
             };
         let estimate = estimator.estimate(&input)?;
         let staged = StagedArm {

@@ -11,7 +11,7 @@ use clap::{Args, Parser, Subcommand};
 use tracing::info;
 
 use manipulens::arm::subject::{DEFAULT_FOREARM, DEFAULT_UPPER_ARM};
-use manipulens::arm::{LengthSource, SubjectPriors};
+use manipulens::arm::{ArmFit, LengthSource, SubjectPriors};
 use manipulens::assess::{AssessOptions, Direction};
 use manipulens::kinematics::{ArmModelKind, Side};
 use manipulens::pipeline::{
@@ -109,6 +109,16 @@ cli_enum! {
         Raw,
         /// Aligned to the colour camera like `rs2::align`, the whole frame every frame (slower).
         Aligned,
+    }
+}
+
+cli_enum! {
+    /// `--arm-fit`.
+    ArmFitArg => ArmFit {
+        /// The arm model fitted to the arm's own depth pixels (the default).
+        Dense,
+        /// Each joint on its 2-D keypoint's viewing ray, ranges from nine depth probes.
+        Rays,
     }
 }
 
@@ -342,6 +352,10 @@ struct AssessArgs {
     /// not measured, instead of learning them from side-on views.
     #[arg(long, value_name = "M")]
     subject_height: Option<f64>,
+    /// How the arm's joints are placed in 3-D: the arm model fitted to its depth pixels, or
+    /// each joint kept on its keypoint's viewing ray (the first method, for comparison).
+    #[arg(long, value_enum, default_value_t = ArmFitArg::Dense)]
+    arm_fit: ArmFitArg,
 }
 
 fn parse_triple(s: &str) -> Result<[f64; 3], String> {
@@ -634,6 +648,7 @@ fn assess_config(args: &AssessArgs, pose_backend: String) -> Result<AssessConfig
         crash_safe: !args.no_crash_safe,
         pose_backend,
         smoothing,
+        arm_fit: args.arm_fit.into(),
     })
 }
 

@@ -157,6 +157,7 @@ pub fn run_capture(
         pose_backend: pose.name().to_string(),
         smoothing: None,
         subject: Default::default(),
+        arm_fit: Default::default(),
     };
     let summary = pipeline::run_assess(&config, pose.as_mut(), &StopFlag::default(), &mut |_| {})
         .map_err(ExperimentError::Assess)?;

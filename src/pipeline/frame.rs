@@ -19,6 +19,10 @@ use crate::sink::ImageLogging;
 use crate::source::{Calibration, RgbdFrame};
 use crate::world_up::WorldUpEstimator;
 
+/// How far around the subject's keypoints (as a share of their box's larger side) the arm
+/// stage may read depth.
+const SUBJECT_MARGIN: f64 = 0.3;
+
 /// The stages' state across the frames of a session, and what they add up to.
 pub struct FrameStages<'c> {
     config: &'c AssessConfig,
@@ -47,7 +51,7 @@ impl<'c> FrameStages<'c> {
             align: None,
             window: DepthWindow::default(),
             world_up: WorldUpEstimator::new(config.world_up, calibration.depth_to_color),
-            arms: ArmStage::new(&config.arms, config.subject),
+            arms: ArmStage::new(&config.arms, config.subject, config.arm_fit),
             assessors: config
                 .arms
                 .iter()
@@ -197,25 +201,39 @@ impl<'c> FrameStages<'c> {
         record.skeleton = Some(skeleton);
     }
 
-    /// Depth in colour for the lifting: as recorded when aligned, the whole frame when it was
-    /// aligned for the log, else aligned only around the subject
+    /// Depth in colour for the arm stage: as recorded when aligned, else around the subject —
+    /// taken from the whole frame when it was aligned for the log, else aligned only there. The
+    /// stage sees the same region either way, so the numbers do not depend on what is logged.
     fn depth_in_color<'f>(
         &self,
         frame: &'f RgbdFrame,
         body: &Body25,
         aligned_whole: Option<&'f [u16]>,
     ) -> Result<(Cow<'f, [u16]>, PixelRect), CameraError> {
-        let whole = PixelRect::whole(frame.color.width, frame.color.height);
+        let (w, h) = (frame.color.width, frame.color.height);
+        let whole = PixelRect::whole(w, h);
         let Some(ctx) = &self.align else {
             return Ok((Cow::Borrowed(&frame.depth.data), whole));
         };
-        if let Some(d) = aligned_whole {
-            return Ok((Cow::Borrowed(d), whole));
-        }
-        // Every depth lookup is a window around a keypoint or a point between two of them.
+        // The arm's pixels reach past its keypoints (the hand beyond the wrist, the arm's
+        // width): the keypoints' box, grown by a share of its size.
         let region = body
-            .pixel_bounds(self.window.window_radius + 2)
+            .pixel_bounds(0)
+            .and_then(|b| {
+                let size = (b.x1 - b.x0).max(b.y1 - b.y0) as f64;
+                let m = (self.window.window_radius + 2).max((SUBJECT_MARGIN * size).ceil() as i32);
+                PixelRect {
+                    x0: b.x0 - m,
+                    y0: b.y0 - m,
+                    x1: b.x1 + m,
+                    y1: b.y1 + m,
+                }
+                .clipped(w, h)
+            })
             .unwrap_or(whole);
+        if let Some(d) = aligned_whole {
+            return Ok((Cow::Borrowed(d), region));
+        }
         Ok((
             Cow::Owned(ctx.align_region(&frame.depth.data, region)?),
             region,
@@ -237,7 +255,7 @@ impl<'c> FrameStages<'c> {
             record: ArmRecord::failed(index, side, f.status, f.reason),
             geometry: None,
         };
-        let staged = match self.arms.estimate(k, body, skeleton, depth) {
+        let staged = match self.arms.estimate(k, body, skeleton, depth, up) {
             Ok(s) => s,
             Err(f) => return failed(f),
         };
@@ -319,6 +337,7 @@ mod tests {
             pose_backend: "test".into(),
             smoothing: None,
             subject: Default::default(),
+            arm_fit: Default::default(),
         }
     }
 

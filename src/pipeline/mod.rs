@@ -23,7 +23,7 @@ use serde::Serialize;
 use thiserror::Error;
 use tracing::warn;
 
-use crate::arm::SubjectPriors;
+use crate::arm::{ArmFit, SubjectPriors};
 use crate::assess::AssessOptions;
 use crate::kinematics::Side;
 use crate::pose::{Detection, OneEuroParams, PoseModel, PoseStage};
@@ -105,6 +105,8 @@ pub struct AssessConfig {
     /// What the user told about the subject (segment lengths, height).
     #[serde(skip_serializing_if = "SubjectPriors::is_empty")]
     pub subject: SubjectPriors,
+    /// How the arms are placed in 3-D.
+    pub arm_fit: ArmFit,
 }
 
 /// Set from a signal handler to stop reading and finish the log.

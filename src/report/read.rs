@@ -1,5 +1,5 @@
 //! MCAP session log → per-frame rows, read by topic and JSON field name only (layout
-//! [`crate::sink::topics`], version 2 and earlier; field names from [`crate::record::field`]), so logs of older tool versions keep working and custom
+//! [`crate::sink::topics`], version 3 and earlier; field names from [`crate::record::field`]), so logs of older tool versions keep working and custom
 //! directions are discovered from the field names.
 //!
 //! The file is streamed record by record (it may be far larger than memory would like and may

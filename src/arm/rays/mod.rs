@@ -236,6 +236,10 @@ impl ArmEstimator for RaysEstimator {
             None => (self.resolved_joints(input, s, wr)?, None),
         };
         self.previous_elbow_range = joints[1].vector().map(|e| e.norm());
-        Ok(ArmEstimate { joints, residual })
+        Ok(ArmEstimate {
+            joints,
+            residual,
+            covariance: None,
+        })
     }
 }

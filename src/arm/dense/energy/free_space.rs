@@ -1,0 +1,207 @@
+//! Free-space term: where the camera saw something farther away than the model's surface, the
+//! arm cannot be (the camera would have seen the arm instead).
+//!
+//! The model's front surface is sampled along each capsule (the axis point moved one radius
+//! towards the camera) and projected into the depth. A sample whose pixel shows a surface more
+//! than [`FreeSpace::margin_m`] behind it is in free space; its residual is how far (in the
+//! image, converted to metres at the sample's depth) it would have to move to reach the arm's
+//! silhouette: the distance map of the arm's pixels ([`DistanceMap`]). That pulls the model
+//! sideways into the silhouette — pushing it back in depth, onto the torso or the wall, would
+//! be the wrong repair. Pixels without depth say nothing (a hole is not free space).
+
+use nalgebra::Vector3;
+
+use super::{cauchy, project, Residuals, Term};
+use crate::arm::dense::model::{add_scaled, ArmPose};
+use crate::arm::dense::shape::ArmShape;
+use crate::arm::DepthView;
+
+/// Distance (pixels) from each pixel of a box around the arm to the nearest arm pixel
+/// (chamfer 3-4, within 2 % of Euclidean), capped at the box's margin.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DistanceMap {
+    x0: i64,
+    y0: i64,
+    width: usize,
+    height: usize,
+    cap: f64,
+    values: Vec<f32>,
+}
+
+impl DistanceMap {
+    /// The map of `pixels` (column, row), over their bounding box grown by `margin` pixels.
+    /// `None` when there are no pixels.
+    pub fn new(pixels: &[(u32, u32)], margin: u32) -> Option<Self> {
+        let (x0, x1, y0, y1) = pixels
+            .iter()
+            .fold((u32::MAX, 0, u32::MAX, 0), |(a, b, c, d), &(x, y)| {
+                (a.min(x), b.max(x), c.min(y), d.max(y))
+            });
+        if pixels.is_empty() {
+            return None;
+        }
+        let (x0, y0) = (x0 as i64 - margin as i64, y0 as i64 - margin as i64);
+        let width = (x1 as i64 + margin as i64 - x0 + 1) as usize;
+        let height = (y1 as i64 + margin as i64 - y0 + 1) as usize;
+        let cap = margin as f64;
+        let big = f32::MAX / 4.0;
+        let mut v = vec![big; width * height];
+        for &(x, y) in pixels {
+            v[(y as i64 - y0) as usize * width + (x as i64 - x0) as usize] = 0.0;
+        }
+        // Two chamfer passes (weights 3 and 4, divided by 3 at the end).
+        let (a, b) = (3.0f32, 4.0f32);
+        for y in 0..height {
+            for x in 0..width {
+                let i = y * width + x;
+                let mut d = v[i];
+                if x > 0 {
+                    d = d.min(v[i - 1] + a);
+                }
+                if y > 0 {
+                    d = d.min(v[i - width] + a);
+                    if x > 0 {
+                        d = d.min(v[i - width - 1] + b);
+                    }
+                    if x + 1 < width {
+                        d = d.min(v[i - width + 1] + b);
+                    }
+                }
+                v[i] = d;
+            }
+        }
+        for y in (0..height).rev() {
+            for x in (0..width).rev() {
+                let i = y * width + x;
+                let mut d = v[i];
+                if x + 1 < width {
+                    d = d.min(v[i + 1] + a);
+                }
+                if y + 1 < height {
+                    d = d.min(v[i + width] + a);
+                    if x + 1 < width {
+                        d = d.min(v[i + width + 1] + b);
+                    }
+                    if x > 0 {
+                        d = d.min(v[i + width - 1] + b);
+                    }
+                }
+                v[i] = d;
+            }
+        }
+        for d in v.iter_mut() {
+            *d = (*d / 3.0).min(cap as f32);
+        }
+        Some(DistanceMap {
+            x0,
+            y0,
+            width,
+            height,
+            cap,
+            values: v,
+        })
+    }
+
+    fn at_pixel(&self, x: i64, y: i64) -> f64 {
+        let (cx, cy) = (x - self.x0, y - self.y0);
+        if cx < 0 || cy < 0 || cx >= self.width as i64 || cy >= self.height as i64 {
+            return self.cap;
+        }
+        self.values[cy as usize * self.width + cx as usize] as f64
+    }
+
+    /// The distance at sub-pixel `(u, v)` (bilinear) and its gradient.
+    pub fn at(&self, u: f64, v: f64) -> (f64, [f64; 2]) {
+        let (fx, fy) = (u.floor(), v.floor());
+        let (ax, ay) = (u - fx, v - fy);
+        let (x, y) = (fx as i64, fy as i64);
+        let (d00, d10, d01, d11) = (
+            self.at_pixel(x, y),
+            self.at_pixel(x + 1, y),
+            self.at_pixel(x, y + 1),
+            self.at_pixel(x + 1, y + 1),
+        );
+        let value = d00 * (1.0 - ax) * (1.0 - ay)
+            + d10 * ax * (1.0 - ay)
+            + d01 * (1.0 - ax) * ay
+            + d11 * ax * ay;
+        let gu = (d10 - d00) * (1.0 - ay) + (d11 - d01) * ay;
+        let gv = (d01 - d00) * (1.0 - ax) + (d11 - d10) * ax;
+        (value, [gu, gv])
+    }
+}
+
+/// The free-space term of one arm.
+#[derive(Debug, Clone)]
+pub struct FreeSpace<'a> {
+    /// The depth the camera saw.
+    pub depth: &'a DepthView<'a>,
+    /// Distance to the arm's silhouette.
+    pub map: DistanceMap,
+    /// Samples per capsule.
+    pub samples: usize,
+    /// A surface farther than the model by more than this (m) makes the sample free.
+    pub margin_m: f64,
+    /// One standard deviation (m).
+    pub sigma_m: f64,
+    /// Cauchy kernel scale (standard deviations).
+    pub kernel: f64,
+}
+
+impl Term for FreeSpace<'_> {
+    fn name(&self) -> &'static str {
+        "free_space"
+    }
+
+    fn len(&self) -> usize {
+        3 * self.samples
+    }
+
+    fn evaluate(&self, pose: &ArmPose, shape: &ArmShape, out: &mut Residuals) {
+        let intr = &self.depth.intrinsics;
+        let (fx, fy) = (intr.fx as f64, intr.fy as f64);
+        for c in shape.capsules() {
+            let (a, b) = (pose.points[c.a], pose.points[c.b]);
+            for k in 0..self.samples {
+                let t = (k as f64 + 0.5) / self.samples as f64;
+                let axis = a + (b - a) * t;
+                let n = axis.norm();
+                let front = axis - axis * (c.radius / n.max(1e-9));
+                if front.z <= 1e-3 {
+                    out.zero();
+                    continue;
+                }
+                let [u, v] = project(intr, &front);
+                let seen = self.depth.aligned.meters(
+                    u.round() as i64,
+                    v.round() as i64,
+                    &self.depth.window,
+                );
+                let free = seen.is_some_and(|z| z > front.z + self.margin_m);
+                if !free {
+                    out.zero();
+                    continue;
+                }
+                let (d, g) = self.map.at(u, v);
+                let to_m = front.z / (fx * self.sigma_m);
+                let (r, dr) = cauchy(d * to_m, self.kernel);
+                out.push(r, || {
+                    let z2 = front.z * front.z;
+                    let grad = Vector3::new(
+                        g[0] * fx / front.z,
+                        g[1] * fy / front.z,
+                        -(g[0] * fx * front.x + g[1] * fy * front.y) / z2,
+                    ) * (dr * to_m)
+                        // to_m grows with the sample's depth.
+                        + Vector3::new(0.0, 0.0, dr * d / (fx * self.sigma_m));
+                    // front = c·(1 − ρ/|c|): ∂front/∂c = (1 − ρ/n)·I + ρ·c·cᵀ/n³ (symmetric).
+                    let grad = grad * (1.0 - c.radius / n)
+                        + axis * (c.radius * axis.dot(&grad) / (n * n * n));
+                    let mut row = pose.row(c.a, &(grad * (1.0 - t)));
+                    add_scaled(&mut row, &pose.row(c.b, &grad), t);
+                    row
+                });
+            }
+        }
+    }
+}

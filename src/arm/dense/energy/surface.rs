@@ -1,0 +1,56 @@
+//! Surface term: every arm point the camera saw lies on the model's surface.
+//!
+//! The residual of a point is its signed distance to the nearest capsule's surface, in units
+//! of [`Surface::sigma_m`], through the Cauchy kernel. Its derivative is analytic given the
+//! bones' ends: the distance to a segment moves with its nearest axis point
+//! `c = (1 − t)·a + t·b`, so `∂d/∂x = −nᵀ((1 − t)·∂a/∂x + t·∂b/∂x)` with `n` the unit vector
+//! from `c` to the point (`t` minimises the distance, so its own change drops out).
+
+use nalgebra::Vector3;
+
+use super::{cauchy, Residuals, Term};
+use crate::arm::dense::model::{add_scaled, ArmPose, NP};
+use crate::arm::dense::shape::ArmShape;
+
+/// The arm's points and how far from the surface they may lie.
+#[derive(Debug, Clone)]
+pub struct Surface {
+    /// Points on the arm (colour camera frame, m).
+    pub points: Vec<Vector3<f64>>,
+    /// One standard deviation of a point's distance to the model (m): depth noise plus how far
+    /// a real arm's surface departs from a capsule.
+    pub sigma_m: f64,
+    /// The Cauchy kernel's scale (in standard deviations).
+    pub kernel: f64,
+}
+
+impl Term for Surface {
+    fn name(&self) -> &'static str {
+        "surface"
+    }
+
+    fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    fn evaluate(&self, pose: &ArmPose, shape: &ArmShape, out: &mut Residuals) {
+        let capsules = shape.capsules();
+        for p in &self.points {
+            let near = shape.nearest(pose, p);
+            let (v, dv) = cauchy(near.distance / self.sigma_m, self.kernel);
+            out.push(v, || {
+                let off = p - near.axis_point;
+                let len = off.norm();
+                if len < 1e-12 {
+                    return [0.0; NP];
+                }
+                let n = off / len;
+                let c = capsules[near.capsule];
+                let g = -n * (dv / self.sigma_m);
+                let mut row = pose.row(c.a, &(g * (1.0 - near.t)));
+                add_scaled(&mut row, &pose.row(c.b, &g), near.t);
+                row
+            });
+        }
+    }
+}

@@ -1,0 +1,350 @@
+//! The dense estimator (`--arm-fit dense`, the default): the arm fitted to its own depth.
+//!
+//! The pose model's 2-D elbow of a forearm pointing at the camera is a guess (13–24 px off at
+//! 480 px), and an estimator that keeps each joint on its keypoint's viewing ray inherits it.
+//! But the camera sees far more of the arm than its keypoints: the front of the upper arm, the
+//! foreshortened forearm, the hand. This estimator fits an articulated three-capsule arm to all
+//! of those depth pixels, and lets the 2-D keypoints only guide it:
+//!
+//! 1. [`crate::arm::segment`] grows the arm's depth pixels from the 2-D skeleton, and
+//!    [`points`] drops the torso beside the shoulder and thins them;
+//! 2. [`shape`] sizes the capsules from the subject's segment lengths, and [`calibrate`] from
+//!    the width of the arm's silhouette once the session has measured it;
+//! 3. [`model`] maps the parameters (shoulder centre, q1…q4, lengths) to the joints;
+//! 4. [`energy`] holds the terms — surface, free space, keypoints, lengths, limits, temporal,
+//!    shoulder — each its own file;
+//! 5. [`solver`] minimises them with Levenberg–Marquardt, from the previous frame's solution
+//!    and from the rays estimator's placement (and from the lifted keypoints when there is no
+//!    previous frame), twice: the second round re-weights the keypoints the first round's arm
+//!    hides. The lowest cost wins.
+//!
+//! **Where q2 comes from**: [`DenseEstimator::estimate`] → the winning [`solver::Solution`]'s
+//! parameters place the joints ([`model::TorsoAnchor::points`]); the assessment then computes
+//! q1…q4 from those joints exactly as the fit's parameters hold them.
+//!
+//! When the arm shows too few depth pixels, the rays estimate is used as it is (its joints say
+//! so: measured or constrained, not fitted).
+
+pub mod calibrate;
+pub mod energy;
+pub mod model;
+pub mod points;
+pub mod shape;
+pub mod solver;
+
+#[cfg(test)]
+mod tests;
+
+use nalgebra::Vector3;
+use tracing::debug;
+
+use self::calibrate::WidthCalibration;
+use self::energy::{
+    DistanceMap, FreeSpace, KeypointTarget, Keypoints, Lengths, Limits, ShoulderAnchor, Surface,
+    Temporal, Term,
+};
+use self::model::{ArmPose, Params, TorsoAnchor, ELBOW, FORE, Q, SHOULDER, UPPER, WRIST};
+use self::shape::ArmShape;
+use self::solver::{solve, Solution, SolverOptions};
+use super::depth::surface_offset_m;
+use super::rays::RaysEstimator;
+use super::segment::{arm_points, ArmPoints, SegmentOptions};
+use super::subject::LengthSource;
+use super::{ArmEstimate, ArmEstimator, ArmFailure, ArmInput, DepthSource, Keypoint3d, Length};
+
+/// The dense fit's noise model and settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DenseOptions {
+    /// How the arm's pixels are grown.
+    pub segment: SegmentOptions,
+    /// At most this many arm points enter the surface term (evenly thinned).
+    pub max_points: usize,
+    /// Fewer arm points than this: the rays estimate is used.
+    pub min_points: usize,
+    /// Surface term: one standard deviation (m).
+    pub surface_sigma_m: f64,
+    /// Surface and free-space terms: Cauchy scale (standard deviations).
+    pub kernel: f64,
+    /// Free space: samples per capsule.
+    pub free_space_samples: usize,
+    /// Free space: the margin (m) behind the model before a surface counts as seen past it.
+    pub free_space_margin_m: f64,
+    /// Free space: one standard deviation (m).
+    pub free_space_sigma_m: f64,
+    /// Keypoints: one standard deviation (m at the joint's depth).
+    pub keypoint_sigma_m: f64,
+    /// Keypoints: relative weight of a keypoint the model hides.
+    pub hidden_weight: f64,
+    /// Lengths: standard deviation of a measured or side-on length (m).
+    pub calibrated_length_sigma_m: f64,
+    /// Lengths: of a length from the subject's height (m).
+    pub height_length_sigma_m: f64,
+    /// Lengths: of a default length (m).
+    pub default_length_sigma_m: f64,
+    /// Temporal: a joint's move in one frame (m).
+    pub temporal_sigma_m: f64,
+    /// Shoulder: how far across its viewing ray from the centre behind its keypoint (m).
+    pub shoulder_across_sigma_m: f64,
+    /// Shoulder: how far along its viewing ray (m).
+    pub shoulder_along_sigma_m: f64,
+    /// Hand: standard deviation of its extent, as a share of the forearm.
+    pub hand_sigma_share: f64,
+    /// The solver's limits.
+    pub solver: SolverOptions,
+}
+
+impl Default for DenseOptions {
+    fn default() -> Self {
+        DenseOptions {
+            segment: SegmentOptions::default(),
+            max_points: 200,
+            min_points: 30,
+            surface_sigma_m: 0.015,
+            kernel: 2.0,
+            free_space_samples: 6,
+            free_space_margin_m: 0.03,
+            free_space_sigma_m: 0.02,
+            keypoint_sigma_m: 0.04,
+            hidden_weight: 0.2,
+            calibrated_length_sigma_m: 0.01,
+            height_length_sigma_m: 0.025,
+            default_length_sigma_m: 0.03,
+            temporal_sigma_m: 0.05,
+            shoulder_across_sigma_m: 0.01,
+            shoulder_along_sigma_m: 0.05,
+            hand_sigma_share: 0.15,
+            solver: SolverOptions::default(),
+        }
+    }
+}
+
+/// The fitted joints of the previous frame.
+#[derive(Debug, Clone, Copy)]
+struct Previous {
+    x: Params,
+    joints: [Vector3<f64>; 3],
+}
+
+/// The dense estimator of one arm.
+#[derive(Debug, Clone, Default)]
+pub struct DenseEstimator {
+    options: DenseOptions,
+    rays: RaysEstimator,
+    previous: Option<Previous>,
+    widths: WidthCalibration,
+}
+
+impl DenseEstimator {
+    /// An estimator with `options`.
+    pub fn new(options: DenseOptions) -> Self {
+        DenseEstimator {
+            options,
+            ..Default::default()
+        }
+    }
+
+    fn length_sigma(&self, l: Length) -> f64 {
+        match l.source {
+            LengthSource::Measured | LengthSource::SideOn => self.options.calibrated_length_sigma_m,
+            LengthSource::Height => self.options.height_length_sigma_m,
+            LengthSource::Default => self.options.default_length_sigma_m,
+        }
+    }
+
+    /// The subject's arm shape now: proportional to the lengths until the silhouette has
+    /// been measured on enough frames.
+    pub fn shape(&self, input: &ArmInput) -> ArmShape {
+        let (upper, fore) = self.widths.radii();
+        ArmShape::of_lengths(input.upper_arm.m, input.forearm.m).with_widths(upper, fore)
+    }
+
+    /// The fit of this frame's arm to `points` (thinned arm points), from `starts` (shoulder,
+    /// elbow, wrist) and the previous frame's solution; `None` when no start could be solved.
+    pub fn fit(
+        &self,
+        input: &ArmInput,
+        arm: &ArmPoints,
+        points: &[Vector3<f64>],
+        starts: &[[Vector3<f64>; 3]],
+    ) -> Option<Solution> {
+        let o = &self.options;
+        let j = input.joints;
+        let lifted_shoulder = input.skeleton[j.shoulder].vector()?;
+        let anchor = TorsoAnchor {
+            points: input.skeleton.body_points(),
+            side: input.side,
+            up: input.up,
+        };
+        let shape = self.shape(input);
+        let surface = Surface {
+            points: points.to_vec(),
+            sigma_m: o.surface_sigma_m,
+            kernel: o.kernel,
+        };
+        let margin = (input.depth.intrinsics.fx as f64 * 0.15 / lifted_shoulder.z).ceil() as u32;
+        let free = FreeSpace {
+            depth: input.depth,
+            map: DistanceMap::new(&arm.pixels, margin.max(4))?,
+            samples: o.free_space_samples,
+            margin_m: o.free_space_margin_m,
+            sigma_m: o.free_space_sigma_m,
+            kernel: o.kernel,
+        };
+        let kp = |joint: crate::pose::Joint| {
+            let k = &input.body[joint];
+            k.is_present().then_some(KeypointTarget {
+                pixel: [k.x as f64, k.y as f64],
+                weight: 1.0,
+            })
+        };
+        let confidence = j.all().map(|joint| input.body[joint].confidence as f64);
+        let keypoints = Keypoints {
+            intrinsics: input.depth.intrinsics,
+            targets: j.all().map(kp),
+            sigma_m: o.keypoint_sigma_m,
+            hidden_weight: o.hidden_weight,
+        };
+        let hand = shape.hand_share * input.forearm.m;
+        let lengths = Lengths {
+            upper: (input.upper_arm.m, self.length_sigma(input.upper_arm)),
+            fore: (input.forearm.m, self.length_sigma(input.forearm)),
+            hand: (hand, o.hand_sigma_share * input.forearm.m),
+        };
+        let limits = Limits::default();
+        // The keypoint sees the shoulder's surface: the joint centre lies one upper-arm radius
+        // behind it (the capsule's end sphere), not the lifting's typical offset.
+        let ray = lifted_shoulder.normalize();
+        let shoulder = ShoulderAnchor {
+            centre: lifted_shoulder + ray * (shape.upper_radius - surface_offset_m(j.shoulder)),
+            across_sigma_m: o.shoulder_across_sigma_m,
+            along_sigma_m: o.shoulder_along_sigma_m,
+        };
+        let temporal = self.previous.map(|p| Temporal {
+            previous: p.joints,
+            sigma_m: o.temporal_sigma_m,
+        });
+        let mut x0s: Vec<Params> = self.previous.iter().map(|p| p.x).collect();
+        for [s, e, w] in starts {
+            if let Some(mut x) = anchor.params_of(s, e, w, hand, None) {
+                x[UPPER] = input.upper_arm.m;
+                x[FORE] = input.forearm.m;
+                x0s.push(x);
+            }
+        }
+        let mut best: Option<Solution> = None;
+        for x0 in x0s {
+            let Some(start) = ArmPose::new(&anchor, &x0, false) else {
+                continue;
+            };
+            let mut x = x0;
+            let mut pose = start;
+            let mut solution = None;
+            for _round in 0..2 {
+                let weighted = keypoints.weighted(&pose, &shape, confidence);
+                let mut terms: Vec<&dyn Term> =
+                    vec![&surface, &free, &weighted, &lengths, &limits, &shoulder];
+                if let Some(t) = &temporal {
+                    terms.push(t);
+                }
+                let Some(s) = solve(&terms, &anchor, &shape, &x, &o.solver) else {
+                    break;
+                };
+                x = s.x;
+                pose = s.pose.clone();
+                solution = Some(s);
+            }
+            if let Some(s) = solution {
+                if best.as_ref().is_none_or(|b| s.cost < b.cost) {
+                    best = Some(s);
+                }
+            }
+        }
+        best
+    }
+}
+
+impl ArmEstimator for DenseEstimator {
+    fn name(&self) -> &'static str {
+        "dense"
+    }
+
+    fn estimate(&mut self, input: &ArmInput) -> Result<ArmEstimate, ArmFailure> {
+        // Today's placement: a start of the fit, and the answer when the depth shows too little.
+        let rays = self.rays.estimate(input)?;
+        let arm = match arm_points(input.depth, input.body, input.side, &self.options.segment) {
+            Ok(a) if a.points.len() >= self.options.min_points => a,
+            Ok(a) => {
+                debug!(
+                    points = a.points.len(),
+                    "too few arm points; rays estimate used"
+                );
+                self.previous = None;
+                return Ok(rays);
+            }
+            Err(f) => {
+                debug!(reason = %f.reason, "no arm points; rays estimate used");
+                self.previous = None;
+                return Ok(rays);
+            }
+        };
+        let j = input.joints;
+        let mut starts = Vec::with_capacity(2);
+        if let [Some(s), Some(e), Some(w)] = rays.joints.map(|k| k.vector()) {
+            starts.push([s, e, w]);
+        }
+        if self.previous.is_none() {
+            if let [Some(s), Some(e), Some(w)] = j.all().map(|k| input.skeleton[k].vector()) {
+                starts.push([s, e, w]);
+            }
+        }
+        let other = match input.side {
+            crate::kinematics::Side::Right => crate::pose::Joint::LShoulder,
+            crate::kinematics::Side::Left => crate::pose::Joint::RShoulder,
+        };
+        let points = match starts.first() {
+            Some([s, e, _]) => points::fit_points(
+                &arm.points,
+                s,
+                e,
+                input.skeleton[other].vector().as_ref(),
+                self.shape(input).upper_radius,
+                self.options.max_points,
+            ),
+            None => return Ok(rays),
+        };
+        let Some(solution) = self.fit(input, &arm, &points, &starts) else {
+            self.previous = None;
+            return Ok(rays);
+        };
+        let prior = ArmShape::of_lengths(input.upper_arm.m, input.forearm.m);
+        self.widths
+            .observe(&solution.pose, &self.shape(input), &prior, &points);
+        let p = solution.pose.points;
+        self.previous = Some(Previous {
+            x: solution.x,
+            joints: [p[SHOULDER], p[ELBOW], p[WRIST]],
+        });
+        let mut joints = rays.joints;
+        for (k, point) in joints.iter_mut().zip([p[SHOULDER], p[ELBOW], p[WRIST]]) {
+            *k = Keypoint3d {
+                position: Some([point.x, point.y, point.z]),
+                source: DepthSource::Fitted,
+                samples: k.samples,
+            };
+        }
+        let covariance = solution.covariance.map(|c| {
+            let mut q = [[0.0; 4]; 4];
+            for (a, row) in q.iter_mut().enumerate() {
+                for (b, v) in row.iter_mut().enumerate() {
+                    *v = c[(Q + a, Q + b)];
+                }
+            }
+            q
+        });
+        Ok(ArmEstimate {
+            joints,
+            residual: Some(solution.cost),
+            covariance,
+        })
+    }
+}

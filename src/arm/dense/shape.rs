@@ -1,0 +1,138 @@
+//! The arm's shape: three capsules (upper arm, forearm, hand) around the model's bones, sized
+//! from the subject.
+//!
+//! Radii scale with the segment lengths, from anthropometric proportions: a relaxed upper-arm
+//! circumference of about 0.177 × stature and a forearm tapering from about 0.154 × stature to
+//! a wrist of about 0.097 × stature (NASA-STD-3000 / ANSUR means), against segment lengths of
+//! 0.186 and 0.146 × stature (Winter 2009, the same table as [`crate::arm::subject`]). So the
+//! upper arm's radius is about 0.15 of its length and the forearm's mean radius 0.14 of its
+//! length. The hand (Winter: 0.108 × stature long, palm about half of it) is a capsule from the
+//! wrist along the forearm, about 0.4 forearm lengths long (the fit adjusts it), with the forearm's radius (the palm is
+//! about 3 cm thick and 8 cm wide). Where the depth shows the arm's width, the radii come from
+//! the silhouette instead ([`ArmShape::with_widths`]).
+
+use nalgebra::Vector3;
+
+use super::model::{ArmPose, ELBOW, HAND, SHOULDER, WRIST};
+use crate::arm::segment::ArmSegment;
+
+/// Upper-arm radius as a share of its length.
+pub const UPPER_RADIUS_SHARE: f64 = 0.15;
+/// Forearm radius as a share of its length.
+pub const FORE_RADIUS_SHARE: f64 = 0.14;
+/// Hand capsule radius as a share of the forearm's length.
+pub const HAND_RADIUS_SHARE: f64 = 0.14;
+/// Hand capsule axis as a share of the forearm's length: the prior of the fit's hand length
+/// (between a fist, about 0.25, and an open hand, about 0.55).
+pub const HAND_SHARE: f64 = 0.4;
+
+/// One capsule of the model: the segment between two of the pose's points, and its radius.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Capsule {
+    /// Which arm segment.
+    pub segment: ArmSegment,
+    /// Index of the first end in [`ArmPose::points`].
+    pub a: usize,
+    /// Index of the second end.
+    pub b: usize,
+    /// Radius (m).
+    pub radius: f64,
+}
+
+/// Where a point is nearest the model's surface.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Nearest {
+    /// Index of the capsule.
+    pub capsule: usize,
+    /// Position of the nearest axis point between the capsule's ends (0 = `a`, 1 = `b`).
+    pub t: f64,
+    /// The nearest axis point.
+    pub axis_point: Vector3<f64>,
+    /// Signed distance to the surface (m, negative inside).
+    pub distance: f64,
+}
+
+/// The subject's arm shape.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmShape {
+    /// Upper-arm radius (m).
+    pub upper_radius: f64,
+    /// Forearm radius (m).
+    pub fore_radius: f64,
+    /// Hand radius (m).
+    pub hand_radius: f64,
+    /// Hand capsule axis as a share of the forearm (the fit's prior; the fit moves it).
+    pub hand_share: f64,
+}
+
+impl ArmShape {
+    /// The shape of an arm with these segment lengths (m), from the proportions above.
+    pub fn of_lengths(upper: f64, fore: f64) -> Self {
+        ArmShape {
+            upper_radius: UPPER_RADIUS_SHARE * upper,
+            fore_radius: FORE_RADIUS_SHARE * fore,
+            hand_radius: HAND_RADIUS_SHARE * fore,
+            hand_share: HAND_SHARE,
+        }
+    }
+
+    /// The same shape with the radii the silhouette measured, where it did.
+    pub fn with_widths(self, upper: Option<f64>, fore: Option<f64>) -> Self {
+        ArmShape {
+            upper_radius: upper.unwrap_or(self.upper_radius),
+            fore_radius: fore.unwrap_or(self.fore_radius),
+            hand_radius: fore.unwrap_or(self.hand_radius),
+            ..self
+        }
+    }
+
+    /// The three capsules.
+    pub fn capsules(&self) -> [Capsule; 3] {
+        [
+            Capsule {
+                segment: ArmSegment::UpperArm,
+                a: SHOULDER,
+                b: ELBOW,
+                radius: self.upper_radius,
+            },
+            Capsule {
+                segment: ArmSegment::Forearm,
+                a: ELBOW,
+                b: WRIST,
+                radius: self.fore_radius,
+            },
+            Capsule {
+                segment: ArmSegment::Hand,
+                a: WRIST,
+                b: HAND,
+                radius: self.hand_radius,
+            },
+        ]
+    }
+
+    /// The capsule whose surface is nearest `p`.
+    pub fn nearest(&self, pose: &ArmPose, p: &Vector3<f64>) -> Nearest {
+        let mut best: Option<Nearest> = None;
+        for (i, c) in self.capsules().iter().enumerate() {
+            let (a, b) = (pose.points[c.a], pose.points[c.b]);
+            let ab = b - a;
+            let len2 = ab.norm_squared();
+            let t = if len2 > 0.0 {
+                ((p - a).dot(&ab) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let axis_point = a + ab * t;
+            let distance = (p - axis_point).norm() - c.radius;
+            if best.is_none_or(|n| distance < n.distance) {
+                best = Some(Nearest {
+                    capsule: i,
+                    t,
+                    axis_point,
+                    distance,
+                });
+            }
+        }
+        best.expect("three capsules")
+    }
+}

@@ -1,0 +1,451 @@
+//! Each energy term on its own: its Jacobian against finite differences, and a known arm pose
+//! recovered from its own rendered depth by that term and the solver.
+
+use nalgebra::Vector3;
+
+use super::energy::*;
+use super::model::*;
+use super::shape::ArmShape;
+use super::solver::{solve, SolverOptions};
+use crate::arm::rays::ray_capsule;
+use crate::arm::{AlignedDepth, DepthView, DepthWindow};
+use crate::camera::{deproject_pixel_to_point, Intrinsics, PixelRect};
+use crate::kinematics::{BodyPoints, Side};
+
+const W: u32 = 200;
+const H: u32 = 160;
+
+fn intrinsics() -> Intrinsics {
+    Intrinsics::pinhole(W, H, 190.0)
+}
+
+/// A subject 1.6 m from the camera, facing it (B's x towards the camera).
+fn anchor() -> TorsoAnchor {
+    let v = |x, y, z| Some(Vector3::new(x, y, z));
+    TorsoAnchor {
+        points: BodyPoints {
+            neck: v(0.0, -0.25, 1.6),
+            mid_hip: v(0.0, 0.25, 1.6),
+            r_shoulder: v(-0.18, -0.23, 1.6),
+            l_shoulder: v(0.18, -0.23, 1.6),
+            ..Default::default()
+        },
+        side: Side::Right,
+        up: Vector3::new(0.0, -1.0, 0.0),
+    }
+}
+
+/// Upper arm a little abducted and flexed, elbow bent 80°, forearm towards the camera.
+fn truth() -> Params {
+    let r = f64::to_radians;
+    [
+        -0.18,
+        -0.23,
+        1.6,
+        r(20.0),
+        r(25.0),
+        r(15.0),
+        r(80.0),
+        0.30,
+        0.25,
+        0.10,
+    ]
+}
+
+fn shape() -> ArmShape {
+    ArmShape::of_lengths(0.30, 0.25)
+}
+
+/// Depth (mm) of the arm model at `x` in front of a wall at 2.2 m.
+fn render(x: &Params) -> Vec<u16> {
+    let pose = ArmPose::new(&anchor(), x, false).unwrap();
+    let intr = intrinsics();
+    let mut out = vec![0u16; (W * H) as usize];
+    for v in 0..H {
+        for u in 0..W {
+            let d = deproject_pixel_to_point(&intr, [u as f32, v as f32], 1.0);
+            let ray = Vector3::new(d[0] as f64, d[1] as f64, d[2] as f64).normalize();
+            let mut t_best = 2.2 / ray.z;
+            for c in shape().capsules() {
+                if let Some(t) = ray_capsule(&ray, &pose.points[c.a], &pose.points[c.b], c.radius) {
+                    t_best = t_best.min(t);
+                }
+            }
+            out[(v * W + u) as usize] = (t_best * ray.z * 1000.0).round() as u16;
+        }
+    }
+    out
+}
+
+fn view(data: &[u16]) -> DepthView<'_> {
+    DepthView {
+        aligned: AlignedDepth {
+            width: W,
+            height: H,
+            data,
+            scale: 0.001,
+            valid: PixelRect::whole(W, H),
+        },
+        intrinsics: intrinsics(),
+        window: DepthWindow::default(),
+    }
+}
+
+/// The arm's depth pixels (nearer than the wall) and their points.
+fn arm_pixels(data: &[u16]) -> (Vec<(u32, u32)>, Vec<Vector3<f64>>) {
+    let v = view(data);
+    let mut pixels = Vec::new();
+    let mut points = Vec::new();
+    for y in 0..H {
+        for x in 0..W {
+            let z = data[(y * W + x) as usize] as f64 / 1000.0;
+            if z < 2.1 {
+                pixels.push((x, y));
+                points.push(Vector3::from(v.deproject([x as f64, y as f64], z)));
+            }
+        }
+    }
+    (pixels, points)
+}
+
+fn perturbed() -> Params {
+    let mut x = truth();
+    let r = f64::to_radians;
+    x[0] += 0.02;
+    x[2] -= 0.03;
+    x[Q] += r(8.0);
+    x[Q + 1] -= r(10.0);
+    x[Q + 2] += r(10.0);
+    x[Q + 3] -= r(12.0);
+    x[UPPER] += 0.02;
+    x[FORE] -= 0.02;
+    x[HAND_LEN] += 0.02;
+    x
+}
+
+/// Largest joint position error (m) between two parameter vectors.
+fn joint_error(a: &Params, b: &Params) -> f64 {
+    let (pa, pb) = (anchor().points(a).unwrap(), anchor().points(b).unwrap());
+    (0..3).map(|k| (pa[k] - pb[k]).norm()).fold(0.0, f64::max)
+}
+
+/// Every row of `term` against central differences of its residuals.
+fn check_jacobian(term: &dyn Term, x: &Params) {
+    let a = anchor();
+    let s = shape();
+    let pose = ArmPose::new(&a, x, true).unwrap();
+    let mut out = Residuals::new(true);
+    term.evaluate(&pose, &s, &mut out);
+    assert_eq!(out.values.len(), term.len(), "{}", term.name());
+    let h = 1e-6;
+    for i in 0..NP {
+        let (mut hi, mut lo) = (*x, *x);
+        hi[i] += h;
+        lo[i] -= h;
+        let eval = |x: &Params| {
+            let p = ArmPose::new(&a, x, false).unwrap();
+            let mut o = Residuals::new(false);
+            term.evaluate(&p, &s, &mut o);
+            o.values
+        };
+        let (rh, rl) = (eval(&hi), eval(&lo));
+        for k in 0..out.values.len() {
+            let fd = (rh[k] - rl[k]) / (2.0 * h);
+            let an = out.rows[k][i];
+            assert!(
+                (fd - an).abs() <= 1e-4 * (1.0 + fd.abs()),
+                "{} residual {k} parameter {i}: analytic {an}, finite difference {fd}",
+                term.name()
+            );
+        }
+    }
+}
+
+fn surface_of(data: &[u16]) -> Surface {
+    let (_, points) = arm_pixels(data);
+    Surface {
+        points: points.into_iter().step_by(3).collect(),
+        sigma_m: 0.01,
+        kernel: 2.0,
+    }
+}
+
+#[test]
+fn surface_term_recovers_the_pose_from_its_own_depth() {
+    let data = render(&truth());
+    let surface = surface_of(&data);
+    assert!(
+        surface.points.len() > 120,
+        "{} points",
+        surface.points.len()
+    );
+    check_jacobian(&surface, &perturbed());
+    // The surface does not fix the lengths (a forearm pointing at the camera may continue
+    // behind itself unseen): they are the calibration's, held here at the truth's.
+    let lengths = Lengths {
+        upper: (0.30, 0.005),
+        fore: (0.25, 0.005),
+        hand: (0.10, 0.005),
+    };
+    let s = solve(
+        &[&surface, &lengths],
+        &anchor(),
+        &shape(),
+        &perturbed(),
+        &SolverOptions::default(),
+    )
+    .unwrap();
+
+    assert!(
+        joint_error(&s.x, &truth()) < 0.01,
+        "joints {:.3} m off",
+        joint_error(&s.x, &truth())
+    );
+    for k in 0..4 {
+        assert!(
+            (s.x[Q + k] - truth()[Q + k]).abs().to_degrees() < 2.0,
+            "q{}",
+            k + 1
+        );
+    }
+}
+
+#[test]
+fn free_space_term_is_zero_at_the_truth_and_pulls_the_arm_into_its_silhouette() {
+    let data = render(&truth());
+    let (pixels, _) = arm_pixels(&data);
+    let depth = view(&data);
+    let free = FreeSpace {
+        depth: &depth,
+        map: DistanceMap::new(&pixels, 30).unwrap(),
+        samples: 6,
+        margin_m: 0.03,
+        sigma_m: 0.01,
+        kernel: 2.0,
+    };
+    let cost = |x: &Params| {
+        let pose = ArmPose::new(&anchor(), x, false).unwrap();
+        let mut o = Residuals::new(false);
+        free.evaluate(&pose, &shape(), &mut o);
+        o.cost_from(0)
+    };
+    assert_eq!(cost(&truth()), 0.0);
+    // The arm swung sideways (abduction) and folded: much of it over the wall.
+    let mut x0 = truth();
+    x0[Q] += 25f64.to_radians();
+    x0[Q + 3] -= 30f64.to_radians();
+    assert!(cost(&x0) > 10.0, "cost {}", cost(&x0));
+    check_jacobian(&free, &x0);
+    // Free space alone leaves the depth along the rays open: hold the shoulder and lengths.
+    let hold = ShoulderAnchor {
+        centre: Vector3::new(-0.18, -0.23, 1.6),
+        across_sigma_m: 0.005,
+        along_sigma_m: 0.005,
+    };
+    let lengths = Lengths {
+        upper: (0.30, 0.005),
+        fore: (0.25, 0.005),
+        hand: (0.10, 0.005),
+    };
+    let s = solve(
+        &[&free, &hold, &lengths],
+        &anchor(),
+        &shape(),
+        &x0,
+        &Default::default(),
+    )
+    .unwrap();
+    // Inside the silhouette the term is satisfied: it brings the arm back towards the truth
+    // but (alone) not onto it.
+    assert!(
+        cost(&s.x) < 0.05 * cost(&x0),
+        "{} → {}",
+        cost(&x0),
+        cost(&s.x)
+    );
+    assert!(
+        (s.x[Q] - truth()[Q]).abs() < 0.75 * (x0[Q] - truth()[Q]).abs(),
+        "q1 {:.1}° → {:.1}°, truth {:.1}°",
+        x0[Q].to_degrees(),
+        s.x[Q].to_degrees(),
+        truth()[Q].to_degrees()
+    );
+}
+
+fn project(p: &Vector3<f64>) -> [f64; 2] {
+    let i = intrinsics();
+    let px = crate::camera::project_point_to_pixel(&i, [p.x as f32, p.y as f32, p.z as f32]);
+    [px[0] as f64, px[1] as f64]
+}
+
+#[test]
+fn keypoints_term_brings_the_joints_onto_their_keypoints() {
+    let pose = ArmPose::new(&anchor(), &truth(), false).unwrap();
+    let targets = [SHOULDER, ELBOW, WRIST].map(|k| {
+        Some(KeypointTarget {
+            pixel: project(&pose.points[k]),
+            weight: 1.0,
+        })
+    });
+    let term = Keypoints {
+        intrinsics: intrinsics(),
+        targets,
+        sigma_m: 0.01,
+        hidden_weight: 0.2,
+    };
+    check_jacobian(&term, &perturbed());
+    // Six residuals do not fix ten parameters: hold the lengths and the shoulder's depth.
+    let lengths = Lengths {
+        upper: (0.30, 0.002),
+        fore: (0.25, 0.002),
+        hand: (0.10, 0.002),
+    };
+    let depth = ShoulderAnchor {
+        centre: pose.points[SHOULDER],
+        across_sigma_m: 10.0,
+        along_sigma_m: 0.002,
+    };
+    let s = solve(
+        &[&term, &lengths, &depth],
+        &anchor(),
+        &shape(),
+        &perturbed(),
+        &Default::default(),
+    )
+    .unwrap();
+    let fitted = ArmPose::new(&anchor(), &s.x, false).unwrap();
+    for k in [SHOULDER, ELBOW, WRIST] {
+        let (a, b) = (project(&fitted.points[k]), targets[k].unwrap().pixel);
+        assert!(
+            (a[0] - b[0]).hypot(a[1] - b[1]) < 0.5,
+            "joint {k}: {a:?} vs {b:?}"
+        );
+    }
+}
+
+#[test]
+fn a_forearm_pointing_at_the_camera_hides_the_elbow() {
+    let a = anchor();
+    let s = shape();
+    let r = f64::to_radians;
+    // Upper arm down, forearm straight at the camera (B's x is −z of the camera here).
+    let at_camera = [-0.18, -0.23, 1.6, 0.0, 0.0, 0.0, r(90.0), 0.30, 0.25, 0.10];
+    let pose = ArmPose::new(&a, &at_camera, false).unwrap();
+    assert!(pose.points[WRIST].z < pose.points[ELBOW].z - 0.2);
+    // Both the elbow and the wrist are behind the hand; the shoulder is in plain view.
+    assert!(hidden(&pose, &s, ELBOW) && hidden(&pose, &s, WRIST));
+    assert!(!hidden(&pose, &s, SHOULDER));
+    // Hanging straight down, nothing hides anything.
+    let down = [-0.18, -0.23, 1.6, 0.0, 0.0, 0.0, 0.0, 0.30, 0.25, 0.10];
+    let pose = ArmPose::new(&a, &down, false).unwrap();
+    assert!(!(0..3).any(|k| hidden(&pose, &s, k)));
+}
+
+#[test]
+fn lengths_limits_temporal_and_shoulder_terms_pull_to_their_targets() {
+    let x0 = perturbed();
+    let lengths = Lengths {
+        upper: (0.31, 0.01),
+        fore: (0.24, 0.01),
+        hand: (0.10, 0.01),
+    };
+    let limits = Limits::default();
+    let prior = ArmPose::new(&anchor(), &truth(), false).unwrap();
+    let temporal = Temporal {
+        previous: [prior.points[0], prior.points[1], prior.points[2]],
+        sigma_m: 0.02,
+    };
+    let shoulder = ShoulderAnchor {
+        centre: Vector3::new(-0.17, -0.22, 1.62),
+        across_sigma_m: 0.01,
+        along_sigma_m: 0.03,
+    };
+    for t in [&lengths as &dyn Term, &limits, &temporal, &shoulder] {
+        check_jacobian(t, &x0);
+    }
+    // Each with the other held loosely (the solver wants as many residuals as parameters).
+    let loose_temporal = Temporal {
+        sigma_m: 1.0,
+        ..temporal
+    };
+    let s = solve(
+        &[&lengths, &loose_temporal],
+        &anchor(),
+        &shape(),
+        &x0,
+        &Default::default(),
+    )
+    .unwrap();
+    assert!((s.x[UPPER] - 0.31).abs() < 1e-3 && (s.x[FORE] - 0.24).abs() < 1e-3);
+    assert!((s.x[HAND_LEN] - 0.10).abs() < 1e-3);
+    let loose_lengths = Lengths {
+        upper: (0.31, 1.0),
+        fore: (0.24, 1.0),
+        hand: (0.10, 1.0),
+    };
+    let s = solve(
+        &[&temporal, &loose_lengths],
+        &anchor(),
+        &shape(),
+        &x0,
+        &Default::default(),
+    )
+    .unwrap();
+    assert!(
+        joint_error(&s.x, &truth()) < 1e-3,
+        "{}",
+        joint_error(&s.x, &truth())
+    );
+    let s = solve(
+        &[&shoulder, &lengths, &loose_temporal],
+        &anchor(),
+        &shape(),
+        &x0,
+        &Default::default(),
+    )
+    .unwrap();
+    assert!((s.pose.points[SHOULDER] - shoulder.centre).norm() < 1e-4);
+    // An elbow bent backwards returns to the range of motion.
+    let mut hyper = truth();
+    hyper[Q + 3] = -20f64.to_radians();
+    check_jacobian(&limits, &hyper);
+    let s = solve(
+        &[&limits, &lengths, &shoulder],
+        &anchor(),
+        &shape(),
+        &hyper,
+        &Default::default(),
+    )
+    .unwrap();
+    assert!(
+        s.x[Q + 3] > -0.5f64.to_radians(),
+        "q4 {}",
+        s.x[Q + 3].to_degrees()
+    );
+}
+
+#[test]
+fn the_covariance_shrinks_with_tighter_noise() {
+    let data = render(&truth());
+    let mut surface = surface_of(&data);
+    let lengths = Lengths {
+        upper: (0.30, 0.01),
+        fore: (0.25, 0.01),
+        hand: (0.10, 0.01),
+    };
+    let var = |s: &Surface| {
+        let sol = solve(
+            &[s, &lengths],
+            &anchor(),
+            &shape(),
+            &truth(),
+            &Default::default(),
+        )
+        .unwrap();
+        sol.covariance.unwrap()[(Q + 1, Q + 1)]
+    };
+    let loose = var(&surface);
+    surface.sigma_m /= 2.0;
+    let tight = var(&surface);
+    assert!(tight < 0.5 * loose, "{tight} vs {loose}");
+}
