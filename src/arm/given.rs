@@ -16,6 +16,7 @@ impl ArmEstimator for GivenEstimator {
             joints: input.joints.all().map(|j| input.skeleton[j]),
             residual: None,
             covariance: None,
+            elbow_visible: None,
         })
     }
 }

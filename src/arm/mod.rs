@@ -68,6 +68,9 @@ pub struct ArmEstimate {
     pub residual: Option<f64>,
     /// Covariance of q1…q4 (rad²) from the fit's normal matrix, when the fit constrained them.
     pub covariance: Option<[[f64; 4]; 4]>,
+    /// Whether the camera sees the elbow, when the estimator judged it (the fitted arm does
+    /// not hide it behind the forearm or hand).
+    pub elbow_visible: Option<bool>,
 }
 
 /// Why an arm could not be estimated: a per-frame status and its reason, never a run error.
@@ -96,4 +99,10 @@ pub trait ArmEstimator: Send {
     fn name(&self) -> &'static str;
     /// Places the arm's shoulder, elbow and wrist in this frame.
     fn estimate(&mut self, input: &ArmInput) -> Result<ArmEstimate, ArmFailure>;
+
+    /// Whether the subject model learns the segment lengths from the lifted keypoints before
+    /// this estimator runs (else from the estimate's joints where it saw the elbow).
+    fn learns_from_lifted(&self) -> bool {
+        true
+    }
 }

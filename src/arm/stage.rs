@@ -157,13 +157,18 @@ impl ArmStage {
         let slot = &mut self.arms[k];
         let joints = ArmJoints::of(slot.side);
         check_inputs(body, skeleton, joints)?;
-        let (s, e, w) = (
-            skeleton[joints.shoulder].vector(),
-            skeleton[joints.elbow].vector(),
-            skeleton[joints.wrist].vector(),
-        );
-        if let (Some(s), Some(e), Some(w)) = (s, e, w) {
-            slot.subject.observe(&s, &e, &w);
+        let given = skeleton[joints.elbow].source == DepthSource::Given;
+        // Keypoints measured in 3-D by the pose backend are used as they are.
+        let estimator: &mut dyn ArmEstimator = if given {
+            &mut slot.given
+        } else {
+            slot.fitted.as_mut()
+        };
+        let lifted = |j| skeleton[j].vector();
+        if estimator.learns_from_lifted() {
+            if let [Some(s), Some(e), Some(w)] = joints.all().map(lifted) {
+                slot.subject.observe(&s, &e, &w);
+            }
         }
         let input = ArmInput {
             side: slot.side,
@@ -175,14 +180,14 @@ impl ArmStage {
             forearm: slot.subject.forearm(),
             up: *up,
         };
-        // Keypoints measured in 3-D by the pose backend are used as they are.
-        let estimator: &mut dyn ArmEstimator =
-            if skeleton[joints.elbow].source == DepthSource::Given {
-                &mut slot.given
-            } else {
-                slot.fitted.as_mut()
-            };
         let estimate = estimator.estimate(&input)?;
+        // The fit's own joints, where it saw the elbow: a hidden elbow's place comes from the
+        // lengths themselves, so it must not teach them.
+        if !estimator.learns_from_lifted() && estimate.elbow_visible == Some(true) {
+            if let [Some(s), Some(e), Some(w)] = estimate.joints.map(|k| k.vector()) {
+                slot.subject.observe(&s, &e, &w);
+            }
+        }
         let staged = StagedArm {
             estimate,
             upper_arm: input.upper_arm,

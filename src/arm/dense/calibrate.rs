@@ -7,7 +7,9 @@
 //! ends (the shoulder's and the elbow's spheres), and their offset from the fitted axis *across*
 //! the viewing ray — which does not depend on how deep the fit put the axis, unlike the depth of
 //! the surface. Pixels sample a cylinder's silhouette uniformly across its width, so the
-//! offsets are uniform in `[0, r]` and their 90th percentile is `0.9·r`.
+//! offsets are uniform in `[0, r]` and their 90th percentile is `0.9·r`. The taper (the ratio
+//! of the two ends' radii) stays the proportions'; the silhouette scales it: each offset is
+//! divided by the proportional radius at its place along the segment.
 
 use nalgebra::Vector3;
 
@@ -22,7 +24,7 @@ const MAX_SAMPLES: usize = 301;
 const MIN_POINTS: usize = 15;
 /// A segment seen nearly end-on (its axis within 30° of the viewing ray) shows no width.
 const MIN_SINE: f64 = 0.5;
-/// Measured radii outside this range of the proportional one are discarded (a sleeve, the
+/// Measured widths outside this range of the proportional one are discarded (a sleeve, the
 /// torso next to the arm).
 const PLAUSIBLE: (f64, f64) = (0.6, 1.8);
 
@@ -33,15 +35,16 @@ pub struct WidthCalibration {
     fore: Vec<f64>,
 }
 
-/// One segment's radius (m) from this frame's points assigned to capsule `k`.
-fn segment_radius(
+/// How much wider than `prior` capsule `k` is in this frame's points (1 = as the proportions).
+fn segment_scale(
     pose: &ArmPose,
     shape: &ArmShape,
     points: &[Vector3<f64>],
     k: usize,
-    prior: f64,
+    prior: &ArmShape,
 ) -> Option<f64> {
     let c = shape.capsules()[k];
+    let expected = prior.capsules()[k];
     let (a, b) = (pose.points[c.a], pose.points[c.b]);
     let axis = (b - a).try_normalize(1e-9)?;
     let mut offsets: Vec<f64> = Vec::new();
@@ -51,7 +54,8 @@ fn segment_radius(
             continue;
         }
         let off = p - near.axis_point;
-        if off.norm() > 2.0 * prior {
+        let r = expected.radius_at(near.t);
+        if off.norm() > 2.0 * r {
             continue;
         }
         let ray = near.axis_point.normalize();
@@ -59,14 +63,14 @@ fn segment_radius(
         if across.norm() < MIN_SINE {
             continue;
         }
-        offsets.push(off.dot(&across.normalize()).abs());
+        offsets.push(off.dot(&across.normalize()).abs() / r);
     }
     if offsets.len() < MIN_POINTS {
         return None;
     }
     offsets.sort_by(f64::total_cmp);
-    let r = offsets[(offsets.len() * 9) / 10] / 0.9;
-    (r >= PLAUSIBLE.0 * prior && r <= PLAUSIBLE.1 * prior).then_some(r)
+    let s = offsets[(offsets.len() * 9) / 10] / 0.9;
+    (PLAUSIBLE.0..=PLAUSIBLE.1).contains(&s).then_some(s)
 }
 
 fn median(v: &[f64]) -> Option<f64> {
@@ -88,20 +92,22 @@ impl WidthCalibration {
         prior: &ArmShape,
         points: &[Vector3<f64>],
     ) {
-        for (k, list, p) in [
-            (0, &mut self.upper, prior.upper_radius),
-            (1, &mut self.fore, prior.fore_radius),
-        ] {
+        for (k, list) in [(0, &mut self.upper), (1, &mut self.fore)] {
             if list.len() < MAX_SAMPLES {
-                if let Some(r) = segment_radius(pose, shape, points, k, p) {
-                    list.push(r);
+                if let Some(s) = segment_scale(pose, shape, points, k, prior) {
+                    list.push(s);
                 }
             }
         }
     }
 
-    /// The session's upper-arm and forearm radii (m), once measured on enough frames.
-    pub fn radii(&self) -> (Option<f64>, Option<f64>) {
-        (median(&self.upper), median(&self.fore))
+    /// The session's upper-arm and forearm radii at their two ends (m), once measured on
+    /// enough frames; `prior` is the proportional shape the measurements scale.
+    pub fn radii(&self, prior: &ArmShape) -> (Option<(f64, f64)>, Option<(f64, f64)>) {
+        let scaled = |s: f64, r: (f64, f64)| (s * r.0, s * r.1);
+        (
+            median(&self.upper).map(|s| scaled(s, prior.upper_radius)),
+            median(&self.fore).map(|s| scaled(s, prior.fore_radius)),
+        )
     }
 }

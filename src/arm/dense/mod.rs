@@ -144,6 +144,12 @@ impl DenseEstimator {
     }
 
     fn length_sigma(&self, l: Length) -> f64 {
+        if let Some(v) = std::env::var("TMP_LEN_SIGMA")
+            .ok()
+            .and_then(|v| v.parse::<f64>().ok())
+        {
+            return v;
+        }
         match l.source {
             LengthSource::Measured | LengthSource::SideOn => self.options.calibrated_length_sigma_m,
             LengthSource::Height => self.options.height_length_sigma_m,
@@ -154,8 +160,9 @@ impl DenseEstimator {
     /// The subject's arm shape now: proportional to the lengths until the silhouette has
     /// been measured on enough frames.
     pub fn shape(&self, input: &ArmInput) -> ArmShape {
-        let (upper, fore) = self.widths.radii();
-        ArmShape::of_lengths(input.upper_arm.m, input.forearm.m).with_widths(upper, fore)
+        let prior = ArmShape::of_lengths(input.upper_arm.m, input.forearm.m);
+        let (upper, fore) = self.widths.radii(&prior);
+        prior.with_widths(upper, fore)
     }
 
     /// The fit of this frame's arm to `points` (thinned arm points), from `starts` (shoulder,
@@ -215,7 +222,7 @@ impl DenseEstimator {
         // behind it (the capsule's end sphere), not the lifting's typical offset.
         let ray = lifted_shoulder.normalize();
         let shoulder = ShoulderAnchor {
-            centre: lifted_shoulder + ray * (shape.upper_radius - surface_offset_m(j.shoulder)),
+            centre: lifted_shoulder + ray * (shape.upper_radius.0 - surface_offset_m(j.shoulder)),
             across_sigma_m: o.shoulder_across_sigma_m,
             along_sigma_m: o.shoulder_along_sigma_m,
         };
@@ -307,7 +314,7 @@ impl ArmEstimator for DenseEstimator {
                 s,
                 e,
                 input.skeleton[other].vector().as_ref(),
-                self.shape(input).upper_radius,
+                self.shape(input).upper_radius.0,
                 self.options.max_points,
             ),
             None => return Ok(rays),
@@ -316,6 +323,27 @@ impl ArmEstimator for DenseEstimator {
             self.previous = None;
             return Ok(rays);
         };
+        if std::env::var_os("TMP_DENSE_DUMP").is_some() {
+            let sh = self.shape(input);
+            let pts: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+            let j: Vec<[f64; 3]> = solution
+                .pose
+                .points
+                .iter()
+                .map(|p| [p.x, p.y, p.z])
+                .collect();
+            let r: Vec<[f64; 3]> = rays.joints.iter().filter_map(|k| k.position).collect();
+            let kp: Vec<[f32; 2]> = input
+                .joints
+                .all()
+                .iter()
+                .map(|&k| [input.body[k].x, input.body[k].y])
+                .collect();
+            eprintln!(
+                "DUMP {}",
+                serde_json::json!({"side": input.side.as_str(), "points": pts, "joints": j, "rays": r, "kp": kp, "radii": [sh.upper_radius.0, sh.upper_radius.1, sh.fore_radius.0, sh.fore_radius.1], "x": solution.x.to_vec(), "terms": solution.term_costs.iter().map(|(n,c)| format!("{n}={c:.1}")).collect::<Vec<_>>()})
+            );
+        }
         let prior = ArmShape::of_lengths(input.upper_arm.m, input.forearm.m);
         self.widths
             .observe(&solution.pose, &self.shape(input), &prior, &points);
@@ -341,10 +369,16 @@ impl ArmEstimator for DenseEstimator {
             }
             q
         });
+        let shape = self.shape(input);
         Ok(ArmEstimate {
             joints,
             residual: Some(solution.cost),
             covariance,
+            elbow_visible: Some(!energy::hidden(&solution.pose, &shape, ELBOW)),
         })
+    }
+
+    fn learns_from_lifted(&self) -> bool {
+        false
     }
 }

@@ -1,25 +1,28 @@
-//! The arm's shape: three capsules (upper arm, forearm, hand) around the model's bones, sized
-//! from the subject.
+//! The arm's shape: three tapered capsules (upper arm, forearm, hand) around the model's
+//! bones, sized from the subject.
 //!
-//! Radii scale with the segment lengths, from anthropometric proportions: a relaxed upper-arm
-//! circumference of about 0.177 × stature and a forearm tapering from about 0.154 × stature to
-//! a wrist of about 0.097 × stature (NASA-STD-3000 / ANSUR means), against segment lengths of
-//! 0.186 and 0.146 × stature (Winter 2009, the same table as [`crate::arm::subject`]). So the
-//! upper arm's radius is about 0.15 of its length and the forearm's mean radius 0.14 of its
-//! length. The hand (Winter: 0.108 × stature long, palm about half of it) is a capsule from the
-//! wrist along the forearm, about 0.4 forearm lengths long (the fit adjusts it), with the forearm's radius (the palm is
-//! about 3 cm thick and 8 cm wide). Where the depth shows the arm's width, the radii come from
-//! the silhouette instead ([`ArmShape::with_widths`]).
+//! A limb is thicker at its proximal end (the deltoid, the forearm's muscles below the elbow)
+//! than at its distal end, and a cylinder fitted to a cone tilts its axis: nearer the camera at
+//! the thick end, farther at the thin one — a few degrees of flexion. So each capsule's radius
+//! varies linearly from one end to the other. Radii scale with the segment lengths, from
+//! anthropometric proportions (circumferences as shares of stature, ANSUR-type means: about
+//! 0.19 at the axilla, 0.15 above the elbow, 0.154 below it, 0.097 at the wrist; segment
+//! lengths 0.186 and 0.146 of stature, Winter 2009, as in [`crate::arm::subject`]): radii of
+//! 0.16 and 0.13 of the upper arm's length at its ends, 0.17 and 0.105 of the forearm's. The
+//! hand (Winter: 0.108 × stature long, palm about half) is a capsule from the wrist along the
+//! forearm, about 0.4 forearm lengths long (the fit adjusts it), with the wrist's radius plus a
+//! third (the palm is about 3 cm thick and 8 cm wide). Where the depth shows the arm's width,
+//! the radii come from the silhouette instead ([`ArmShape::with_widths`]).
 
 use nalgebra::Vector3;
 
 use super::model::{ArmPose, ELBOW, HAND, SHOULDER, WRIST};
 use crate::arm::segment::ArmSegment;
 
-/// Upper-arm radius as a share of its length.
-pub const UPPER_RADIUS_SHARE: f64 = 0.15;
-/// Forearm radius as a share of its length.
-pub const FORE_RADIUS_SHARE: f64 = 0.14;
+/// Upper-arm radius at the shoulder and at the elbow, as shares of its length.
+pub const UPPER_RADIUS_SHARE: (f64, f64) = (0.16, 0.13);
+/// Forearm radius at the elbow and at the wrist, as shares of its length.
+pub const FORE_RADIUS_SHARE: (f64, f64) = (0.17, 0.105);
 /// Hand capsule radius as a share of the forearm's length.
 pub const HAND_RADIUS_SHARE: f64 = 0.14;
 /// Hand capsule axis as a share of the forearm's length: the prior of the fit's hand length
@@ -35,8 +38,20 @@ pub struct Capsule {
     pub a: usize,
     /// Index of the second end.
     pub b: usize,
-    /// Radius (m).
-    pub radius: f64,
+    /// Radius (m) at `a` and at `b`.
+    pub radius: (f64, f64),
+}
+
+impl Capsule {
+    /// The radius at `t` between the ends (0 = `a`, 1 = `b`).
+    pub fn radius_at(&self, t: f64) -> f64 {
+        self.radius.0 + (self.radius.1 - self.radius.0) * t
+    }
+
+    /// The larger end radius.
+    pub fn max_radius(&self) -> f64 {
+        self.radius.0.max(self.radius.1)
+    }
 }
 
 /// Where a point is nearest the model's surface.
@@ -48,17 +63,18 @@ pub struct Nearest {
     pub t: f64,
     /// The nearest axis point.
     pub axis_point: Vector3<f64>,
-    /// Signed distance to the surface (m, negative inside).
+    /// Signed distance to the surface (m, negative inside): from the nearest axis point, less
+    /// the radius there.
     pub distance: f64,
 }
 
 /// The subject's arm shape.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ArmShape {
-    /// Upper-arm radius (m).
-    pub upper_radius: f64,
-    /// Forearm radius (m).
-    pub fore_radius: f64,
+    /// Upper-arm radius at the shoulder and at the elbow (m).
+    pub upper_radius: (f64, f64),
+    /// Forearm radius at the elbow and at the wrist (m).
+    pub fore_radius: (f64, f64),
     /// Hand radius (m).
     pub hand_radius: f64,
     /// Hand capsule axis as a share of the forearm (the fit's prior; the fit moves it).
@@ -69,19 +85,20 @@ impl ArmShape {
     /// The shape of an arm with these segment lengths (m), from the proportions above.
     pub fn of_lengths(upper: f64, fore: f64) -> Self {
         ArmShape {
-            upper_radius: UPPER_RADIUS_SHARE * upper,
-            fore_radius: FORE_RADIUS_SHARE * fore,
+            upper_radius: (UPPER_RADIUS_SHARE.0 * upper, UPPER_RADIUS_SHARE.1 * upper),
+            fore_radius: (FORE_RADIUS_SHARE.0 * fore, FORE_RADIUS_SHARE.1 * fore),
             hand_radius: HAND_RADIUS_SHARE * fore,
             hand_share: HAND_SHARE,
         }
     }
 
-    /// The same shape with the radii the silhouette measured, where it did.
-    pub fn with_widths(self, upper: Option<f64>, fore: Option<f64>) -> Self {
+    /// The same shape with the radii the silhouette measured, where it did (each segment's
+    /// radius at its two ends).
+    pub fn with_widths(self, upper: Option<(f64, f64)>, fore: Option<(f64, f64)>) -> Self {
         ArmShape {
             upper_radius: upper.unwrap_or(self.upper_radius),
             fore_radius: fore.unwrap_or(self.fore_radius),
-            hand_radius: fore.unwrap_or(self.hand_radius),
+            hand_radius: fore.map_or(self.hand_radius, |f| f.1 * 4.0 / 3.0),
             ..self
         }
     }
@@ -105,7 +122,7 @@ impl ArmShape {
                 segment: ArmSegment::Hand,
                 a: WRIST,
                 b: HAND,
-                radius: self.hand_radius,
+                radius: (self.hand_radius, self.hand_radius),
             },
         ]
     }
@@ -123,7 +140,7 @@ impl ArmShape {
                 0.0
             };
             let axis_point = a + ab * t;
-            let distance = (p - axis_point).norm() - c.radius;
+            let distance = (p - axis_point).norm() - c.radius_at(t);
             if best.is_none_or(|n| distance < n.distance) {
                 best = Some(Nearest {
                     capsule: i,

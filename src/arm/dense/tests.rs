@@ -7,7 +7,6 @@ use super::energy::*;
 use super::model::*;
 use super::shape::ArmShape;
 use super::solver::{solve, SolverOptions};
-use crate::arm::rays::ray_capsule;
 use crate::arm::{AlignedDepth, DepthView, DepthWindow};
 use crate::camera::{deproject_pixel_to_point, Intrinsics, PixelRect};
 use crate::kinematics::{BodyPoints, Side};
@@ -60,18 +59,23 @@ fn shape() -> ArmShape {
 fn render(x: &Params) -> Vec<u16> {
     let pose = ArmPose::new(&anchor(), x, false).unwrap();
     let intr = intrinsics();
+    let s = shape();
     let mut out = vec![0u16; (W * H) as usize];
     for v in 0..H {
         for u in 0..W {
             let d = deproject_pixel_to_point(&intr, [u as f32, v as f32], 1.0);
             let ray = Vector3::new(d[0] as f64, d[1] as f64, d[2] as f64).normalize();
-            let mut t_best = 2.2 / ray.z;
-            for c in shape().capsules() {
-                if let Some(t) = ray_capsule(&ray, &pose.points[c.a], &pose.points[c.b], c.radius) {
-                    t_best = t_best.min(t);
+            // Sphere tracing of the model's own (tapered) surface, in front of the wall.
+            let wall = 2.2 / ray.z;
+            let mut t = 0.5;
+            while t < wall {
+                let d = s.nearest(&pose, &(ray * t)).distance;
+                if d < 1e-6 {
+                    break;
                 }
+                t += d * 0.9;
             }
-            out[(v * W + u) as usize] = (t_best * ray.z * 1000.0).round() as u16;
+            out[(v * W + u) as usize] = (t.min(wall) * ray.z * 1000.0).round() as u16;
         }
     }
     out
@@ -263,8 +267,10 @@ fn free_space_term_is_zero_at_the_truth_and_pulls_the_arm_into_its_silhouette() 
         cost(&x0),
         cost(&s.x)
     );
+    // (Alone it only needs the model inside the silhouette: the rest of the way is the
+    // surface term's.)
     assert!(
-        (s.x[Q] - truth()[Q]).abs() < 0.75 * (x0[Q] - truth()[Q]).abs(),
+        (s.x[Q] - truth()[Q]).abs() < (x0[Q] - truth()[Q]).abs() - 3f64.to_radians(),
         "q1 {:.1}° → {:.1}°, truth {:.1}°",
         x0[Q].to_degrees(),
         s.x[Q].to_degrees(),

@@ -240,6 +240,7 @@ impl ArmEstimator for RaysEstimator {
             joints,
             residual,
             covariance: None,
+            elbow_visible: None,
         })
     }
 }

@@ -166,7 +166,8 @@ impl Term for FreeSpace<'_> {
                 let t = (k as f64 + 0.5) / self.samples as f64;
                 let axis = a + (b - a) * t;
                 let n = axis.norm();
-                let front = axis - axis * (c.radius / n.max(1e-9));
+                let radius = c.radius_at(t);
+                let front = axis - axis * (radius / n.max(1e-9));
                 if front.z <= 1e-3 {
                     out.zero();
                     continue;
@@ -195,8 +196,8 @@ impl Term for FreeSpace<'_> {
                         // to_m grows with the sample's depth.
                         + Vector3::new(0.0, 0.0, dr * d / (fx * self.sigma_m));
                     // front = c·(1 − ρ/|c|): ∂front/∂c = (1 − ρ/n)·I + ρ·c·cᵀ/n³ (symmetric).
-                    let grad = grad * (1.0 - c.radius / n)
-                        + axis * (c.radius * axis.dot(&grad) / (n * n * n));
+                    let grad =
+                        grad * (1.0 - radius / n) + axis * (radius * axis.dot(&grad) / (n * n * n));
                     let mut row = pose.row(c.a, &(grad * (1.0 - t)));
                     add_scaled(&mut row, &pose.row(c.b, &grad), t);
                     row

@@ -53,10 +53,10 @@ pub fn hidden(pose: &ArmPose, shape: &ArmShape, k: usize) -> bool {
     let own = capsules
         .iter()
         .filter(|c| c.a == k || c.b == k)
-        .map(|c| c.radius)
+        .map(|c| c.max_radius())
         .fold(0.0, f64::max);
     capsules.iter().any(|c| {
-        ray_capsule(&ray, &pose.points[c.a], &pose.points[c.b], c.radius)
+        ray_capsule(&ray, &pose.points[c.a], &pose.points[c.b], c.max_radius())
             .is_some_and(|t| t < range - own - HIDDEN_BY_M)
     })
 }

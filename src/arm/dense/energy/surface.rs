@@ -2,9 +2,10 @@
 //!
 //! The residual of a point is its signed distance to the nearest capsule's surface, in units
 //! of [`Surface::sigma_m`], through the Cauchy kernel. Its derivative is analytic given the
-//! bones' ends: the distance to a segment moves with its nearest axis point
-//! `c = (1 − t)·a + t·b`, so `∂d/∂x = −nᵀ((1 − t)·∂a/∂x + t·∂b/∂x)` with `n` the unit vector
-//! from `c` to the point (`t` minimises the distance, so its own change drops out).
+//! bones' ends: the distance `d = |p − c(t)| − r(t)` to a tapered segment moves with its
+//! nearest axis point `c = (1 − t)·a + t·b`, so
+//! `∂d/∂x = −nᵀ((1 − t)·∂a/∂x + t·∂b/∂x) − (r_b − r_a)·∂t/∂x` with `n` the unit vector from `c`
+//! to the point (`t` minimises `|p − c|`, so it enters only through the taper).
 
 use nalgebra::Vector3;
 
@@ -46,9 +47,23 @@ impl Term for Surface {
                 }
                 let n = off / len;
                 let c = capsules[near.capsule];
-                let g = -n * (dv / self.sigma_m);
+                let scale = dv / self.sigma_m;
+                let g = -n * scale;
                 let mut row = pose.row(c.a, &(g * (1.0 - near.t)));
                 add_scaled(&mut row, &pose.row(c.b, &g), near.t);
+                let taper = c.radius.1 - c.radius.0;
+                if taper != 0.0 && near.t > 0.0 && near.t < 1.0 {
+                    // t = (p − a)·u / |u|², u = b − a.
+                    let (a, b) = (pose.points[c.a], pose.points[c.b]);
+                    let u = b - a;
+                    let l2 = u.norm_squared();
+                    let pa = p - a;
+                    let dt_da = (-(u + pa) + u * (2.0 * near.t)) / l2;
+                    let dt_db = (pa - u * (2.0 * near.t)) / l2;
+                    let k = -taper * scale;
+                    add_scaled(&mut row, &pose.row(c.a, &dt_da), k);
+                    add_scaled(&mut row, &pose.row(c.b, &dt_db), k);
+                }
                 row
             });
         }
