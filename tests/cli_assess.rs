@@ -8,7 +8,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use foxglove::messages::{
-    CameraCalibration, CompressedImage, FrameTransforms, RawImage, SceneUpdate,
+    CameraCalibration, CompressedImage, FrameTransforms, PointCloud, RawImage, SceneUpdate,
 };
 use foxglove::Decode;
 
@@ -504,4 +504,45 @@ fn subject_lengths_come_with_their_source() {
     assert!(!bad.status.success());
     let err = String::from_utf8_lossy(&bad.stderr);
     assert!(err.contains("--subject-height = 0.3 m is outside"), "{err}");
+}
+
+/// The dense fit logs what it saw: a point cloud per assessed arm, in the colour camera frame,
+/// with every point coloured as one of the three segments and lying in front of the camera near
+/// the arm's logged joints; and the first-order σ of r and l per direction.
+#[test]
+fn the_dense_fit_logs_its_points_by_segment_and_the_sigmas_of_r_and_l() {
+    use manipulens::arm::segment::ArmSegment;
+    use manipulens::sink::foxglove_msgs::segment_color;
+    let (_, log) = assess_range("cloud.mcap", "0:12");
+    let clouds = &log["/arm/right/points"];
+    let assessed: Vec<serde_json::Value> = log["/arm/right/assessment"]
+        .iter()
+        .map(|(_, d)| json(d))
+        .filter(|a| a["status"] == "assessed")
+        .collect();
+    assert!(!clouds.is_empty() && clouds.len() <= 12);
+    let colours = [ArmSegment::UpperArm, ArmSegment::Forearm, ArmSegment::Hand].map(segment_color);
+    for (_, data) in clouds {
+        let c = PointCloud::decode(&data[..]).unwrap();
+        assert_eq!(c.frame_id, "camera_color");
+        assert_eq!(c.point_stride, 16);
+        let n = c.data.len() / 16;
+        assert!((30..=200).contains(&n), "{n} points");
+        for p in c.data.chunks_exact(16) {
+            let f = |i: usize| f32::from_le_bytes(p[i..i + 4].try_into().unwrap());
+            assert!(f(8) > 0.2 && f(8) < 10.0, "depth {}", f(8));
+            assert!(colours.contains(&[p[12], p[13], p[14], p[15]]));
+        }
+    }
+    for a in &assessed {
+        assert_eq!(a["elbow_depth"], "fitted");
+        for h in [3, 6, 9] {
+            let (sr, sl) = (&a[format!("sigma_r_h{h}")], &a[format!("sigma_l_h{h}")]);
+            assert!(
+                sl.as_f64().is_some_and(|v| v.is_finite() && v >= 0.0),
+                "{a}"
+            );
+            assert!(sr.is_null() || sr.as_f64().is_some_and(|v| v >= 0.0));
+        }
+    }
 }

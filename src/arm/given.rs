@@ -17,6 +17,7 @@ impl ArmEstimator for GivenEstimator {
             residual: None,
             covariance: None,
             elbow_visible: None,
+            cloud: None,
         })
     }
 }

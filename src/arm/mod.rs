@@ -59,8 +59,18 @@ pub struct ArmInput<'a> {
     pub up: Vector3<f64>,
 }
 
+/// The depth points a fit used, each with the arm segment it was assigned to (for the log:
+/// what the fit saw).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ArmCloud {
+    /// Colour camera frame (m).
+    pub points: Vec<[f32; 3]>,
+    /// The segment of each point.
+    pub segments: Vec<segment::ArmSegment>,
+}
+
 /// What an estimator found: the arm's joints with their provenance.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ArmEstimate {
     /// Shoulder, elbow and wrist (colour camera frame).
     pub joints: [Keypoint3d; 3],
@@ -71,6 +81,8 @@ pub struct ArmEstimate {
     /// Whether the camera sees the elbow, when the estimator judged it (the fitted arm does
     /// not hide it behind the forearm or hand).
     pub elbow_visible: Option<bool>,
+    /// The points the fit used, when a dense fit ran.
+    pub cloud: Option<std::sync::Arc<ArmCloud>>,
 }
 
 /// Why an arm could not be estimated: a per-frame status and its reason, never a run error.

@@ -96,7 +96,7 @@ struct ArmSlot {
 }
 
 /// An arm placed in this frame, with the subject's lengths at the time.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct StagedArm {
     /// The estimator's result (already written into the skeleton).
     pub estimate: ArmEstimate,
@@ -181,22 +181,21 @@ impl ArmStage {
             up: *up,
         };
         let estimate = estimator.estimate(&input)?;
-        // The fit's own joints, where it saw the elbow: a hidden elbow's place comes from the
-        // lengths themselves, so it must not teach them.
+        // The fit's own joints, where it saw the elbow with the whole arm across the view.
         if !estimator.learns_from_lifted() && estimate.elbow_visible == Some(true) {
             if let [Some(s), Some(e), Some(w)] = estimate.joints.map(|k| k.vector()) {
-                slot.subject.observe(&s, &e, &w);
+                slot.subject.observe_spread(&s, &e, &w);
             }
         }
-        let staged = StagedArm {
-            estimate,
-            upper_arm: input.upper_arm,
-            forearm: input.forearm,
-        };
+        let (upper_arm, forearm) = (input.upper_arm, input.forearm);
         for (j, k3) in joints.all().into_iter().zip(estimate.joints) {
             skeleton[j] = k3;
         }
-        Ok(staged)
+        Ok(StagedArm {
+            estimate,
+            upper_arm,
+            forearm,
+        })
     }
 }
 

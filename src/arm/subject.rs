@@ -127,6 +127,12 @@ impl Length {
     }
 }
 
+/// Whether segment `a`–`b` lies within about 27° of the image plane.
+fn side_on(a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
+    let d = b - a;
+    d.z.abs() <= 0.5 * d.x.hypot(d.y)
+}
+
 impl ArmSubject {
     /// A subject with what the user told about it.
     pub fn new(priors: SubjectPriors) -> Self {
@@ -139,10 +145,6 @@ impl ArmSubject {
     /// Learns from this frame's measured shoulder, elbow and wrist (camera frame): each segment
     /// seen side-on adds its length.
     pub fn observe(&mut self, shoulder: &Vector3<f64>, elbow: &Vector3<f64>, wrist: &Vector3<f64>) {
-        let side_on = |a: &Vector3<f64>, b: &Vector3<f64>| {
-            let d = b - a;
-            d.z.abs() <= 0.5 * d.x.hypot(d.y)
-        };
         if side_on(shoulder, elbow) {
             self.upper.add(
                 (elbow - shoulder).norm(),
@@ -153,6 +155,20 @@ impl ArmSubject {
         if side_on(elbow, wrist) {
             self.fore
                 .add((wrist - elbow).norm(), FOREARM_RANGE.0, FOREARM_RANGE.1);
+        }
+    }
+
+    /// Learns from a fitted arm only when the whole arm lies across the view (both segments
+    /// side-on): a forearm pointing at the camera hides the elbow, whose place then comes from
+    /// the lengths themselves and must not teach them.
+    pub fn observe_spread(
+        &mut self,
+        shoulder: &Vector3<f64>,
+        elbow: &Vector3<f64>,
+        wrist: &Vector3<f64>,
+    ) {
+        if side_on(shoulder, elbow) && side_on(elbow, wrist) {
+            self.observe(shoulder, elbow, wrist);
         }
     }
 

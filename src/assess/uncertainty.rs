@@ -26,6 +26,32 @@ pub struct RadiusSigmas {
     pub sigma_l: f64,
 }
 
+/// σ_r and σ_l along every direction of `options`, for an assessed arm whose joint angles
+/// have covariance `cov_q` (rad², q1…q4, e.g. the dense fit's); `None` when some direction's
+/// radii cannot be evaluated (then no σ is logged for the frame).
+pub fn direction_sigmas(
+    assessed: &super::AssessedArm,
+    side: crate::kinematics::Side,
+    options: &super::AssessOptions,
+    cov_q: &[[f64; 4]; 4],
+) -> Option<Vec<RadiusSigmas>> {
+    let arm = ArmModel {
+        side,
+        upper: assessed.lengths_m.0,
+        fore: assessed.lengths_m.1,
+    };
+    let cov = Matrix4::from_fn(|i, j| cov_q[i][j]);
+    let to_b = assessed.torso_rotation.inverse() * assessed.assessment_rotation;
+    options
+        .directions
+        .iter()
+        .map(|d| {
+            let nu_b = to_b * Vector3::from(d.vector_a);
+            radius_sigmas(&arm, options.model, &assessed.assessment.q, &nu_b, &cov).ok()
+        })
+        .collect()
+}
+
 /// r and l along `nu_b` (unit, torso frame B) at configuration `q`.
 pub fn radii_at(
     arm: &ArmModel,

@@ -6,6 +6,7 @@ use std::borrow::Cow;
 use super::summary::ArmTally;
 use super::{AssessConfig, PipelineError};
 use crate::arm::{AlignedDepth, ArmFailure, ArmStage, DepthView, DepthWindow, Skeleton3d};
+use crate::assess::uncertainty::direction_sigmas;
 use crate::assess::ArmAssessor;
 use crate::camera::{AlignContext, AlignMethod, CameraError, PixelRect};
 use crate::kinematics::Side;
@@ -102,6 +103,7 @@ impl<'c> FrameStages<'c> {
                     record.arms.push(ArmOutcome {
                         record: r,
                         geometry: None,
+                        cloud: None,
                     });
                 }
                 self.set_status(&mut record, Status::NoPerson, reason);
@@ -254,6 +256,7 @@ impl<'c> FrameStages<'c> {
         let failed = |f: ArmFailure| ArmOutcome {
             record: ArmRecord::failed(index, side, f.status, f.reason),
             geometry: None,
+            cloud: None,
         };
         let staged = match self.arms.estimate(k, body, skeleton, depth, up) {
             Ok(s) => s,
@@ -270,12 +273,17 @@ impl<'c> FrameStages<'c> {
             camera_m: skeleton[j].position,
             depth: skeleton[j].source,
         });
+        let sigmas = staged
+            .estimate
+            .covariance
+            .and_then(|c| direction_sigmas(&a, side, &self.config.assess, &c));
         let numbers = ArmNumbers::new(
             &a.assessment,
             &a.angles,
             self.config.assess.model,
             a.lengths_m,
             joints,
+            sigmas.as_deref(),
         );
         ArmOutcome {
             record: ArmRecord {
@@ -291,6 +299,7 @@ impl<'c> FrameStages<'c> {
                 torso_rotation: a.torso_rotation,
                 assessment_rotation: a.assessment_rotation,
             }),
+            cloud: staged.estimate.cloud,
         }
     }
 }

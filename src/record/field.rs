@@ -67,6 +67,14 @@ pub fn r(label: &str) -> String {
 pub fn l(label: &str) -> String {
     format!("l_{label}")
 }
+/// First-order standard deviation of r from the arm fit's covariance: `sigma_r_h3`.
+pub fn sigma_r(label: &str) -> String {
+    format!("sigma_r_{label}")
+}
+/// First-order standard deviation of l from the arm fit's covariance: `sigma_l_h3`.
+pub fn sigma_l(label: &str) -> String {
+    format!("sigma_l_{label}")
+}
 /// δr is infinite (r = 0): `delta_r_h3_infinite`.
 pub fn delta_r_infinite(label: &str) -> String {
     format!("delta_r_{label}_infinite")

@@ -27,6 +27,8 @@ pub struct ArmOutcome {
     pub record: ArmRecord,
     /// Its geometry, when assessed.
     pub geometry: Option<ArmGeometry>,
+    /// The depth points the arm fit used, by segment (dense fit only).
+    pub cloud: Option<std::sync::Arc<crate::arm::ArmCloud>>,
 }
 
 /// Every stage's result for one frame.

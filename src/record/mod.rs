@@ -19,6 +19,7 @@ use serde::Serialize;
 use serde_json::{json, Value};
 
 use crate::arm::DepthSource;
+use crate::assess::uncertainty::RadiusSigmas;
 use crate::assess::ArmAssessment;
 use crate::kinematics::{ArmAngles, ArmModelKind, Side};
 
@@ -208,6 +209,10 @@ pub struct DirectionRecord {
     pub delta_r_rad: Option<f64>,
     /// `d / l` (rad), `None` when `l = 0`.
     pub delta_l_rad: Option<f64>,
+    /// σ of r (m/rad) from the arm fit's covariance of q, when the fit gave one.
+    pub sigma_r: Option<f64>,
+    /// σ of l (m/rad), likewise.
+    pub sigma_l: Option<f64>,
 }
 
 /// The joints of [`ArmNumbers::joints`], in order, by their field prefix.
@@ -221,6 +226,7 @@ impl ArmNumbers {
         model: ArmModelKind,
         lengths_m: (f64, f64),
         joints: [JointRecord; 3],
+        sigmas: Option<&[RadiusSigmas]>,
     ) -> Self {
         ArmNumbers {
             q_rad: a.q,
@@ -247,12 +253,18 @@ impl ArmNumbers {
             directions: a
                 .directions
                 .iter()
-                .map(|d| DirectionRecord {
-                    label: d.label.clone(),
-                    r: d.r,
-                    l: d.l,
-                    delta_r_rad: d.delta_r,
-                    delta_l_rad: d.delta_l,
+                .enumerate()
+                .map(|(i, d)| {
+                    let s = sigmas.and_then(|s| s.get(i));
+                    DirectionRecord {
+                        label: d.label.clone(),
+                        r: d.r,
+                        l: d.l,
+                        delta_r_rad: d.delta_r,
+                        delta_l_rad: d.delta_l,
+                        sigma_r: s.and_then(|s| s.sigma_r),
+                        sigma_l: s.map(|s| s.sigma_l),
+                    }
                 })
                 .collect(),
         }
@@ -291,6 +303,8 @@ impl ArmNumbers {
                     l: 0.0,
                     delta_r_rad: None,
                     delta_l_rad: None,
+                    sigma_r: None,
+                    sigma_l: None,
                 })
                 .collect(),
         }
@@ -376,6 +390,16 @@ impl ArmNumbers {
             let (rad, deg) = rad_deg(d.delta_l_rad);
             out.put(&field::delta_l_rad(l), Kind::Number, rad);
             out.put(&field::delta_l_deg(l), Kind::Number, deg);
+            out.put(
+                &field::sigma_r(l),
+                Kind::Number,
+                d.sigma_r.map(|v| json!(v)),
+            );
+            out.put(
+                &field::sigma_l(l),
+                Kind::Number,
+                d.sigma_l.map(|v| json!(v)),
+            );
         }
     }
 }

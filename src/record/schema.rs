@@ -139,6 +139,8 @@ mod tests {
                         l: 0.3,
                         delta_r_rad: Some(0.5),
                         delta_l_rad: Some(0.33),
+                        sigma_r: Some(0.01),
+                        sigma_l: Some(0.002),
                     })
                     .collect(),
             }),

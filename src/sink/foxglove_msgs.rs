@@ -24,6 +24,62 @@ pub fn body25_limbs() -> impl Iterator<Item = (usize, usize)> {
         .filter(|p| !matches!(p, (2, 17) | (5, 18)))
 }
 
+/// Colour of an arm segment's points in the point cloud (RGBA).
+pub fn segment_color(s: crate::arm::segment::ArmSegment) -> [u8; 4] {
+    use crate::arm::segment::ArmSegment::*;
+    match s {
+        UpperArm => [230, 80, 60, 255],
+        Forearm => [60, 170, 90, 255],
+        Hand => [70, 110, 230, 255],
+    }
+}
+
+/// The points an arm fit used, in `frame_id`, coloured by segment ([`segment_color`]):
+/// x, y, z as f32 and red, green, blue, alpha as u8, 16 bytes per point.
+pub fn arm_cloud(ns: u64, frame_id: &str, cloud: &crate::arm::ArmCloud) -> fg::PointCloud {
+    use fg::packed_element_field::NumericType;
+    let field = |name: &str, offset: u32, t: NumericType| fg::PackedElementField {
+        name: name.into(),
+        offset,
+        r#type: t as i32,
+    };
+    let mut data = Vec::with_capacity(cloud.points.len() * 16);
+    for (p, s) in cloud.points.iter().zip(&cloud.segments) {
+        for v in p {
+            data.extend_from_slice(&v.to_le_bytes());
+        }
+        data.extend_from_slice(&segment_color(*s));
+    }
+    fg::PointCloud {
+        timestamp: Some(timestamp(ns)),
+        frame_id: frame_id.into(),
+        pose: Some(Pose {
+            position: Some(fg::Vector3 {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+            }),
+            orientation: Some(Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 1.0,
+            }),
+        }),
+        point_stride: 16,
+        fields: vec![
+            field("x", 0, NumericType::Float32),
+            field("y", 4, NumericType::Float32),
+            field("z", 8, NumericType::Float32),
+            field("red", 12, NumericType::Uint8),
+            field("green", 13, NumericType::Uint8),
+            field("blue", 14, NumericType::Uint8),
+            field("alpha", 15, NumericType::Uint8),
+        ],
+        data: data.into(),
+    }
+}
+
 /// Nanoseconds → Foxglove timestamp.
 pub fn timestamp(ns: u64) -> Timestamp {
     Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32)

@@ -314,6 +314,13 @@ impl SessionSink for McapSink {
         self.transforms(ns, frame, record, depth_raw)?;
         for arm in &record.arms {
             self.ellipsoid(ns, arm)?;
+            if let Some(cloud) = &arm.cloud {
+                self.session.write_foxglove(
+                    &topics::arm_topic(arm.record.side.as_str(), "points"),
+                    ns,
+                    &fm::arm_cloud(ns, topics::CAMERA_FRAME, cloud),
+                )?;
+            }
         }
         for arm in &record.arms {
             let topic = topics::arm_topic(arm.record.side.as_str(), "assessment");

@@ -32,8 +32,9 @@ pub const CAMERA_FRAME: &str = "camera_color";
 pub const DEPTH_FRAME: &str = "camera_depth";
 
 /// Per-arm topics: `/arm/<side>/angles` (JSON `manipulens.ArmAngles`),
-/// `/arm/<side>/assessment` (JSON `manipulens.ArmAssessment`) and `/arm/<side>/ellipsoid`
-/// (`foxglove.SceneUpdate`).
+/// `/arm/<side>/assessment` (JSON `manipulens.ArmAssessment`), `/arm/<side>/ellipsoid`
+/// (`foxglove.SceneUpdate`) and `/arm/<side>/points` (`foxglove.PointCloud`: the depth points
+/// the dense fit used, coloured by segment).
 pub fn arm_topic(side: &str, leaf: &str) -> String {
     format!("/arm/{side}/{leaf}")
 }

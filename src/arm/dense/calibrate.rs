@@ -28,6 +28,9 @@ const MIN_SINE: f64 = 0.5;
 /// torso next to the arm).
 const PLAUSIBLE: (f64, f64) = (0.6, 1.8);
 
+/// A segment's radii at its two ends (m).
+pub type EndRadii = (f64, f64);
+
 /// The session's silhouette-width measurements of one arm.
 #[derive(Debug, Clone, Default)]
 pub struct WidthCalibration {
@@ -103,7 +106,7 @@ impl WidthCalibration {
 
     /// The session's upper-arm and forearm radii at their two ends (m), once measured on
     /// enough frames; `prior` is the proportional shape the measurements scale.
-    pub fn radii(&self, prior: &ArmShape) -> (Option<(f64, f64)>, Option<(f64, f64)>) {
+    pub fn radii(&self, prior: &ArmShape) -> (Option<EndRadii>, Option<EndRadii>) {
         let scaled = |s: f64, r: (f64, f64)| (s * r.0, s * r.1);
         (
             median(&self.upper).map(|s| scaled(s, prior.upper_radius)),

@@ -59,7 +59,8 @@ pub struct DenseOptions {
     pub segment: SegmentOptions,
     /// At most this many arm points enter the surface term (evenly thinned).
     pub max_points: usize,
-    /// Fewer arm points than this: the rays estimate is used.
+    /// Fewer arm points than this (segmented, or left beside the torso): the rays estimate is
+    /// used.
     pub min_points: usize,
     /// Surface term: one standard deviation (m).
     pub surface_sigma_m: f64,
@@ -144,12 +145,6 @@ impl DenseEstimator {
     }
 
     fn length_sigma(&self, l: Length) -> f64 {
-        if let Some(v) = std::env::var("TMP_LEN_SIGMA")
-            .ok()
-            .and_then(|v| v.parse::<f64>().ok())
-        {
-            return v;
-        }
         match l.source {
             LengthSource::Measured | LengthSource::SideOn => self.options.calibrated_length_sigma_m,
             LengthSource::Height => self.options.height_length_sigma_m,
@@ -319,31 +314,18 @@ impl ArmEstimator for DenseEstimator {
             ),
             None => return Ok(rays),
         };
+        if points.len() < self.options.min_points {
+            debug!(
+                points = points.len(),
+                "too few arm points beside the torso; rays estimate used"
+            );
+            self.previous = None;
+            return Ok(rays);
+        }
         let Some(solution) = self.fit(input, &arm, &points, &starts) else {
             self.previous = None;
             return Ok(rays);
         };
-        if std::env::var_os("TMP_DENSE_DUMP").is_some() {
-            let sh = self.shape(input);
-            let pts: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
-            let j: Vec<[f64; 3]> = solution
-                .pose
-                .points
-                .iter()
-                .map(|p| [p.x, p.y, p.z])
-                .collect();
-            let r: Vec<[f64; 3]> = rays.joints.iter().filter_map(|k| k.position).collect();
-            let kp: Vec<[f32; 2]> = input
-                .joints
-                .all()
-                .iter()
-                .map(|&k| [input.body[k].x, input.body[k].y])
-                .collect();
-            eprintln!(
-                "DUMP {}",
-                serde_json::json!({"side": input.side.as_str(), "points": pts, "joints": j, "rays": r, "kp": kp, "radii": [sh.upper_radius.0, sh.upper_radius.1, sh.fore_radius.0, sh.fore_radius.1], "x": solution.x.to_vec(), "terms": solution.term_costs.iter().map(|(n,c)| format!("{n}={c:.1}")).collect::<Vec<_>>()})
-            );
-        }
         let prior = ArmShape::of_lengths(input.upper_arm.m, input.forearm.m);
         self.widths
             .observe(&solution.pose, &self.shape(input), &prior, &points);
@@ -370,11 +352,23 @@ impl ArmEstimator for DenseEstimator {
             q
         });
         let shape = self.shape(input);
+        let capsules = shape.capsules();
+        let cloud = super::ArmCloud {
+            points: points
+                .iter()
+                .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+                .collect(),
+            segments: points
+                .iter()
+                .map(|p| capsules[shape.nearest(&solution.pose, p).capsule].segment)
+                .collect(),
+        };
         Ok(ArmEstimate {
             joints,
             residual: Some(solution.cost),
             covariance,
             elbow_visible: Some(!energy::hidden(&solution.pose, &shape, ELBOW)),
+            cloud: Some(std::sync::Arc::new(cloud)),
         })
     }
 

@@ -241,6 +241,7 @@ impl ArmEstimator for RaysEstimator {
             residual,
             covariance: None,
             elbow_visible: None,
+            cloud: None,
         })
     }
 }
