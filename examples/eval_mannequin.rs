@@ -5,7 +5,9 @@
 //!
 //! `cargo run --release --example eval_mannequin [capture.bag] [capture.gt.json]`
 //! (`EVAL_GT_ONLY=1`: only the ground-truth-2-D run, for quick iterations on the lifting;
-//! `EVAL_POSE_MODEL=model.onnx`: another BlazePose landmark model instead of the bundled one)
+//! `EVAL_POSE_MODEL=model.onnx`: another BlazePose landmark model instead of the bundled one;
+//! `EVAL_ELBOW_SHIFT_PX=15`: the pose model's elbows moved 15 px towards their shoulders;
+//! `EVAL_ARM_FIT=rays`: the first arm estimator; `EVAL_SUBJECT_HEIGHT=1.70`: the height prior)
 
 use manipulens::record::field;
 use std::collections::BTreeMap;
@@ -17,7 +19,7 @@ use manipulens::pipeline::{
     self, AssessConfig, DepthImage, ImageLogging, Lengths, StopFlag, WorldUp,
 };
 use manipulens::pose::{
-    BlazePose, BlazePoseConfig, Body25, Keypoint, Person, PoseError, PoseModel, RgbImage,
+    BlazePose, BlazePoseConfig, Body25, Joint, Keypoint, Person, PoseError, PoseModel, RgbImage,
     BODY25_NAMES,
 };
 use nalgebra::{Matrix3, Vector3};
@@ -57,6 +59,9 @@ impl PoseModel for GroundTruthPose {
 struct Recorder<'a> {
     inner: &'a mut dyn PoseModel,
     frames: Vec<Option<Body25>>,
+    /// Moves each elbow this many pixels towards its shoulder (`EVAL_ELBOW_SHIFT_PX`): the
+    /// issue's test that the depth, not the 2-D guess, decides the elbow.
+    elbow_shift_px: f32,
 }
 
 impl PoseModel for Recorder<'_> {
@@ -64,7 +69,24 @@ impl PoseModel for Recorder<'_> {
         self.inner.name()
     }
     fn estimate(&mut self, frame: RgbImage<'_>) -> Result<Vec<Person>, PoseError> {
-        let persons = self.inner.estimate(frame)?;
+        let mut persons = self.inner.estimate(frame)?;
+        if self.elbow_shift_px != 0.0 {
+            for p in &mut persons {
+                for (s, e) in [
+                    (Joint::RShoulder, Joint::RElbow),
+                    (Joint::LShoulder, Joint::LElbow),
+                ] {
+                    let (ks, ke) = (p.body[s], p.body[e]);
+                    if ks.is_present() && ke.is_present() {
+                        let (dx, dy) = (ks.x - ke.x, ks.y - ke.y);
+                        let n = dx.hypot(dy).max(1e-6);
+                        let k = &mut p.body.keypoints[e.index()];
+                        k.x += self.elbow_shift_px * dx / n;
+                        k.y += self.elbow_shift_px * dy / n;
+                    }
+                }
+            }
+        }
         self.frames.push(persons.first().map(|p| p.body.clone()));
         Ok(persons)
     }
@@ -410,6 +432,10 @@ fn main() {
     let mut recorder = Recorder {
         inner: &mut blaze,
         frames: Vec::new(),
+        elbow_shift_px: std::env::var("EVAL_ELBOW_SHIFT_PX")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0.0),
     };
     run("blazepose", &mut recorder, &bag, &gt);
     pixel_errors(&recorder.frames, &gt);

@@ -10,13 +10,13 @@
 //!    [`points`] drops the torso beside the shoulder and thins them;
 //! 2. [`shape`] sizes the capsules from the subject's segment lengths, and [`calibrate`] from
 //!    the width of the arm's silhouette once the session has measured it;
-//! 3. [`model`] maps the parameters (shoulder centre, q1…q4, lengths) to the joints;
+//! 3. [`model`] maps the parameters (shoulder centre, q1…q4, lengths, hand) to the joints;
 //! 4. [`energy`] holds the terms — surface, free space, keypoints, lengths, limits, temporal,
 //!    shoulder — each its own file;
-//! 5. [`solver`] minimises them with Levenberg–Marquardt, from the previous frame's solution
-//!    and from the rays estimator's placement (and from the lifted keypoints when there is no
-//!    previous frame), twice: the second round re-weights the keypoints the first round's arm
-//!    hides. The lowest cost wins.
+//! 5. [`solver`] minimises them with Levenberg–Marquardt: from the previous frame's solution
+//!    while tracking, else from the rays estimator's placement and from the lifted keypoints
+//!    (the lowest cost wins); when the solution hides other joints than its start, once more
+//!    with the keypoints re-weighted.
 //!
 //! **Where q2 comes from**: [`DenseEstimator::estimate`] → the winning [`solver::Solution`]'s
 //! parameters place the joints ([`model::TorsoAnchor::points`]); the assessment then computes
@@ -241,8 +241,13 @@ impl DenseEstimator {
             let mut x = x0;
             let mut pose = start;
             let mut solution = None;
+            let mut last: Option<Keypoints> = None;
             for _round in 0..2 {
                 let weighted = keypoints.weighted(&pose, &shape, confidence);
+                if last == Some(weighted) {
+                    break; // the solution hides the same joints as its start
+                }
+                last = Some(weighted);
                 let mut terms: Vec<&dyn Term> =
                     vec![&surface, &free, &weighted, &lengths, &limits, &shoulder];
                 if let Some(t) = &temporal {
@@ -265,14 +270,41 @@ impl DenseEstimator {
     }
 }
 
+impl DenseEstimator {
+    /// The rays placement (computed now if it was not yet), when the fit cannot run; the next
+    /// frame starts afresh.
+    fn fallback(
+        &mut self,
+        input: &ArmInput,
+        rays: Option<ArmEstimate>,
+    ) -> Result<ArmEstimate, ArmFailure> {
+        self.previous = None;
+        match rays {
+            Some(r) => Ok(r),
+            None => self.rays.estimate(input),
+        }
+    }
+}
+
 impl ArmEstimator for DenseEstimator {
     fn name(&self) -> &'static str {
         "dense"
     }
 
     fn estimate(&mut self, input: &ArmInput) -> Result<ArmEstimate, ArmFailure> {
-        // Today's placement: a start of the fit, and the answer when the depth shows too little.
-        let rays = self.rays.estimate(input)?;
+        let j = input.joints;
+        let lifted = j.all().map(|k| input.skeleton[k]);
+        if let [None, ..] | [_, _, None] = lifted.map(|k| k.vector()) {
+            // Without the shoulder's or the wrist's depth the rays estimator says why.
+            self.previous = None;
+            return self.rays.estimate(input);
+        }
+        // The rays placement starts a fit without a previous frame, and is the answer when the
+        // depth shows too little of the arm.
+        let rays = match self.previous {
+            Some(_) => None,
+            None => Some(self.rays.estimate(input)?),
+        };
         let arm = match arm_points(input.depth, input.body, input.side, &self.options.segment) {
             Ok(a) if a.points.len() >= self.options.min_points => a,
             Ok(a) => {
@@ -280,51 +312,49 @@ impl ArmEstimator for DenseEstimator {
                     points = a.points.len(),
                     "too few arm points; rays estimate used"
                 );
-                self.previous = None;
-                return Ok(rays);
+                return self.fallback(input, rays);
             }
             Err(f) => {
                 debug!(reason = %f.reason, "no arm points; rays estimate used");
-                self.previous = None;
-                return Ok(rays);
+                return self.fallback(input, rays);
             }
         };
-        let j = input.joints;
         let mut starts = Vec::with_capacity(2);
-        if let [Some(s), Some(e), Some(w)] = rays.joints.map(|k| k.vector()) {
-            starts.push([s, e, w]);
-        }
-        if self.previous.is_none() {
-            if let [Some(s), Some(e), Some(w)] = j.all().map(|k| input.skeleton[k].vector()) {
+        if let Some(r) = &rays {
+            if let [Some(s), Some(e), Some(w)] = r.joints.map(|k| k.vector()) {
+                starts.push([s, e, w]);
+            }
+            if let [Some(s), Some(e), Some(w)] = lifted.map(|k| k.vector()) {
                 starts.push([s, e, w]);
             }
         }
+        // Which points are the arm's is judged against the arm as last placed.
+        let guide = match (&self.previous, starts.first()) {
+            (Some(p), _) => [p.joints[0], p.joints[1]],
+            (None, Some([s, e, _])) => [*s, *e],
+            (None, None) => return self.fallback(input, rays),
+        };
         let other = match input.side {
             crate::kinematics::Side::Right => crate::pose::Joint::LShoulder,
             crate::kinematics::Side::Left => crate::pose::Joint::RShoulder,
         };
-        let points = match starts.first() {
-            Some([s, e, _]) => points::fit_points(
-                &arm.points,
-                s,
-                e,
-                input.skeleton[other].vector().as_ref(),
-                self.shape(input).upper_radius.0,
-                self.options.max_points,
-            ),
-            None => return Ok(rays),
-        };
+        let points = points::fit_points(
+            &arm.points,
+            &guide[0],
+            &guide[1],
+            input.skeleton[other].vector().as_ref(),
+            self.shape(input).upper_radius.0,
+            self.options.max_points,
+        );
         if points.len() < self.options.min_points {
             debug!(
                 points = points.len(),
                 "too few arm points beside the torso; rays estimate used"
             );
-            self.previous = None;
-            return Ok(rays);
+            return self.fallback(input, rays);
         }
         let Some(solution) = self.fit(input, &arm, &points, &starts) else {
-            self.previous = None;
-            return Ok(rays);
+            return self.fallback(input, rays);
         };
         let prior = ArmShape::of_lengths(input.upper_arm.m, input.forearm.m);
         self.widths
@@ -334,7 +364,7 @@ impl ArmEstimator for DenseEstimator {
             x: solution.x,
             joints: [p[SHOULDER], p[ELBOW], p[WRIST]],
         });
-        let mut joints = rays.joints;
+        let mut joints = lifted;
         for (k, point) in joints.iter_mut().zip([p[SHOULDER], p[ELBOW], p[WRIST]]) {
             *k = Keypoint3d {
                 position: Some([point.x, point.y, point.z]),
