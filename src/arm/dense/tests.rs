@@ -455,3 +455,76 @@ fn the_covariance_shrinks_with_tighter_noise() {
     let tight = var(&surface);
     assert!(tight < 0.5 * loose, "{tight} vs {loose}");
 }
+
+/// The fit's covariance, carried to r and l (`assess::uncertainty`), against the spread of r
+/// and l over repeated noise draws of the same pose's points (isotropic, the surface term's
+/// noise model; depth noise along the viewing rays moves a point off an oblique surface by
+/// less, so there the logged σ is conservative); and σ_r/σ_l growing as the elbow
+/// straightens (the paper's claim, frame by frame).
+#[test]
+fn covariance_carried_to_r_and_l_matches_the_spread_over_noise_draws() {
+    use crate::assess::uncertainty::{radii_at, radius_sigmas};
+    use crate::kinematics::{ArmModel, ArmModelKind};
+    use crate::synth::noise::Rng;
+    let noise_m = 0.006;
+    let arm = ArmModel {
+        side: Side::Right,
+        upper: 0.30,
+        fore: 0.25,
+    };
+    // ν: the subject's left, horizontal (B's y), where r and l differ.
+    let nu = Vector3::new(0.0, 1.0, 0.0);
+    let mut ratio = Vec::new();
+    for elbow_deg in [80.0, 25.0] {
+        let mut x_true = truth();
+        x_true[Q + 3] = f64::to_radians(elbow_deg);
+        let clean = render(&x_true);
+        let lengths = Lengths {
+            upper: (0.30, 0.002),
+            fore: (0.25, 0.002),
+            hand: (0.10, 0.002),
+        };
+        let (mut rs, mut ls) = (Vec::new(), Vec::new());
+        let mut predicted = None;
+        let mut rng = Rng::new(11);
+        for draw in 0..40 {
+            let mut surface = surface_of(&clean);
+            for p in surface.points.iter_mut() {
+                *p += Vector3::new(rng.normal(), rng.normal(), rng.normal()) * noise_m;
+            }
+            surface.sigma_m = noise_m;
+            surface.kernel = 100.0; // Gaussian noise: no outliers to discount
+            let s = solve(
+                &[&surface, &lengths],
+                &anchor(),
+                &shape(),
+                &x_true,
+                &Default::default(),
+            )
+            .unwrap();
+            let q = [s.x[Q], s.x[Q + 1], s.x[Q + 2], s.x[Q + 3]];
+            let (r, l) = radii_at(&arm, ArmModelKind::Full, &q, &nu).unwrap();
+            rs.push(r);
+            ls.push(l);
+            if draw == 0 {
+                let c = s.covariance.unwrap();
+                let cov = nalgebra::Matrix4::from_fn(|i, j| c[(Q + i, Q + j)]);
+                predicted = Some(radius_sigmas(&arm, ArmModelKind::Full, &q, &nu, &cov).unwrap());
+            }
+        }
+        let sd = |v: &[f64]| {
+            let m = v.iter().sum::<f64>() / v.len() as f64;
+            (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+        };
+        let p = predicted.unwrap();
+        let (sr, sl) = (p.sigma_r.unwrap(), p.sigma_l);
+        for (name, predicted, spread) in [("r", sr, sd(&rs)), ("l", sl, sd(&ls))] {
+            assert!(
+                (predicted / spread - 1.0).abs() < 0.3,
+                "elbow {elbow_deg}°: σ_{name} {predicted:.5} predicted, {spread:.5} over draws"
+            );
+        }
+        ratio.push(sr / sl);
+    }
+    assert!(ratio[1] > ratio[0], "σ_r/σ_l {ratio:?} (elbow 80°, 25°)");
+}
