@@ -1,7 +1,8 @@
 //! Whole `assess` pipeline against the bare pose model on the same frames (issue "assess"
 //! acceptance: pipeline ≥ 75 % of the bare model's throughput with jpeg images on).
 //!
-//! `cargo bench --bench pipeline [-- capture.bag]` (default: the bundled sample). Both runs use
+//! `cargo bench --bench pipeline [-- capture.bag]` (default: the bundled sample;
+//! `MANIPULENS_BENCH_ARM_FIT=rays` for the first arm estimator). Both runs use
 //! a fresh BlazePose instance, so both pay the first-frame acquisition once. Peak memory of the
 //! command itself: `/usr/bin/time -v manipulens assess …` (this process also holds the decoded
 //! frames of the bare run).
@@ -101,7 +102,11 @@ fn main() {
         pose_backend: "blazepose-full".into(),
         smoothing: None,
         subject: Default::default(),
-        arm_fit: Default::default(),
+        // MANIPULENS_BENCH_ARM_FIT=rays: the first arm estimator, for comparison.
+        arm_fit: match std::env::var("MANIPULENS_BENCH_ARM_FIT").as_deref() {
+            Ok("rays") => manipulens::arm::ArmFit::Rays,
+            _ => manipulens::arm::ArmFit::Dense,
+        },
     };
     let n = frames.len() as f64;
     for round in 1..=rounds {
