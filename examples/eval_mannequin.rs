@@ -300,6 +300,12 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
     let mut err: [Vec<f64>; 3] = Default::default();
     // 3-D position error of the lifted arm keypoints, split by how their depth was obtained.
     let mut pos_err: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    // The placed joints projected into the colour image against the true joints' projections,
+    // in per cent of the image height.
+    let intr = &gt["camera"]["color_intrinsics"];
+    let c = |k: &str| intr[k].as_f64().unwrap();
+    let (fx, fy, ppx, ppy, height) = (c("fx"), c("fy"), c("ppx"), c("ppy"), c("height"));
+    let mut px_err: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     for (i, f) in frames.iter().enumerate() {
         let Some(v) = per_frame.get(&(i as u64)) else {
             continue;
@@ -319,6 +325,12 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
                 .map(|k| (got[k].as_f64().unwrap() - truth[k].as_f64().unwrap()).powi(2))
                 .sum::<f64>()
                 .sqrt();
+            if let Some(t2) = f["keypoints_2d_color_px"][gt_name].as_array() {
+                let g: Vec<f64> = got.iter().map(|x| x.as_f64().unwrap()).collect();
+                let (u, v2) = (fx * g[0] / g[2] + ppx, fy * g[1] / g[2] + ppy);
+                let e = (u - t2[0].as_f64().unwrap()).hypot(v2 - t2[1].as_f64().unwrap());
+                px_err.entry(name).or_default().push(100.0 * e / height);
+            }
             let how = v[field::joint_depth(name)].as_str().unwrap_or("?");
             pos_err
                 .entry(format!("{name} ({how})"))
@@ -361,6 +373,14 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         let n = e.len();
         println!(
             "  {k:<22} {:>7.2} {:>7.2} {n:>6}",
+            percentile(e, 0.5),
+            percentile(e, 0.95)
+        );
+    }
+    println!("projected joint error [% of image height]   median    p95");
+    for (k, e) in px_err.iter_mut() {
+        println!(
+            "  {k:<22} {:>7.2} {:>7.2}",
             percentile(e, 0.5),
             percentile(e, 0.95)
         );
