@@ -107,6 +107,7 @@ fn main() {
             Ok("rays") => manipulens::arm::ArmFit::Rays,
             _ => manipulens::arm::ArmFit::Dense,
         },
+        causal: false,
     };
     let n = frames.len() as f64;
     for round in 1..=rounds {

@@ -269,6 +269,8 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
             Ok("rays") => manipulens::arm::ArmFit::Rays,
             _ => manipulens::arm::ArmFit::Dense,
         },
+        // EVAL_CAUSAL=1: frame-by-frame results, no smoothing over the recording.
+        causal: std::env::var_os("EVAL_CAUSAL").is_some(),
     };
     let summary =
         pipeline::run_assess(&config, pose, &StopFlag::default(), &mut |_| {}).expect("assess");

@@ -546,3 +546,46 @@ fn the_dense_fit_logs_its_points_by_segment_and_the_sigmas_of_r_and_l() {
         }
     }
 }
+
+/// Without `--causal` the joint angles are smoothed over the recording: the same frames and
+/// joints as frame by frame, the angles moved by a fraction of a degree to a few degrees
+/// (the fit's noise), never the frame's whole configuration.
+#[test]
+fn two_pass_smoothing_moves_the_angles_only_within_the_fits_noise() {
+    let (smooth_out, causal_out) = (tmp("smoothed.mcap"), tmp("causal.mcap"));
+    for (out, extra) in [(&smooth_out, None), (&causal_out, Some("--causal"))] {
+        let mut args = vec![SAMPLE, "-o", out.to_str().unwrap(), "--frames", "0:60"];
+        args.extend(extra);
+        let o = assess(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let (s, _) = read_log(&smooth_out);
+    let (c, _) = read_log(&causal_out);
+    let topic = "/arm/right/assessment";
+    assert_eq!(s[topic].len(), c[topic].len());
+    let mut moved = Vec::new();
+    for ((ts, a), (tc, b)) in s[topic].iter().zip(&c[topic]) {
+        assert_eq!(ts, tc);
+        let (a, b) = (json(a), json(b));
+        assert_eq!(a["status"], b["status"]);
+        if a["status"] != "assessed" {
+            continue;
+        }
+        assert_eq!(
+            a["elbow_camera_m"], b["elbow_camera_m"],
+            "joints are the fit's"
+        );
+        for q in ["q1_deg", "q2_deg", "q4_deg"] {
+            moved.push((a[q].as_f64().unwrap() - b[q].as_f64().unwrap()).abs());
+        }
+    }
+    moved.sort_by(f64::total_cmp);
+    assert!(moved.len() >= 120, "{} angles", moved.len());
+    let median = moved[moved.len() / 2];
+    let max = moved[moved.len() - 1];
+    assert!(median > 1e-6, "smoothing changed nothing");
+    assert!(
+        median < 2.0 && max < 10.0,
+        "moved by {median}° (median), {max}° (max)"
+    );
+}

@@ -14,6 +14,7 @@ use crate::kinematics::{ArmAngles, ArmModel, ArmModelKind, AssessmentFrame, Tors
 use crate::manipulability::{Ellipsoid, ManipulabilityError, Tolerance};
 
 pub mod skeleton;
+pub mod smooth;
 pub mod uncertainty;
 
 pub use skeleton::{ArmAssessor, AssessedArm, Lengths};

@@ -356,6 +356,10 @@ struct AssessArgs {
     /// each joint kept on its keypoint's viewing ray (the first method, for comparison).
     #[arg(long, value_enum, default_value_t = ArmFitArg::Dense)]
     arm_fit: ArmFitArg,
+    /// Frame-by-frame results: no smoothing of the joint angles over the recording (which
+    /// uses the half second after each frame).
+    #[arg(long)]
+    causal: bool,
 }
 
 fn parse_triple(s: &str) -> Result<[f64; 3], String> {
@@ -649,6 +653,7 @@ fn assess_config(args: &AssessArgs, pose_backend: String) -> Result<AssessConfig
         pose_backend,
         smoothing,
         arm_fit: args.arm_fit.into(),
+        causal: args.causal,
     })
 }
 

@@ -158,6 +158,7 @@ pub fn run_capture(
         smoothing: None,
         subject: Default::default(),
         arm_fit: Default::default(),
+        causal: false,
     };
     let summary = pipeline::run_assess(&config, pose.as_mut(), &StopFlag::default(), &mut |_| {})
         .map_err(ExperimentError::Assess)?;

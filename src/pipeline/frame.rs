@@ -117,6 +117,16 @@ impl<'c> FrameStages<'c> {
         Ok(record)
     }
 
+    /// Adds a frame's assessed arms to the session's tallies, as they are logged (after any
+    /// smoothing).
+    pub fn account(&mut self, record: &FrameRecord) {
+        for (tally, arm) in self.tallies.iter_mut().zip(&record.arms) {
+            if let (Status::Assessed, Some(n)) = (arm.record.status, &arm.record.numbers) {
+                tally.assessed(&n.directions);
+            }
+        }
+    }
+
     fn set_status(&self, record: &mut FrameRecord, status: Status, reason: &str) {
         record.status.status = status;
         record.status.reason = reason.into();
@@ -268,7 +278,6 @@ impl<'c> FrameStages<'c> {
             Ok(a) => a,
             Err(f) => return failed(f),
         };
-        self.tallies[k].assessed(&a.assessment);
         let joints = crate::arm::ArmJoints::of(side).all().map(|j| JointRecord {
             camera_m: skeleton[j].position,
             depth: skeleton[j].source,
@@ -277,7 +286,7 @@ impl<'c> FrameStages<'c> {
             .estimate
             .covariance
             .and_then(|c| direction_sigmas(&a, side, &self.config.assess, &c));
-        let numbers = ArmNumbers::new(
+        let mut numbers = ArmNumbers::new(
             &a.assessment,
             &a.angles,
             self.config.assess.model,
@@ -285,6 +294,10 @@ impl<'c> FrameStages<'c> {
             joints,
             sigmas.as_deref(),
         );
+        numbers.q_variance = staged
+            .estimate
+            .covariance
+            .map(|c| [c[0][0], c[1][1], c[2][2], c[3][3]]);
         ArmOutcome {
             record: ArmRecord {
                 frame: index,
@@ -347,6 +360,7 @@ mod tests {
             smoothing: None,
             subject: Default::default(),
             arm_fit: Default::default(),
+            causal: false,
         }
     }
 

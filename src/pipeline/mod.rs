@@ -24,6 +24,7 @@ use thiserror::Error;
 use tracing::warn;
 
 use crate::arm::{ArmFit, SubjectPriors};
+use crate::assess::smooth::{SessionSmoother, SmootherOptions};
 use crate::assess::AssessOptions;
 use crate::kinematics::Side;
 use crate::pose::{Detection, OneEuroParams, PoseModel, PoseStage};
@@ -107,6 +108,9 @@ pub struct AssessConfig {
     pub subject: SubjectPriors,
     /// How the arms are placed in 3-D.
     pub arm_fit: ArmFit,
+    /// Frame-by-frame results (a live source needs them); otherwise the joint angles are
+    /// smoothed over the recording in two passes ([`crate::assess::smooth`]).
+    pub causal: bool,
 }
 
 /// Set from a signal handler to stop reading and finish the log.
@@ -389,13 +393,47 @@ fn lift_all<'c>(
     out: mpsc::SyncSender<(RgbdFrame, FrameRecord)>,
 ) -> Result<FrameStages<'c>, PipelineError> {
     let mut stages = FrameStages::new(config, calib);
+    // Two passes unless --causal: each frame leaves once the smoother has seen its successors.
+    let mut smoother = (!config.causal).then(|| {
+        SessionSmoother::new(
+            &config.arms,
+            config.assess.clone(),
+            SmootherOptions::default(),
+        )
+    });
+    let send = |stages: &mut FrameStages, frame: RgbdFrame, record: FrameRecord| {
+        stages.account(&record);
+        out.send((frame, record)).is_ok()
+    };
+    let mut failure = None;
     for (frame, detection) in frames {
-        let record = stages.process(&frame, detection)?;
-        if out.send((frame, record)).is_err() {
+        let record = match stages.process(&frame, detection) {
+            Ok(r) => r,
+            Err(e) => {
+                failure = Some(e);
+                break;
+            }
+        };
+        let ready = match smoother.as_mut() {
+            Some(s) => s.push(frame, record),
+            None => Some((frame, record)),
+        };
+        if let Some((frame, record)) = ready {
+            if !send(&mut stages, frame, record) {
+                return Ok(stages);
+            }
+        }
+    }
+    // What was processed is logged, whatever ended the input.
+    for (frame, record) in smoother.as_mut().map(|s| s.finish()).unwrap_or_default() {
+        if !send(&mut stages, frame, record) {
             break;
         }
     }
-    Ok(stages)
+    match failure {
+        Some(e) => Err(e),
+        None => Ok(stages),
+    }
 }
 
 /// The hash thread's SHA-256, or why there is none (the log says so instead of failing).

@@ -4,9 +4,9 @@
 use serde::Serialize;
 
 use crate::arm::{ArmSubject, DepthSource, LengthSource};
-use crate::assess::{ArmAssessment, Direction};
+use crate::assess::Direction;
 use crate::kinematics::Side;
-use crate::record::{StatusCounts, WorldUpSource};
+use crate::record::{DirectionRecord, StatusCounts, WorldUpSource};
 use crate::stats::SessionMedian;
 
 /// Per-direction statistics of a session.
@@ -108,17 +108,17 @@ impl ArmTally {
         }
     }
 
-    /// An assessed frame.
-    pub fn assessed(&mut self, a: &ArmAssessment) {
+    /// An assessed frame, by its logged directions.
+    pub fn assessed(&mut self, directions: &[DirectionRecord]) {
         self.assessed += 1;
-        for (acc, d) in self.per_direction.iter_mut().zip(&a.directions) {
+        for (acc, d) in self.per_direction.iter_mut().zip(directions) {
             acc.r.add(d.r);
             acc.l.add(d.l);
-            match d.delta_r {
+            match d.delta_r_rad {
                 Some(v) => acc.delta_r.add(v),
                 None => acc.r_zero += 1,
             }
-            if let Some(v) = d.delta_l {
+            if let Some(v) = d.delta_l_rad {
                 acc.delta_l.add(v);
             }
         }

@@ -194,6 +194,9 @@ pub struct ArmNumbers {
     pub jacobian_b: Vec<f64>,
     /// Per direction, in the order of the session's directions.
     pub directions: Vec<DirectionRecord>,
+    /// Variances of q1…q4 (rad²) from the arm fit, when it gave them: what the smoother
+    /// weighs the frame by (not logged; the σ of r and l are).
+    pub q_variance: Option<[f64; 4]>,
 }
 
 /// `r`, `l`, `δr`, `δl` along one direction, logged as `r_<label>`, `l_<label>`, … .
@@ -267,6 +270,7 @@ impl ArmNumbers {
                     }
                 })
                 .collect(),
+            q_variance: None,
         }
     }
 }
@@ -307,6 +311,7 @@ impl ArmNumbers {
                     sigma_l: None,
                 })
                 .collect(),
+            q_variance: None,
         }
     }
 

@@ -143,6 +143,7 @@ mod tests {
                         sigma_l: Some(0.002),
                     })
                     .collect(),
+                q_variance: None,
             }),
         }
     }
