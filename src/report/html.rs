@@ -69,7 +69,7 @@ impl Figures {
                 })
                 .filter(|(_, v)| !v.is_empty())
                 .collect();
-            let per_dir: Vec<[Series; 4]> = s
+            let per_dir: Vec<[Series; 6]> = s
                 .directions
                 .iter()
                 .map(|d| {
@@ -79,6 +79,8 @@ impl Figures {
                         all.get(&field::l(l)).clone(),
                         all.get(&field::delta_r_deg(l)).clone(),
                         all.get(&field::delta_l_deg(l)).clone(),
+                        all.get(&field::sigma_r(l)).clone(),
+                        all.get(&field::sigma_l(l)).clone(),
                     ]
                 })
                 .collect();
@@ -91,6 +93,8 @@ impl Figures {
                     l: &v[1],
                     dr: &v[2],
                     dl: &v[3],
+                    sigma_r: (!v[4].is_empty()).then_some(&v[4]),
+                    sigma_l: (!v[5].is_empty()).then_some(&v[5]),
                     stats: d,
                 })
                 .collect();

@@ -86,6 +86,8 @@ pub struct Line<'a> {
     pub colour: RGBColor,
     /// Data.
     pub series: &'a Series,
+    /// A standard deviation per frame, drawn as a band of ±1σ around the line.
+    pub band: Option<&'a Series>,
 }
 
 /// Ranges covering the lines (with a little headroom); `y_cap` clips the y range from above.
@@ -177,6 +179,31 @@ fn time_panel(
         .draw()
         .map_err(plot_err)?;
     let columns = plot.dim_in_pixel().0 as usize;
+    // Bands first, under the lines: value ± σ joined by frame, a polygon per unbroken run.
+    for line in lines {
+        let Some(band) = line.band else { continue };
+        let sigma: std::collections::HashMap<u64, f64> =
+            band.iter().map(|&(_, f, s)| (f, s)).collect();
+        let (mut upper, mut lower): (Series, Series) = (Vec::new(), Vec::new());
+        for &(t, f, v) in line.series.iter() {
+            if let Some(s) = sigma.get(&f).filter(|s| s.is_finite()) {
+                upper.push((t, f, (v + s).clamp(y0, y1)));
+                lower.push((t, f, (v - s).clamp(y0, y1)));
+            }
+        }
+        let fill = line.colour.mix(0.18).filled();
+        for (up, low) in segments(&upper, t0, t1, columns)
+            .into_iter()
+            .zip(segments(&lower, t0, t1, columns))
+        {
+            let polygon: Vec<(f64, f64)> = up.into_iter().chain(low.into_iter().rev()).collect();
+            if polygon.len() >= 3 {
+                chart
+                    .draw_series(std::iter::once(Polygon::new(polygon, fill)))
+                    .map_err(plot_err)?;
+            }
+        }
+    }
     let mut any = false;
     for line in lines {
         let colour = line.colour;
@@ -231,6 +258,7 @@ pub fn angles(side: &str, q: &[(String, Series)]) -> Result<String, ReportError>
             label: name,
             colour,
             series: s,
+            band: None,
         })
         .collect();
     svg((1100, 300), |root| {
@@ -257,6 +285,10 @@ pub struct DirectionSeries<'a> {
     pub dr: &'a Series,
     /// δl (deg).
     pub dl: &'a Series,
+    /// σ of r (m/rad), when the log has it (the dense fit).
+    pub sigma_r: Option<&'a Series>,
+    /// σ of l (m/rad).
+    pub sigma_l: Option<&'a Series>,
     /// Statistics (for the δ axis clip).
     pub stats: &'a DirectionStats,
 }
@@ -276,11 +308,13 @@ pub fn radii(dirs: &[DirectionSeries<'_>]) -> Result<String, ReportError> {
                         label: "r ellipsoid",
                         colour: R_COLOUR,
                         series: d.r,
+                        band: d.sigma_r,
                     },
                     Line {
                         label: "l pseudo-ellipsoid",
                         colour: L_COLOUR,
                         series: d.l,
+                        band: d.sigma_l,
                     },
                 ],
                 Some(0.0),
@@ -300,11 +334,13 @@ pub fn radii(dirs: &[DirectionSeries<'_>]) -> Result<String, ReportError> {
                         label: "δr",
                         colour: R_COLOUR,
                         series: d.dr,
+                        band: None,
                     },
                     Line {
                         label: "δl",
                         colour: L_COLOUR,
                         series: d.dl,
+                        band: None,
                     },
                 ],
                 Some(0.0),
@@ -331,11 +367,13 @@ pub fn stability(dirs: &[(String, Series, Series)]) -> Result<String, ReportErro
                         label: "|Δr|",
                         colour: R_COLOUR,
                         series: r,
+                        band: None,
                     },
                     Line {
                         label: "|Δl|",
                         colour: L_COLOUR,
                         series: l,
+                        band: None,
                     },
                 ],
                 Some(0.0),
@@ -546,6 +584,44 @@ mod tests {
         let n: usize = segs.iter().map(Vec::len).sum();
         assert!(n <= 2 * 500 + 8, "decimated to the pixel grid: {n}");
         assert!(segs[1].iter().any(|p| p.1 == 5.0), "the spike survives");
+    }
+
+    #[test]
+    fn radius_bands_are_drawn_where_the_log_has_sigma() {
+        let r: Series = (0..50u64).map(|k| (k as f64, k, 0.3)).collect();
+        let l: Series = (0..50u64).map(|k| (k as f64, k, 0.2)).collect();
+        let sigma: Series = (0..50u64).map(|k| (k as f64, k, 0.01)).collect();
+        let stats = DirectionStats {
+            label: "h3".into(),
+            hour: Some(3.0),
+            r: None,
+            l: None,
+            delta_r_deg: None,
+            delta_l_deg: None,
+            delta_r_infinite: 0,
+            r_change: None,
+            l_change: None,
+            delta_difference_median_deg: None,
+        };
+        let dir = DirectionSeries {
+            title: "3 o'clock".into(),
+            r: &r,
+            l: &l,
+            dr: &r,
+            dl: &l,
+            sigma_r: Some(&sigma),
+            sigma_l: Some(&sigma),
+            stats: &stats,
+        };
+        let with = radii(std::slice::from_ref(&dir)).unwrap();
+        let without = radii(&[DirectionSeries {
+            sigma_r: None,
+            sigma_l: None,
+            ..dir
+        }])
+        .unwrap();
+        assert_eq!(with.matches("<polygon").count(), 2, "one band per radius");
+        assert_eq!(without.matches("<polygon").count(), 0);
     }
 
     #[test]

@@ -159,6 +159,8 @@ impl ArmSeries {
                 field::l(l),
                 field::delta_r_deg(l),
                 field::delta_l_deg(l),
+                field::sigma_r(l),
+                field::sigma_l(l),
             ]);
         }
         let cols: Vec<Option<u32>> = fields.iter().map(|f| arm.column_index(f)).collect();
