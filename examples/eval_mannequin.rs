@@ -422,6 +422,63 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
             el / n as f64
         );
     }
+    onset_delays(&per_frame, gt);
+}
+
+/// When each outgoing stroke starts, in the estimate against the truth: the first frame whose
+/// joint angles (q1, q2, q4) have moved more than 3° from the stroke's start (the estimate's
+/// start: its median over the 10 frames before). Positive = the estimate starts later.
+fn onset_delays(per_frame: &BTreeMap<u64, serde_json::Value>, gt: &serde_json::Value) {
+    const MOVED_DEG: f64 = 3.0;
+    let frames = gt["frames"].as_array().unwrap();
+    let truth_q = |i: usize| -> [f64; 3] {
+        let q = &frames[i]["q_right_rad"];
+        [0, 1, 3].map(|k| q[k].as_f64().unwrap().to_degrees())
+    };
+    let est_q = |i: usize| -> Option<[f64; 3]> {
+        let v = per_frame.get(&(i as u64))?;
+        Some([1, 2, 4].map(|k| v[field::q_deg(k)].as_f64().unwrap_or(f64::NAN)))
+    };
+    let dist =
+        |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
+    let mut delays = Vec::new();
+    for s in gt["segments"].as_array().unwrap() {
+        if s["phase"] != "out" {
+            continue;
+        }
+        let (start, end) = (
+            s["start_frame"].as_u64().unwrap() as usize,
+            s["end_frame"].as_u64().unwrap() as usize,
+        );
+        let t0 = truth_q(start);
+        let Some(true_onset) = (start..end).find(|&i| dist(&truth_q(i), &t0) > MOVED_DEG) else {
+            continue;
+        };
+        let before: Vec<[f64; 3]> = (start.saturating_sub(10)..=start)
+            .filter_map(est_q)
+            .collect();
+        if before.is_empty() {
+            continue;
+        }
+        let mut base = [0.0; 3];
+        for (k, b) in base.iter_mut().enumerate() {
+            let mut v: Vec<f64> = before.iter().map(|q| q[k]).collect();
+            *b = percentile(&mut v, 0.5);
+        }
+        if let Some(est_onset) =
+            (start..end).find(|&i| est_q(i).is_some_and(|q| dist(&q, &base) > MOVED_DEG))
+        {
+            delays.push(est_onset as f64 - true_onset as f64);
+        }
+    }
+    if !delays.is_empty() {
+        let text: Vec<String> = delays.iter().map(|d| format!("{d:+}")).collect();
+        println!(
+            "stroke onset delay [frames] (moved > {MOVED_DEG}°): median {:+}, per stroke {}",
+            percentile(&mut delays.clone(), 0.5),
+            text.join(" ")
+        );
+    }
 }
 
 fn main() {
