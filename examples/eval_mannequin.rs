@@ -154,6 +154,10 @@ fn percentile(v: &mut [f64], p: f64) -> f64 {
 /// median error of each keypoint along its viewing ray (+ = placed too far from the camera).
 fn error_budget(per_frame: &BTreeMap<u64, serde_json::Value>, gt: &serde_json::Value) {
     let r = &gt["torso"]["R_color_B"];
+    if !r.is_array() {
+        println!("error budget: the ground truth has no torso frame (R_color_B)");
+        return;
+    }
     let r_cb = Matrix3::from_fn(|i, j| r[i][j].as_f64().unwrap());
     let vec3 = |v: &serde_json::Value| -> Option<Vector3<f64>> {
         let a = v.as_array()?;
