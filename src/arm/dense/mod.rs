@@ -133,7 +133,14 @@ pub struct DenseEstimator {
     rays: RaysEstimator,
     previous: Option<Previous>,
     widths: WidthCalibration,
+    /// Frames tracked since the fresh starts were last tried.
+    tracked_frames: usize,
 }
+
+/// While tracking, the fresh starts (rays placement, lifted keypoints) compete with the
+/// previous frame's solution every this many frames, so a wrong solution cannot hold on for
+/// the rest of the session (a third of a second at 30 frames/s; about 0.5 ms per frame).
+const FRESH_STARTS_EVERY: usize = 10;
 
 impl DenseEstimator {
     /// An estimator with `options`.
@@ -301,9 +308,11 @@ impl ArmEstimator for DenseEstimator {
         }
         // The rays placement starts a fit without a previous frame, and is the answer when the
         // depth shows too little of the arm.
-        let rays = match self.previous {
-            Some(_) => None,
-            None => Some(self.rays.estimate(input)?),
+        let fresh = self.previous.is_none() || self.tracked_frames + 1 >= FRESH_STARTS_EVERY;
+        self.tracked_frames = if fresh { 0 } else { self.tracked_frames + 1 };
+        let rays = match fresh {
+            false => None,
+            true => Some(self.rays.estimate(input)?),
         };
         let arm = match arm_points(input.depth, input.body, input.side, &self.options.segment) {
             Ok(a) if a.points.len() >= self.options.min_points => a,
