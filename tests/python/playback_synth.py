@@ -47,6 +47,10 @@ ctx = rs.context()
 dev = ctx.load_device(bag)
 playback = dev.as_playback()
 playback.set_real_time(False)
+# Playback begins when the first sensor starts: hold it until every sensor's callback is in
+# place, or the first frames of the sensors started later are lost (seen once in CI: colour 11
+# of 12 frames, accel 33 of 37).
+playback.pause()
 sensors = dev.query_sensors()
 frames = {"depth": [], "color": [], "accel": []}
 profiles = {}
