@@ -14,9 +14,10 @@
 //! 4. [`energy`] holds the terms — surface, free space, keypoints, lengths, limits, temporal,
 //!    shoulder — each its own file;
 //! 5. [`solver`] minimises them with Levenberg–Marquardt: from the previous frame's solution
-//!    while tracking, else from the rays estimator's placement and from the lifted keypoints
-//!    (the lowest cost wins); when the solution hides other joints than its start, once more
-//!    with the keypoints re-weighted.
+//!    while tracking, and — every 10th frame or without a previous frame —
+//!    also from the rays estimator's placement and from the lifted keypoints (the lowest cost
+//!    wins); when the solution hides other joints than its start, once more with the keypoints
+//!    re-weighted.
 //!
 //! **Where q2 comes from**: [`DenseEstimator::estimate`] → the winning [`solver::Solution`]'s
 //! parameters place the joints ([`model::TorsoAnchor::points`]); the assessment then computes
