@@ -28,7 +28,9 @@ pub mod projection;
 
 pub use align::{align_depth_to_color, AlignContext, AlignMethod, PixelRect};
 pub use intrinsics::{DistortionModel, Extrinsics, Intrinsics};
-pub use projection::{deproject_pixel_to_point, project_point_to_pixel, transform_point_to_point};
+pub use projection::{
+    deproject_pixel_to_point, project_pinhole, project_point_to_pixel, transform_point_to_point,
+};
 
 /// Errors of the camera module.
 #[derive(Debug, thiserror::Error, PartialEq)]

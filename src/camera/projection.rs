@@ -12,6 +12,16 @@
 
 use super::intrinsics::{DistortionModel, Extrinsics, Intrinsics};
 
+/// Projects a 3D point (metres, camera frame) with the pinhole part of `intr` only, in f64
+/// (librealsense's pixel convention, distortion ignored): for undistorted cameras and where
+/// derivatives are taken.
+pub fn project_pinhole(intr: &Intrinsics, p: &nalgebra::Vector3<f64>) -> [f64; 2] {
+    [
+        f64::from(intr.fx) * p.x / p.z + f64::from(intr.ppx),
+        f64::from(intr.fy) * p.y / p.z + f64::from(intr.ppy),
+    ]
+}
+
 /// Projects a 3D point (metres, camera frame) to a pixel, as `rs2_project_point_to_pixel`.
 ///
 /// A point with `z == 0` yields non-finite coordinates, as in the SDK.

@@ -305,11 +305,7 @@ impl PlacedCamera {
     }
     /// Pixel of a camera-frame point (librealsense convention, no distortion).
     pub fn project(&self, p_c: &Vector3<f64>) -> [f64; 2] {
-        let i = &self.intrinsics;
-        [
-            f64::from(i.fx) * p_c.x / p_c.z + f64::from(i.ppx),
-            f64::from(i.fy) * p_c.y / p_c.z + f64::from(i.ppy),
-        ]
+        crate::camera::project_pinhole(&self.intrinsics, p_c)
     }
 }
 

@@ -168,11 +168,13 @@ impl DenseEstimator {
         prior.with_widths(upper, fore)
     }
 
-    /// The fit of this frame's arm to `points` (thinned arm points), from `starts` (shoulder,
-    /// elbow, wrist) and the previous frame's solution; `None` when no start could be solved.
+    /// The fit of this frame's arm of `shape` to `points` (thinned arm points), from `starts`
+    /// (shoulder, elbow, wrist) and the previous frame's solution; `None` when no start could
+    /// be solved.
     pub fn fit(
         &self,
         input: &ArmInput,
+        shape: &ArmShape,
         arm: &ArmPoints,
         points: &[Vector3<f64>],
         starts: &[[Vector3<f64>; 3]],
@@ -185,7 +187,6 @@ impl DenseEstimator {
             side: input.side,
             up: input.up,
         };
-        let shape = self.shape(input);
         let surface = Surface {
             points: points.to_vec(),
             sigma_m: o.surface_sigma_m,
@@ -251,7 +252,7 @@ impl DenseEstimator {
             let mut solution = None;
             let mut last: Option<Keypoints> = None;
             for _round in 0..2 {
-                let weighted = keypoints.weighted(&pose, &shape, confidence);
+                let weighted = keypoints.weighted(&pose, shape, confidence);
                 if last == Some(weighted) {
                     break; // the solution hides the same joints as its start
                 }
@@ -261,7 +262,7 @@ impl DenseEstimator {
                 if let Some(t) = &temporal {
                     terms.push(t);
                 }
-                let Some(s) = solve(&terms, &anchor, &shape, &x, &o.solver) else {
+                let Some(s) = solve(&terms, &anchor, shape, &x, &o.solver) else {
                     break;
                 };
                 x = s.x;
@@ -304,8 +305,7 @@ impl ArmEstimator for DenseEstimator {
         let lifted = j.all().map(|k| input.skeleton[k]);
         if let [None, ..] | [_, _, None] = lifted.map(|k| k.vector()) {
             // Without the shoulder's or the wrist's depth the rays estimator says why.
-            self.previous = None;
-            return self.rays.estimate(input);
+            return self.fallback(input, None);
         }
         // The rays placement starts a fit without a previous frame, and is the answer when the
         // depth shows too little of the arm.
@@ -344,6 +344,9 @@ impl ArmEstimator for DenseEstimator {
             (None, Some([s, e, _])) => [*s, *e],
             (None, None) => return self.fallback(input, rays),
         };
+        // One shape for the whole frame: the one the fit uses labels its points and judges
+        // what it hides (the silhouette learns from this frame only afterwards).
+        let shape = self.shape(input);
         let other = match input.side {
             crate::kinematics::Side::Right => crate::pose::Joint::LShoulder,
             crate::kinematics::Side::Left => crate::pose::Joint::RShoulder,
@@ -353,7 +356,7 @@ impl ArmEstimator for DenseEstimator {
             &guide[0],
             &guide[1],
             input.skeleton[other].vector().as_ref(),
-            self.shape(input).upper_radius.0,
+            shape.upper_radius.0,
             self.options.max_points,
         );
         if points.len() < self.options.min_points {
@@ -363,12 +366,11 @@ impl ArmEstimator for DenseEstimator {
             );
             return self.fallback(input, rays);
         }
-        let Some(solution) = self.fit(input, &arm, &points, &starts) else {
+        let Some(solution) = self.fit(input, &shape, &arm, &points, &starts) else {
             return self.fallback(input, rays);
         };
         let prior = ArmShape::of_lengths(input.upper_arm.m, input.forearm.m);
-        self.widths
-            .observe(&solution.pose, &self.shape(input), &prior, &points);
+        self.widths.observe(&solution.pose, &shape, &prior, &points);
         let p = solution.pose.points;
         self.previous = Some(Previous {
             x: solution.x,
@@ -382,16 +384,9 @@ impl ArmEstimator for DenseEstimator {
                 samples: k.samples,
             };
         }
-        let covariance = solution.covariance.map(|c| {
-            let mut q = [[0.0; 4]; 4];
-            for (a, row) in q.iter_mut().enumerate() {
-                for (b, v) in row.iter_mut().enumerate() {
-                    *v = c[(Q + a, Q + b)];
-                }
-            }
-            q
-        });
-        let shape = self.shape(input);
+        let covariance = solution
+            .covariance
+            .map(|c| std::array::from_fn(|a| std::array::from_fn(|b| c[(Q + a, Q + b)])));
         let capsules = shape.capsules();
         let cloud = super::ArmCloud {
             points: points

@@ -61,13 +61,15 @@ struct Problem<'a> {
 }
 
 impl Problem<'_> {
-    fn evaluate(&self, x: &Params, rows: bool) -> Option<Residuals> {
+    /// The pose at `x` and the terms' residuals there (with rows when `rows`).
+    fn evaluate(&self, x: &Params, rows: bool) -> Option<(ArmPose, Residuals)> {
         let pose = ArmPose::new(self.anchor, x, rows)?;
         let mut out = Residuals::new(rows);
         for t in self.terms {
             t.evaluate(&pose, self.shape, &mut out);
         }
-        (out.values.len() == self.m && out.values.iter().all(|v| v.is_finite())).then_some(out)
+        (out.values.len() == self.m && out.values.iter().all(|v| v.is_finite()))
+            .then_some((pose, out))
     }
 }
 
@@ -87,7 +89,7 @@ impl LeastSquaresProblem<f64, na34::Dyn, na34::Const<NP>> for Problem<'_> {
     }
 
     fn residuals(&self) -> Option<na34::DVector<f64>> {
-        let r = self.evaluate(&self.x, false)?;
+        let (_, r) = self.evaluate(&self.x, false)?;
         let cost = r.cost_from(0);
         if cost < self.best.get().0 {
             self.best.set((cost, self.x));
@@ -96,7 +98,7 @@ impl LeastSquaresProblem<f64, na34::Dyn, na34::Const<NP>> for Problem<'_> {
     }
 
     fn jacobian(&self) -> Option<na34::OMatrix<f64, na34::Dyn, na34::Const<NP>>> {
-        let r = self.evaluate(&self.x, true)?;
+        let (_, r) = self.evaluate(&self.x, true)?;
         Some(na34::OMatrix::<f64, na34::Dyn, na34::Const<NP>>::from_fn(
             self.m,
             |i, j| r.rows[i][j],
@@ -133,8 +135,8 @@ pub fn solve(
         .minimize(problem);
     let x = problem.best.get().1;
     tracing::trace!(?report.termination, evaluations = report.number_of_evaluations, "arm fit");
-    let r = problem.evaluate(&x, true)?;
-    let pose = ArmPose::new(anchor, &x, false)?;
+    let (mut pose, r) = problem.evaluate(&x, true)?;
+    pose.derivatives = None;
     let mut term_costs = Vec::with_capacity(terms.len());
     let mut start = 0;
     for t in terms {

@@ -127,6 +127,20 @@ fn perturbed() -> Params {
     x
 }
 
+/// The truth's segment lengths, each held with standard deviation `sigma` (m).
+fn true_lengths(sigma: f64) -> Lengths {
+    Lengths {
+        upper: (0.30, sigma),
+        fore: (0.25, sigma),
+        hand: (0.10, sigma),
+    }
+}
+
+/// `terms` solved from `x0` with the test subject's torso and shape.
+fn solve_from(terms: &[&dyn Term], x0: &Params) -> super::solver::Solution {
+    solve(terms, &anchor(), &shape(), x0, &SolverOptions::default()).unwrap()
+}
+
 /// Largest joint position error (m) between two parameter vectors.
 fn joint_error(a: &Params, b: &Params) -> f64 {
     let (pa, pb) = (anchor().points(a).unwrap(), anchor().points(b).unwrap());
@@ -186,19 +200,8 @@ fn surface_term_recovers_the_pose_from_its_own_depth() {
     check_jacobian(&surface, &perturbed());
     // The surface does not fix the lengths (a forearm pointing at the camera may continue
     // behind itself unseen): they are the calibration's, held here at the truth's.
-    let lengths = Lengths {
-        upper: (0.30, 0.005),
-        fore: (0.25, 0.005),
-        hand: (0.10, 0.005),
-    };
-    let s = solve(
-        &[&surface, &lengths],
-        &anchor(),
-        &shape(),
-        &perturbed(),
-        &SolverOptions::default(),
-    )
-    .unwrap();
+    let lengths = true_lengths(0.005);
+    let s = solve_from(&[&surface, &lengths], &perturbed());
 
     assert!(
         joint_error(&s.x, &truth()) < 0.01,
@@ -246,21 +249,9 @@ fn free_space_term_is_zero_at_the_truth_and_pulls_the_arm_into_its_silhouette() 
         across_sigma_m: 0.005,
         along_sigma_m: 0.005,
     };
-    let lengths = Lengths {
-        upper: (0.30, 0.005),
-        fore: (0.25, 0.005),
-        hand: (0.10, 0.005),
-    };
-    let s = solve(
-        &[&free, &hold, &lengths],
-        &anchor(),
-        &shape(),
-        &x0,
-        &Default::default(),
-    )
-    .unwrap();
-    // Inside the silhouette the term is satisfied: it brings the arm back towards the truth
-    // but (alone) not onto it.
+    let lengths = true_lengths(0.005);
+    let s = solve_from(&[&free, &hold, &lengths], &x0);
+    // Inside the silhouette the term is satisfied.
     assert!(
         cost(&s.x) < 0.05 * cost(&x0),
         "{} → {}",
@@ -301,24 +292,13 @@ fn keypoints_term_brings_the_joints_onto_their_keypoints() {
     };
     check_jacobian(&term, &perturbed());
     // Six residuals do not fix ten parameters: hold the lengths and the shoulder's depth.
-    let lengths = Lengths {
-        upper: (0.30, 0.002),
-        fore: (0.25, 0.002),
-        hand: (0.10, 0.002),
-    };
+    let lengths = true_lengths(0.002);
     let depth = ShoulderAnchor {
         centre: pose.points[SHOULDER],
         across_sigma_m: 10.0,
         along_sigma_m: 0.002,
     };
-    let s = solve(
-        &[&term, &lengths, &depth],
-        &anchor(),
-        &shape(),
-        &perturbed(),
-        &Default::default(),
-    )
-    .unwrap();
+    let s = solve_from(&[&term, &lengths, &depth], &perturbed());
     let fitted = ArmPose::new(&anchor(), &s.x, false).unwrap();
     for k in [SHOULDER, ELBOW, WRIST] {
         let (a, b) = (project(&fitted.points[k]), targets[k].unwrap().pixel);
@@ -374,14 +354,7 @@ fn lengths_limits_temporal_and_shoulder_terms_pull_to_their_targets() {
         sigma_m: 1.0,
         ..temporal
     };
-    let s = solve(
-        &[&lengths, &loose_temporal],
-        &anchor(),
-        &shape(),
-        &x0,
-        &Default::default(),
-    )
-    .unwrap();
+    let s = solve_from(&[&lengths, &loose_temporal], &x0);
     assert!((s.x[UPPER] - 0.31).abs() < 1e-3 && (s.x[FORE] - 0.24).abs() < 1e-3);
     assert!((s.x[HAND_LEN] - 0.10).abs() < 1e-3);
     let loose_lengths = Lengths {
@@ -389,40 +362,19 @@ fn lengths_limits_temporal_and_shoulder_terms_pull_to_their_targets() {
         fore: (0.24, 1.0),
         hand: (0.10, 1.0),
     };
-    let s = solve(
-        &[&temporal, &loose_lengths],
-        &anchor(),
-        &shape(),
-        &x0,
-        &Default::default(),
-    )
-    .unwrap();
+    let s = solve_from(&[&temporal, &loose_lengths], &x0);
     assert!(
         joint_error(&s.x, &truth()) < 1e-3,
         "{}",
         joint_error(&s.x, &truth())
     );
-    let s = solve(
-        &[&shoulder, &lengths, &loose_temporal],
-        &anchor(),
-        &shape(),
-        &x0,
-        &Default::default(),
-    )
-    .unwrap();
+    let s = solve_from(&[&shoulder, &lengths, &loose_temporal], &x0);
     assert!((s.pose.points[SHOULDER] - shoulder.centre).norm() < 1e-4);
     // An elbow bent backwards returns to the range of motion.
     let mut hyper = truth();
     hyper[Q + 3] = -20f64.to_radians();
     check_jacobian(&limits, &hyper);
-    let s = solve(
-        &[&limits, &lengths, &shoulder],
-        &anchor(),
-        &shape(),
-        &hyper,
-        &Default::default(),
-    )
-    .unwrap();
+    let s = solve_from(&[&limits, &lengths, &shoulder], &hyper);
     assert!(
         s.x[Q + 3] > -0.5f64.to_radians(),
         "q4 {}",
@@ -434,20 +386,9 @@ fn lengths_limits_temporal_and_shoulder_terms_pull_to_their_targets() {
 fn the_covariance_shrinks_with_tighter_noise() {
     let data = render(&truth());
     let mut surface = surface_of(&data);
-    let lengths = Lengths {
-        upper: (0.30, 0.01),
-        fore: (0.25, 0.01),
-        hand: (0.10, 0.01),
-    };
+    let lengths = true_lengths(0.01);
     let var = |s: &Surface| {
-        let sol = solve(
-            &[s, &lengths],
-            &anchor(),
-            &shape(),
-            &truth(),
-            &Default::default(),
-        )
-        .unwrap();
+        let sol = solve_from(&[s, &lengths], &truth());
         sol.covariance.unwrap()[(Q + 1, Q + 1)]
     };
     let loose = var(&surface);
@@ -479,11 +420,7 @@ fn covariance_carried_to_r_and_l_matches_the_spread_over_noise_draws() {
         let mut x_true = truth();
         x_true[Q + 3] = f64::to_radians(elbow_deg);
         let clean = render(&x_true);
-        let lengths = Lengths {
-            upper: (0.30, 0.002),
-            fore: (0.25, 0.002),
-            hand: (0.10, 0.002),
-        };
+        let lengths = true_lengths(0.002);
         let (mut rs, mut ls) = (Vec::new(), Vec::new());
         let mut predicted = None;
         let mut rng = Rng::new(11);
@@ -494,14 +431,7 @@ fn covariance_carried_to_r_and_l_matches_the_spread_over_noise_draws() {
             }
             surface.sigma_m = noise_m;
             surface.kernel = 100.0; // Gaussian noise: no outliers to discount
-            let s = solve(
-                &[&surface, &lengths],
-                &anchor(),
-                &shape(),
-                &x_true,
-                &Default::default(),
-            )
-            .unwrap();
+            let s = solve_from(&[&surface, &lengths], &x_true);
             let q = [s.x[Q], s.x[Q + 1], s.x[Q + 2], s.x[Q + 3]];
             let (r, l) = radii_at(&arm, ArmModelKind::Full, &q, &nu).unwrap();
             rs.push(r);

@@ -87,15 +87,10 @@ pub trait Term: Sync {
     fn evaluate(&self, pose: &ArmPose, shape: &ArmShape, out: &mut Residuals);
 }
 
-/// Projects a camera-frame point with the pinhole part of the colour camera's model, in f64.
-/// The fit needs derivatives, which the SDK's f32 projection is too coarse for; the colour
-/// streams of RealSense cameras report zero distortion coefficients, so nothing else is lost.
-pub fn project(intrinsics: &crate::camera::Intrinsics, p: &nalgebra::Vector3<f64>) -> [f64; 2] {
-    [
-        intrinsics.fx as f64 * p.x / p.z + intrinsics.ppx as f64,
-        intrinsics.fy as f64 * p.y / p.z + intrinsics.ppy as f64,
-    ]
-}
+/// Projection in the fit: the pinhole part of the colour camera's model, in f64. The fit needs
+/// derivatives, which the SDK's f32 projection is too coarse for; the colour streams of
+/// RealSense cameras report zero distortion coefficients, so nothing else is lost.
+pub use crate::camera::project_pinhole as project;
 
 /// The Cauchy kernel as a least-squares residual: `ρ(r) = c²·ln(1 + r²/c²)` written as
 /// `sign(r)·√ρ(r)`, with its derivative. Near 0 it is `r`; far out it grows only
