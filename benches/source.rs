@@ -1,10 +1,12 @@
 //! Frames per second reading and decoding every frame of the 640x480 LZ4 fixture
 //! (`fixtures/realsense/d435_scene_640x480_30f_lz4.bag`, 30 colour + 30 depth frames).
 //! Compare with `scripts/bench_pyrealsense2.py` (pyrealsense2 non-real-time playback).
+//! Also depth → colour alignment of the same frames (the SDK's default method), whole frame.
 
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use manipulens::camera::{AlignContext, AlignMethod};
 use manipulens::source;
 
 fn read_all(c: &mut Criterion) {
@@ -25,5 +27,35 @@ fn read_all(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, read_all);
+fn align(c: &mut Criterion) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures/realsense/d435_scene_640x480_30f_lz4.bag");
+    let mut s = source::open(&path).expect("fixture opens");
+    let mut frames = Vec::new();
+    while let Some(f) = s.next_frame().expect("reads") {
+        frames.push(f);
+    }
+    let f0 = &frames[0];
+    let k = &f0.calibration;
+    let ctx = AlignContext::new(
+        k.depth,
+        k.color,
+        k.depth_to_color,
+        f0.depth.scale,
+        AlignMethod::default(),
+    );
+    let mut g = c.benchmark_group("align");
+    g.throughput(Throughput::Elements(frames.len() as u64));
+    g.bench_function("whole_640x480_30f", |b| {
+        b.iter(|| {
+            frames
+                .iter()
+                .map(|f| ctx.align(&f.depth.data).expect("sizes")[1000] as u64)
+                .sum::<u64>()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, read_all, align);
 criterion_main!(benches);

@@ -109,7 +109,9 @@ fn to_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     } else {
         0.0
     };
-    (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dy)
+    // Not `hypot`: its overflow-safe libm call was 3 % of a run's CPU, for pixel offsets.
+    let (ex, ey) = (p[0] - a[0] - t * dx, p[1] - a[1] - t * dy);
+    (ex * ex + ey * ey).sqrt()
 }
 
 /// Whether `p` is inside the convex quadrilateral `q` (any winding).

@@ -117,14 +117,21 @@ impl PixelRect {
 /// The range test on `v` equals the one on its rounded value (f32 values near ±2³¹ are
 /// integers), and `as` truncates towards zero in one instruction, where `f32::trunc` is a libm
 /// call on baseline x86-64 (1 % of a whole run's CPU, once per depth pixel corner).
+#[inline(always)]
+///
+/// Written without branches and with an unchecked conversion of an in-range value, so that a
+/// row of them vectorises (`as` saturates, which LLVM only does one lane at a time).
 fn sse_to_int(v: f32, truncate: bool) -> i32 {
-    if !(v.is_finite() && v >= i32::MIN as f32 && v < i32::MAX as f32) {
-        return i32::MIN;
-    }
-    if truncate {
-        v as i32
+    let ok = v.is_finite() && v >= i32::MIN as f32 && v < i32::MAX as f32;
+    let w = if ok { v } else { 0.0 };
+    let w = if truncate { w } else { w.round_ties_even() };
+    // SAFETY: `w` is finite and inside i32's range (checked above; rounding an f32 in that
+    // range stays in it, since f32 values that large are already integers).
+    let i = unsafe { w.to_int_unchecked::<i32>() };
+    if ok {
+        i
     } else {
-        v.round_ties_even() as i32
+        i32::MIN
     }
 }
 
@@ -405,22 +412,64 @@ impl AlignContext {
     /// Maps the depth pixels in `from` and writes their footprints, clipped to `to`, into `out`
     /// (colour-sized), keeping the minimum where footprints overlap.
     fn align_into(&self, depth: &[u16], out: &mut [u16], from: PixelRect, to: PixelRect) {
+        if self.method == AlignMethod::Generic {
+            self.align_into_generic(depth, out, from, to);
+        } else {
+            self.align_into_sse(depth, out, from, to);
+        }
+    }
+
+    fn align_into_generic(&self, depth: &[u16], out: &mut [u16], from: PixelRect, to: PixelRect) {
         let cw = self.color.width as usize;
         let dw = self.depth.width as usize;
         for y in from.y0..=from.y1 {
             let row = &depth[y as usize * dw..(y as usize + 1) * dw];
             for x in from.x0..=from.x1 {
                 let raw = row[x as usize];
-                let Some(fp) = self.footprint(x, y, raw) else {
+                if let Some(fp) = self.footprint(x, y, raw) {
+                    write_footprint(out, cw, fp, to, raw);
+                }
+            }
+        }
+    }
+
+    /// The SSE paths, a row at a time: the corners of a whole row are computed first by
+    /// [`sse_row`] (branch-free, so the compiler vectorises it; with AVX2 when the CPU has it),
+    /// then the footprints are written. Same operations in the same order as
+    /// [`AlignContext::sse_corner`] (Rust never fuses or reorders float operations), so the
+    /// image is bit-identical to the per-pixel path that `depth_at_color_pixel` uses.
+    fn align_into_sse(&self, depth: &[u16], out: &mut [u16], from: PixelRect, to: PixelRect) {
+        let cw = self.color.width as usize;
+        let dw = self.depth.width as usize;
+        let n = (from.x1 - from.x0 + 1).max(0) as usize;
+        let mut c0 = RowCorners::new(n);
+        let mut c1 = RowCorners::new(if self.two_corners { n } else { 0 });
+        let (w, h) = (self.color.width as i32, self.color.height as i32);
+        for y in from.y0..=from.y1 {
+            let row = &depth[y as usize * dw + from.x0 as usize..][..n];
+            sse_row(self, row, from.x0, y, -0.5, &mut c0);
+            let c1 = if self.two_corners {
+                sse_row(self, row, from.x0, y, 0.5, &mut c1);
+                &c1
+            } else {
+                &c0
+            };
+            // The footprints clipped to the image and to `to` at once.
+            let (tx0, ty0) = (to.x0.max(0), to.y0.max(0));
+            let (tx1, ty1) = (to.x1.min(w - 1), to.y1.min(h - 1));
+            for (i, &raw) in row.iter().enumerate() {
+                let (xa, xb) = (c0.u[i].max(tx0), c1.u[i].min(tx1));
+                let (ya, yb) = (c0.v[i].max(ty0), c1.v[i].min(ty1));
+                if raw == 0 || xa > xb || ya > yb {
                     continue;
-                };
-                for cy in fp.y0.max(to.y0)..=fp.y1.min(to.y1) {
-                    let orow = cy as usize * cw;
-                    for cx in fp.x0.max(to.x0)..=fp.x1.min(to.x1) {
-                        let o = &mut out[orow + cx as usize];
-                        if *o == 0 || raw < *o {
-                            *o = raw;
-                        }
+                }
+                // Keep the nearest: 0 (no depth yet) wraps to the largest value, so one `min`.
+                let near = raw - 1;
+                for cy in ya..=yb {
+                    let start = cy as usize * cw;
+                    let span = &mut out[start + xa as usize..=start + xb as usize];
+                    for o in span {
+                        *o = o.wrapping_sub(1).min(near) + 1;
                     }
                 }
             }
@@ -486,6 +535,147 @@ impl AlignContext {
             }
         }
         Ok(best)
+    }
+}
+
+/// Writes `raw` into the colour pixels of `fp` inside `to`, keeping the nearest (smallest
+/// non-zero) value.
+#[inline]
+fn write_footprint(out: &mut [u16], cw: usize, fp: Footprint, to: PixelRect, raw: u16) {
+    for cy in fp.y0.max(to.y0)..=fp.y1.min(to.y1) {
+        let orow = cy as usize * cw;
+        for cx in fp.x0.max(to.x0)..=fp.x1.min(to.x1) {
+            let o = &mut out[orow + cx as usize];
+            if *o == 0 || raw < *o {
+                *o = raw;
+            }
+        }
+    }
+}
+
+/// One corner of every depth pixel of a row, as colour pixel indices.
+struct RowCorners {
+    u: Vec<i32>,
+    v: Vec<i32>,
+}
+
+impl RowCorners {
+    fn new(n: usize) -> Self {
+        Self {
+            u: vec![0; n],
+            v: vec![0; n],
+        }
+    }
+}
+
+/// [`AlignContext::sse_corner`] for the pixels `x0, x0 + 1, …` of row `y` (the raw values in
+/// `row`; zero depth gives a corner that is never used). Dispatches to an AVX2 build of the
+/// same code when the CPU has it.
+fn sse_row(ctx: &AlignContext, row: &[u16], x0: i32, y: i32, off: f32, out: &mut RowCorners) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { sse_row_avx2(ctx, row, x0, y, off, out) };
+            return;
+        }
+    }
+    sse_row_generic(ctx, row, x0, y, off, out);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn sse_row_avx2(
+    ctx: &AlignContext,
+    row: &[u16],
+    x0: i32,
+    y: i32,
+    off: f32,
+    out: &mut RowCorners,
+) {
+    sse_row_generic(ctx, row, x0, y, off, out);
+}
+
+#[inline(always)]
+fn sse_row_generic(
+    ctx: &AlignContext,
+    row: &[u16],
+    x0: i32,
+    y: i32,
+    off: f32,
+    out: &mut RowCorners,
+) {
+    let depth_distorted = ctx.depth.model == DistortionModel::InverseBrownConrady;
+    let color_distorted = ctx.color.model == DistortionModel::ModifiedBrownConrady;
+    let truncate = ctx.method == AlignMethod::SdkX86Truncating;
+    // Monomorphised per camera model so that the loop body has no branches.
+    match (depth_distorted, color_distorted, truncate) {
+        (false, false, false) => sse_row_kernel::<false, false, false>(ctx, row, x0, y, off, out),
+        (false, false, true) => sse_row_kernel::<false, false, true>(ctx, row, x0, y, off, out),
+        (false, true, false) => sse_row_kernel::<false, true, false>(ctx, row, x0, y, off, out),
+        (false, true, true) => sse_row_kernel::<false, true, true>(ctx, row, x0, y, off, out),
+        (true, false, false) => sse_row_kernel::<true, false, false>(ctx, row, x0, y, off, out),
+        (true, false, true) => sse_row_kernel::<true, false, true>(ctx, row, x0, y, off, out),
+        (true, true, false) => sse_row_kernel::<true, true, false>(ctx, row, x0, y, off, out),
+        (true, true, true) => sse_row_kernel::<true, true, true>(ctx, row, x0, y, off, out),
+    }
+}
+
+#[inline(always)]
+fn sse_row_kernel<const DEPTH_DIST: bool, const COLOR_DIST: bool, const TRUNCATE: bool>(
+    ctx: &AlignContext,
+    row: &[u16],
+    x0: i32,
+    y: i32,
+    off: f32,
+    out: &mut RowCorners,
+) {
+    let d = &ctx.depth;
+    let k = &ctx.color;
+    let (dc, kc) = (&d.coeffs, &k.coeffs);
+    let r = &ctx.depth_to_color.rotation;
+    let t = &ctx.depth_to_color.translation;
+    let scale = ctx.depth_scale;
+    let my0 = (y as f32 + off - d.ppy) / d.fy;
+    let n = row.len();
+    let (us, vs) = (&mut out.u[..n], &mut out.v[..n]);
+    for i in 0..n {
+        let raw = row[i];
+        let mut mx = ((x0 + i as i32) as f32 + off - d.ppx) / d.fx;
+        let mut my = my0;
+        if DEPTH_DIST {
+            let c = dc;
+            let r2 = mx * mx + my * my;
+            let f = 1.0 + c[0] * r2 + c[1] * r2 * r2 + c[4] * r2 * r2 * r2;
+            let ux = mx * f + 2.0 * c[2] * mx * my + c[3] * (r2 + 2.0 * mx * mx);
+            let uy = my * f + 2.0 * c[3] * mx * my + c[2] * (r2 + 2.0 * my * my);
+            mx = ux;
+            my = uy;
+        }
+        let depth = raw as f32 * scale;
+        let (px, py) = (depth * mx, depth * my);
+        let ox = r[0] * px + (r[3] * py + (r[6] * depth + t[0]));
+        let oy = r[1] * px + (r[4] * py + (r[7] * depth + t[1]));
+        let oz = r[2] * px + (r[5] * py + (r[8] * depth + t[2]));
+        let mut u = ox / oz;
+        let mut v = oy / oz;
+        if COLOR_DIST {
+            let c = kc;
+            let r2 = u * u + v * v;
+            let r3 = c[1] * (r2 * r2) + c[4] * (r2 * (r2 * r2));
+            let f = 1.0 + (c[0] * r2 + r3);
+            let xf = u * f;
+            let yf = v * f;
+            let r4 = c[3] * (r2 + 2.0 * (xf * xf));
+            let dx = xf + (2.0 * (c[2] * (xf * yf)) + r4);
+            let dy = yf + (2.0 * (c[3] * (xf * yf)) + r4);
+            u = dx;
+            v = dy;
+        }
+        let pu = u * k.fx + k.ppx;
+        let pv = v * k.fy + k.ppy;
+        us[i] = sse_to_int(pu + 0.5, TRUNCATE);
+        vs[i] = sse_to_int(pv + 0.5, TRUNCATE);
     }
 }
 
@@ -581,6 +771,82 @@ mod tests {
                 );
             }
             assert_eq!(ctx.depth_at_color_pixel(&depth, 5, 4, 0.2, 10.0), Ok(None));
+        }
+    }
+
+    /// The row-at-a-time SSE path (vectorised, AVX2 where the CPU has it) gives the same image
+    /// as mapping each pixel on its own with `footprint` (the per-pixel path that
+    /// `depth_at_color_pixel` uses), for every camera model combination and both SDK roundings;
+    /// and the AVX2 build of the row kernel equals the portable one corner for corner.
+    #[test]
+    fn row_kernel_equals_per_pixel_corners() {
+        let mut depth_k = cam(96, 64, 70.0);
+        depth_k.ppx = 47.3;
+        depth_k.ppy = 31.7;
+        let mut color_k = cam(120, 80, 101.0);
+        color_k.ppx = 59.1;
+        color_k.ppy = 40.6;
+        let e = Extrinsics {
+            rotation: [
+                0.9999908,
+                -0.00042400218,
+                -0.0042583356,
+                0.00042762858,
+                0.9999995,
+                0.0008507242,
+                0.004257973,
+                -0.00085253734,
+                0.9999906,
+            ],
+            translation: [0.0147, 0.00012, 0.00031],
+        };
+        let mut seed = 0x9e37_79b9_u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let depth: Vec<u16> = (0..96 * 64)
+            .map(|_| match next() % 8 {
+                0 => 0,
+                1 => 1 + (next() % 200) as u16, // very near: large footprints
+                _ => 300 + (next() % 5000) as u16,
+            })
+            .collect();
+        for dm in [DistortionModel::None, DistortionModel::InverseBrownConrady] {
+            for cm in [DistortionModel::None, DistortionModel::ModifiedBrownConrady] {
+                let (mut d, mut c) = (depth_k, color_k);
+                (d.model, d.coeffs) = (dm, [0.08, -0.2, 0.002, -0.001, 0.05]);
+                (c.model, c.coeffs) = (cm, [0.12, -0.25, 0.001, -0.0007, 0.1]);
+                for m in [AlignMethod::SdkX86Rounding, AlignMethod::SdkX86Truncating] {
+                    let ctx = AlignContext::new(d, c, e, 0.001, m);
+                    let fast = ctx.align(&depth).unwrap();
+                    let mut slow = vec![0u16; 120 * 80];
+                    let all = PixelRect::whole(120, 80);
+                    for y in 0..64 {
+                        for x in 0..96 {
+                            let raw = depth[(y * 96 + x) as usize];
+                            if let Some(fp) = ctx.footprint(x, y, raw) {
+                                write_footprint(&mut slow, 120, fp, all, raw);
+                            }
+                        }
+                    }
+                    assert_eq!(fast, slow, "{dm:?} {cm:?} {m:?}");
+                    assert!(fast.iter().filter(|&&v| v != 0).count() > 2000);
+                    for y in [0, 17, 63] {
+                        let row = &depth[y * 96..(y + 1) * 96];
+                        let (mut a, mut b) = (RowCorners::new(96), RowCorners::new(96));
+                        sse_row(&ctx, row, 0, y as i32, 0.5, &mut a);
+                        sse_row_generic(&ctx, row, 0, y as i32, 0.5, &mut b);
+                        assert_eq!((&a.u, &a.v), (&b.u, &b.v));
+                        for x in 0..96 {
+                            let (u, v) = ctx.sse_corner(x, y as i32, 0.5, row[x as usize]);
+                            assert_eq!((b.u[x as usize], b.v[x as usize]), (u, v));
+                        }
+                    }
+                }
+            }
         }
     }
 

@@ -28,6 +28,21 @@ pub struct DistanceMap {
     values: Vec<f32>,
 }
 
+/// One chamfer step from the neighbouring row `prev` into `row`: straight (`a`) and
+/// diagonal (`b`) neighbours.
+fn from_row(row: &mut [f32], prev: &[f32], a: f32, b: f32) {
+    let n = row.len();
+    for (r, p) in row.iter_mut().zip(prev) {
+        *r = r.min(p + a);
+    }
+    for x in 1..n {
+        row[x] = row[x].min(prev[x - 1] + b);
+    }
+    for x in 0..n.saturating_sub(1) {
+        row[x] = row[x].min(prev[x + 1] + b);
+    }
+}
+
 impl DistanceMap {
     /// The map of `pixels` (column, row), over their bounding box grown by `margin` pixels.
     /// `None` when there are no pixels.
@@ -49,45 +64,30 @@ impl DistanceMap {
         for &(x, y) in pixels {
             v[(y as i64 - y0) as usize * width + (x as i64 - x0) as usize] = 0.0;
         }
-        // Two chamfer passes (weights 3 and 4, divided by 3 at the end).
+        // Two chamfer passes (weights 3 and 4, divided by 3 at the end). Each pass does a row
+        // in two steps: the row before it (independent lanes, which vectorise), then the
+        // running minimum along the row; `min` is exact, so this equals the one-step scan.
         let (a, b) = (3.0f32, 4.0f32);
+        let mut prev = vec![big; width];
         for y in 0..height {
-            for x in 0..width {
-                let i = y * width + x;
-                let mut d = v[i];
-                if x > 0 {
-                    d = d.min(v[i - 1] + a);
-                }
-                if y > 0 {
-                    d = d.min(v[i - width] + a);
-                    if x > 0 {
-                        d = d.min(v[i - width - 1] + b);
-                    }
-                    if x + 1 < width {
-                        d = d.min(v[i - width + 1] + b);
-                    }
-                }
-                v[i] = d;
+            let row = &mut v[y * width..(y + 1) * width];
+            if y > 0 {
+                from_row(row, &prev, a, b);
             }
+            for x in 1..width {
+                row[x] = row[x].min(row[x - 1] + a);
+            }
+            prev.copy_from_slice(row);
         }
         for y in (0..height).rev() {
-            for x in (0..width).rev() {
-                let i = y * width + x;
-                let mut d = v[i];
-                if x + 1 < width {
-                    d = d.min(v[i + 1] + a);
-                }
-                if y + 1 < height {
-                    d = d.min(v[i + width] + a);
-                    if x + 1 < width {
-                        d = d.min(v[i + width + 1] + b);
-                    }
-                    if x > 0 {
-                        d = d.min(v[i + width - 1] + b);
-                    }
-                }
-                v[i] = d;
+            let row = &mut v[y * width..(y + 1) * width];
+            if y + 1 < height {
+                from_row(row, &prev, a, b);
             }
+            for x in (0..width.saturating_sub(1)).rev() {
+                row[x] = row[x].min(row[x + 1] + a);
+            }
+            prev.copy_from_slice(row);
         }
         for d in v.iter_mut() {
             *d = (*d / 3.0).min(cap as f32);
