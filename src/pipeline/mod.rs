@@ -178,12 +178,18 @@ pub fn run_assess(
         // Frames outside the range are only accounted for: read, not decoded.
         src.decode_only(start..end);
     }
+    // The input's SHA-256 for the log: hashed by the reader as it reads where the source can,
+    // else by a thread of its own in a second pass over the file.
+    let hasher = if src.hash_input() {
+        None
+    } else {
+        let hash_input = config.input.clone();
+        Some(spawn("hash", move || file_sha256(&hash_input))?)
+    };
     let (frames, share, reader) = start_reader(src, stop.clone())?;
     let sink = open_sink(config, &calib)?;
     let (out_tx, out_rx) = mpsc::sync_channel::<(RgbdFrame, FrameRecord)>(8);
     let writer = spawn("writer", move || write_all(sink, out_rx))?;
-    let hash_input = config.input.clone();
-    let hasher = spawn("hash", move || file_sha256(&hash_input))?;
     let mut pose = PoseStage::new(pose, config.frames, config.smoothing);
     let (det_tx, det_rx) = mpsc::sync_channel::<(RgbdFrame, Detection)>(2);
     let feed = Feed {
@@ -210,9 +216,15 @@ pub fn run_assess(
         Ok::<_, PipelineError>((stages, fed?))
     })?;
     drop(feed);
-    let stats = join("reader", reader)?;
+    let (stats, read_hash) = join("reader", reader)?;
     let mut sink = join("writer", writer)??;
-    let end = session_end(config, &stages, fed, stop, hasher);
+    let input_sha256 = match (read_hash, hasher) {
+        (Some(Ok(h)), _) => h,
+        (Some(Err(e)), _) => format!("unavailable: {e}"),
+        (None, Some(thread)) => hash_or_why(thread),
+        (None, None) => "unavailable: the source stopped hashing".into(),
+    };
+    let end = session_end(config, &stages, fed, stop, input_sha256);
     sink.finish(&end)?;
     summarize(config, stages, end, stats, started)
 }
@@ -223,7 +235,7 @@ fn session_end(
     stages: &FrameStages,
     fed: Fed,
     stop: &StopFlag,
-    hasher: JoinHandle<std::io::Result<String>>,
+    input_sha256: String,
 ) -> SessionEnd {
     SessionEnd {
         arm_lengths: (0..config.arms.len())
@@ -234,7 +246,7 @@ fn session_end(
         status_counts: stages.counts,
         interrupted: stop.is_set(),
         input_error: fed.input_error,
-        input_sha256: hash_or_why(hasher),
+        input_sha256,
     }
 }
 
@@ -344,10 +356,14 @@ type FrameReceiver = mpsc::Receiver<Result<RgbdFrame, SourceError>>;
 
 /// The reader thread: frames ahead of the pose model, and the share of the input read (f64
 /// bits; NaN when the format cannot tell) for the ETA.
+/// What the reader thread leaves: the pairing counters and, where the source hashed its input
+/// as it read, the input's SHA-256.
+type ReaderEnd = (PairingStats, Option<std::io::Result<String>>);
+
 fn start_reader(
     mut src: Box<dyn source::Source>,
     stop: StopFlag,
-) -> Result<(FrameReceiver, Arc<AtomicU64>, JoinHandle<PairingStats>), PipelineError> {
+) -> Result<(FrameReceiver, Arc<AtomicU64>, JoinHandle<ReaderEnd>), PipelineError> {
     let (tx, rx) = mpsc::sync_channel(4);
     let share = Arc::new(AtomicU64::new(f64::NAN.to_bits()));
     let reader_share = share.clone();
@@ -366,7 +382,10 @@ fn start_reader(
                 break;
             }
         }
-        src.stats()
+        // Hashing reads the rest of the file: only once the stages have every frame.
+        drop(tx);
+        let stats = src.stats();
+        (stats, src.input_sha256())
     })?;
     Ok((rx, share, handle))
 }
@@ -458,5 +477,5 @@ fn file_sha256(path: &std::path::Path) -> std::io::Result<String> {
         }
         h.update(&buf[..n]);
     }
-    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+    Ok(crate::source::rosbag1::sha256_hex(h))
 }

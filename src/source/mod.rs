@@ -151,6 +151,18 @@ pub trait Source: Send + std::fmt::Debug {
     fn decode_only(&mut self, range: std::ops::Range<u64>) {
         let _ = range;
     }
+    /// Asks the source to hash its input file (SHA-256) as it reads it, so that the digest
+    /// costs no second pass over the file; call before the first [`Source::next_frame`].
+    /// `false` when this source cannot (the caller then hashes the file itself).
+    fn hash_input(&mut self) -> bool {
+        false
+    }
+    /// With [`Source::hash_input`] on: reads what the source has not read yet and returns the
+    /// whole input's SHA-256 in hex; the source gives no more frames afterwards. `None` when
+    /// hashing is off.
+    fn input_sha256(&mut self) -> Option<std::io::Result<String>> {
+        None
+    }
 }
 
 /// Capture formats recognised by [`sniff`].

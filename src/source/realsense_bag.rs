@@ -499,6 +499,20 @@ impl MessagePump for RealSenseBag {
 }
 
 impl Source for RealSenseBag {
+    fn hash_input(&mut self) -> bool {
+        match self.reader.hash_input() {
+            Ok(()) => true,
+            Err(e) => {
+                tracing::warn!("cannot hash {} while reading it: {e}", self.path.display());
+                false
+            }
+        }
+    }
+
+    fn input_sha256(&mut self) -> Option<std::io::Result<String>> {
+        self.reader.finish_hash()
+    }
+
     fn next_frame(&mut self) -> Result<Option<RgbdFrame>, SourceError> {
         assembly::next_frame(self)
     }

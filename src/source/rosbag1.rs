@@ -17,8 +17,10 @@
 
 use std::collections::HashMap;
 use std::fs::File;
-use std::io::{BufReader, Read};
+use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
+
+use sha2::{Digest, Sha256};
 
 /// Largest decompressed chunk accepted (the SDK writes chunks of a few MB).
 pub const MAX_CHUNK_BYTES: u64 = 1 << 30;
@@ -187,10 +189,50 @@ pub struct BagHeaderInfo {
     pub chunk_count: u32,
 }
 
+/// The file under the reader's buffer. Once [`BagReader::hash_input`] is on, every byte read
+/// from the file goes through SHA-256 as it passes, so the input's digest costs no second
+/// pass over the file; skips are then reads (the bytes must be hashed anyway).
+#[derive(Debug)]
+struct HashedFile {
+    file: File,
+    sha: Option<Sha256>,
+}
+
+impl Read for HashedFile {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.file.read(buf)?;
+        if let Some(h) = &mut self.sha {
+            h.update(&buf[..n]);
+        }
+        Ok(n)
+    }
+}
+
+impl Seek for HashedFile {
+    fn seek(&mut self, pos: SeekFrom) -> std::io::Result<u64> {
+        match (pos, self.sha.is_some()) {
+            (_, false) => self.file.seek(pos),
+            (SeekFrom::Current(n), true) if n >= 0 => {
+                std::io::copy(&mut (&mut *self).take(n as u64), &mut std::io::sink())?;
+                self.file.stream_position()
+            }
+            _ => Err(std::io::Error::new(
+                std::io::ErrorKind::Unsupported,
+                "a bag being hashed is read front to back only",
+            )),
+        }
+    }
+}
+
+/// Lower-case hex of a finished SHA-256.
+pub fn sha256_hex(h: Sha256) -> String {
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
 /// Sequential message reader over a ROS1 bag (see the module docs).
 pub struct BagReader {
     path: PathBuf,
-    file: BufReader<File>,
+    file: BufReader<HashedFile>,
     file_len: u64,
     pos: u64,
     header: BagHeaderInfo,
@@ -228,7 +270,7 @@ impl BagReader {
         let file_len = file.metadata().map_err(io)?.len();
         let mut r = Self {
             path: path.to_path_buf(),
-            file: BufReader::with_capacity(1 << 16, file),
+            file: BufReader::with_capacity(1 << 16, HashedFile { file, sha: None }),
             file_len,
             pos: 0,
             header: BagHeaderInfo {
@@ -367,6 +409,40 @@ impl BagReader {
             return Err(self.corrupt(offset, format!("{what} of {len} bytes exceeds {cap}")));
         }
         Ok(len)
+    }
+
+    /// From now on, hashes the file (SHA-256) as it is read; the bytes already read are hashed
+    /// first, from the start of the file. [`BagReader::finish_hash`] gives the digest.
+    pub fn hash_input(&mut self) -> std::io::Result<()> {
+        let inner = self.file.get_mut();
+        if inner.sha.is_some() {
+            return Ok(());
+        }
+        let read = inner.file.stream_position()?;
+        let mut h = Sha256::new();
+        let mut head = File::open(&self.path)?.take(read);
+        let copied = std::io::copy(&mut head, &mut h)?;
+        if copied != read {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::UnexpectedEof,
+                "the file shrank while it was being read",
+            ));
+        }
+        inner.sha = Some(h);
+        Ok(())
+    }
+
+    /// With [`BagReader::hash_input`] on: reads the rest of the file (whatever the reader has
+    /// not read yet, e.g. after a `--frames` range, damage or a stop), and returns the whole
+    /// file's SHA-256 in hex. The reader returns no more messages afterwards. `None` when
+    /// hashing is off.
+    pub fn finish_hash(&mut self) -> Option<std::io::Result<String>> {
+        self.file.get_ref().sha.as_ref()?;
+        self.done = true;
+        let inner = self.file.get_mut();
+        let rest = std::io::copy(inner, &mut std::io::sink());
+        let h = inner.sha.take()?;
+        Some(rest.map(|_| sha256_hex(h)))
     }
 
     /// Reads a record's header bytes and its data length (data not consumed).
@@ -584,6 +660,36 @@ impl BagReader {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+
+    /// The digest of a bag hashed as it is read equals a plain SHA-256 of the file, whether
+    /// hashing starts right after opening or after some messages, and whether the reader
+    /// reads to the end or stops early (the rest is read by `finish_hash`).
+    #[test]
+    fn hashing_as_read_equals_the_files_sha256() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("fixtures/realsense/d435i_imu_424x240_5f_lz4.bag");
+        let bytes = std::fs::read(&path).expect("fixture");
+        let want = sha256_hex(Sha256::new_with_prefix(&bytes));
+        for (before, after) in [(0, usize::MAX), (3, usize::MAX), (0, 5), (10, 2)] {
+            let mut r = BagReader::open(&path).expect("opens");
+            for _ in 0..before {
+                r.next_message().expect("reads").expect("a message");
+            }
+            r.hash_input().expect("hashing starts");
+            let mut n = 0;
+            while n < after && r.next_message().expect("reads").is_some() {
+                n += 1;
+            }
+            let got = r
+                .finish_hash()
+                .expect("hashing is on")
+                .expect("reads the rest");
+            assert_eq!(got, want, "{before} messages before, {after} after");
+            assert!(r.next_message().expect("no error").is_none());
+        }
+        let mut r = BagReader::open(&path).expect("opens");
+        assert!(r.finish_hash().is_none(), "hashing was never asked for");
+    }
 
     /// Builds a record: header fields then data.
     pub(crate) fn record(fields: &[(&str, &[u8])], data: &[u8]) -> Vec<u8> {
