@@ -50,7 +50,7 @@ fn arm_fit(c: &mut Criterion) {
         aligned: AlignedDepth {
             width: w,
             height: h,
-            data: &aligned,
+            data: (&aligned).into(),
             scale: rig.depth_units,
             valid: PixelRect::whole(w, h),
         },

@@ -65,7 +65,7 @@ fn main() {
             aligned: AlignedDepth {
                 width: frame.color.width,
                 height: frame.color.height,
-                data: &data,
+                data: (&data).into(),
                 scale: frame.depth.scale,
                 valid: PixelRect::whole(frame.color.width, frame.color.height),
             },

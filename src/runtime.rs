@@ -109,10 +109,20 @@ impl Threads {
     /// inference thread, which measured faster overall than two threads fighting the other
     /// stages for the cores.
     pub fn pipelined() -> Threads {
+        Self::pipelined_on(Self::cores())
+    }
+
+    /// [`Threads::pipelined`] for a run limited to `cores` cores (`assess --threads`).
+    pub fn pipelined_on(cores: usize) -> Threads {
         Threads {
-            intra: (Self::cores() - 1).clamp(1, 4),
+            intra: (cores.max(1) - 1).clamp(1, 4),
             spin: false,
         }
+    }
+
+    /// The cores this process may use: `requested` when given (at least 1), else all.
+    pub fn cores_or_all(requested: Option<usize>) -> usize {
+        requested.map_or_else(Self::cores, |n| n.max(1))
     }
 }
 
@@ -127,8 +137,14 @@ pub fn load_session(model: &Path, threads: Threads) -> Result<Session, RuntimeEr
         path: model.to_path_buf(),
         message,
     };
-    Session::builder(env)
-        .map_err(|e| invalid(e.to_string()))?
+    let builder = Session::builder(env).map_err(|e| invalid(e.to_string()))?;
+    // With the `cuda` feature the CUDA execution provider is asked for first; ONNX Runtime
+    // falls back to the CPU (with its own warning) when the library or the GPU lacks it.
+    #[cfg(feature = "cuda")]
+    let builder = builder
+        .with_execution_providers([ort::ep::CUDA::default().build()])
+        .map_err(|e| invalid(e.to_string()))?;
+    builder
         .with_optimization_level(GraphOptimizationLevel::Level3)
         .map_err(|e| invalid(e.to_string()))?
         .with_intra_threads(threads.intra.max(1))

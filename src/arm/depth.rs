@@ -17,8 +17,30 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 use super::keypoint::{DepthSource, Keypoint3d};
-use crate::camera::PixelRect;
+use crate::camera::{AlignOnDemand, PixelRect};
 use crate::pose::Joint;
+
+/// The raw depth pixels of an [`AlignedDepth`]: an image at hand (the camera aligned it, or
+/// the whole frame was aligned for the log), or aligned where it is read.
+#[derive(Debug, Clone, Copy)]
+pub enum DepthPixels<'a> {
+    /// Row-major raw depth, 0 = invalid.
+    Ready(&'a [u16]),
+    /// Aligned a tile at a time as pixels are read.
+    OnDemand(&'a AlignOnDemand<'a>),
+}
+
+impl<'a> From<&'a [u16]> for DepthPixels<'a> {
+    fn from(data: &'a [u16]) -> Self {
+        DepthPixels::Ready(data)
+    }
+}
+
+impl<'a> From<&'a Vec<u16>> for DepthPixels<'a> {
+    fn from(data: &'a Vec<u16>) -> Self {
+        DepthPixels::Ready(data)
+    }
+}
 
 /// A depth image aligned to the colour image (same size), raw units and their scale.
 #[derive(Debug, Clone, Copy)]
@@ -27,8 +49,8 @@ pub struct AlignedDepth<'a> {
     pub width: u32,
     /// Height (= colour height).
     pub height: u32,
-    /// Row-major raw depth, 0 = invalid.
-    pub data: &'a [u16],
+    /// The raw depth, 0 = invalid.
+    pub data: DepthPixels<'a>,
     /// Metres per unit (float32 as the SDK computes depth: `raw * scale` in f32).
     pub scale: f32,
     /// The pixels `data` holds (it was aligned only there); lookups outside find no depth.
@@ -43,7 +65,10 @@ impl AlignedDepth<'_> {
         if x < 0 || y < 0 || x >= w || y >= h || !self.valid.contains(x, y) {
             return None;
         }
-        let raw = *self.data.get((y * w + x) as usize)?;
+        let raw = match self.data {
+            DepthPixels::Ready(d) => *d.get((y * w + x) as usize)?,
+            DepthPixels::OnDemand(a) => a.raw(x as u32, y as u32),
+        };
         let m = (raw as f32 * self.scale) as f64;
         (raw != 0 && m >= window.min_depth_m && m <= window.max_depth_m).then_some(m)
     }

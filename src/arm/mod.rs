@@ -27,7 +27,9 @@ pub mod segment;
 pub mod stage;
 pub mod subject;
 
-pub use depth::{depth_at, lift_keypoint, surface_offset_m, AlignedDepth, DepthWindow};
+pub use depth::{
+    depth_at, lift_keypoint, surface_offset_m, AlignedDepth, DepthPixels, DepthWindow,
+};
 pub use keypoint::{ArmJoints, DepthSource, Keypoint3d, Skeleton3d};
 pub use stage::{ArmFit, ArmStage, DepthView};
 pub use subject::{ArmSubject, Length, LengthSource, SubjectPriors};

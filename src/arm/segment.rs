@@ -397,7 +397,7 @@ mod tests {
             aligned: AlignedDepth {
                 width: W,
                 height: H,
-                data,
+                data: data.into(),
                 scale: 0.001,
                 valid: PixelRect::whole(W, H),
             },

@@ -319,6 +319,14 @@ impl AlignContext {
         let Some(region) = region.clipped(self.color.width, self.color.height) else {
             return Ok(out);
         };
+        if let Some(range) = self.depth_range_m(depth) {
+            self.align_region_into(depth, &mut out, region, range);
+        }
+        Ok(out)
+    }
+
+    /// The nearest and farthest non-zero depth of a frame (m), `None` when it has none.
+    fn depth_range_m(&self, depth: &[u16]) -> Option<(f32, f32)> {
         let (mut lo, mut hi) = (u16::MAX, 0u16);
         for &raw in depth {
             if raw != 0 {
@@ -326,23 +334,26 @@ impl AlignContext {
                 hi = hi.max(raw);
             }
         }
-        if hi == 0 {
-            return Ok(out);
-        }
-        let candidates = self.depth_candidates(
-            region,
-            lo as f32 * self.depth_scale,
-            hi as f32 * self.depth_scale,
-        );
-        match candidates {
-            Some(c) => self.align_into(depth, &mut out, c, region),
+        (hi != 0).then(|| (lo as f32 * self.depth_scale, hi as f32 * self.depth_scale))
+    }
+
+    /// Aligns exactly inside `region` (clipped to the colour image), given the frame's depth
+    /// range, into `out`: only the depth pixels that can reach the region are mapped.
+    fn align_region_into(
+        &self,
+        depth: &[u16],
+        out: &mut [u16],
+        region: PixelRect,
+        range: (f32, f32),
+    ) {
+        match self.depth_candidates(region, range.0, range.1) {
+            Some(c) => self.align_into(depth, out, c, region),
             None => {
                 // Mapping the corners failed (extreme geometry): visit every depth pixel.
                 let all = PixelRect::whole(self.depth.width, self.depth.height);
-                self.align_into(depth, &mut out, all, region);
+                self.align_into(depth, out, all, region);
             }
         }
-        Ok(out)
     }
 
     /// The SSE paths project without colour distortion; searches must use the same model.
@@ -535,6 +546,95 @@ impl AlignContext {
             }
         }
         Ok(best)
+    }
+}
+
+/// Side of the square tiles [`AlignOnDemand`] aligns at a time (colour pixels).
+const TILE: u32 = 32;
+
+/// One frame's depth in colour, aligned where it is read: a tile of [`TILE`]² colour pixels
+/// is aligned (exactly, as [`AlignContext::align_region`] does) the first time a pixel of it
+/// is asked for. The arm stage reads around the arms, the torso and the keypoints, a fraction
+/// of the subject's box, so most of the frame is never mapped; the values read are those of
+/// the whole-frame alignment whatever the reader asks for.
+#[derive(Debug)]
+pub struct AlignOnDemand<'a> {
+    ctx: AlignContext,
+    depth: &'a [u16],
+    /// The frame's non-zero depth range (m); `None`: no depth at all.
+    range_m: Option<(f32, f32)>,
+    /// Pixels outside it read as 0, as outside an aligned region.
+    region: PixelRect,
+    tiles_x: u32,
+    out: std::cell::RefCell<Vec<u16>>,
+    done: std::cell::RefCell<Vec<bool>>,
+}
+
+impl<'a> AlignOnDemand<'a> {
+    /// Prepares on-demand alignment of `depth` inside `region` (colour pixels).
+    pub fn new(
+        ctx: &AlignContext,
+        depth: &'a [u16],
+        region: PixelRect,
+    ) -> Result<Self, CameraError> {
+        ctx.check_depth(depth)?;
+        let (w, h) = (ctx.color.width, ctx.color.height);
+        let tiles_x = w.div_ceil(TILE);
+        let tiles = tiles_x as usize * h.div_ceil(TILE) as usize;
+        Ok(Self {
+            ctx: ctx.clone(),
+            depth,
+            range_m: ctx.depth_range_m(depth),
+            region: region.clipped(w, h).unwrap_or(PixelRect {
+                x0: 0,
+                y0: 0,
+                x1: -1,
+                y1: -1,
+            }),
+            tiles_x,
+            out: std::cell::RefCell::new(vec![0; ctx.color.pixel_count()]),
+            done: std::cell::RefCell::new(vec![false; tiles]),
+        })
+    }
+
+    /// The aligned raw depth at colour pixel `(x, y)` (0: none, or outside the region).
+    pub fn raw(&self, x: u32, y: u32) -> u16 {
+        if !self.region.contains(x as i64, y as i64) {
+            return 0;
+        }
+        let tile = (y / TILE * self.tiles_x + x / TILE) as usize;
+        if !self.done.borrow()[tile] {
+            self.fill(x / TILE, y / TILE);
+            self.done.borrow_mut()[tile] = true;
+        }
+        self.out.borrow()[(y * self.ctx.color.width + x) as usize]
+    }
+
+    fn fill(&self, tx: u32, ty: u32) {
+        let Some(range) = self.range_m else {
+            return;
+        };
+        let tile = PixelRect {
+            x0: (tx * TILE) as i32,
+            y0: (ty * TILE) as i32,
+            x1: ((tx + 1) * TILE) as i32 - 1,
+            y1: ((ty + 1) * TILE) as i32 - 1,
+        };
+        let r = PixelRect {
+            x0: tile.x0.max(self.region.x0),
+            y0: tile.y0.max(self.region.y0),
+            x1: tile.x1.min(self.region.x1),
+            y1: tile.y1.min(self.region.y1),
+        };
+        if r.x0 <= r.x1 && r.y0 <= r.y1 {
+            let mut out = self.out.borrow_mut();
+            self.ctx.align_region_into(self.depth, &mut out, r, range);
+        }
+    }
+
+    /// How many tiles have been aligned so far (for benchmarks and tests).
+    pub fn tiles_aligned(&self) -> usize {
+        self.done.borrow().iter().filter(|&&d| d).count()
     }
 }
 
@@ -847,6 +947,68 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// Alignment on demand gives, pixel for pixel and whatever the order of the reads, the
+    /// whole-frame alignment inside its region and 0 outside it, and aligns only the tiles
+    /// that were read.
+    #[test]
+    fn on_demand_alignment_equals_the_whole_frame() {
+        let mut d = cam(160, 120, 120.0);
+        d.model = DistortionModel::InverseBrownConrady;
+        d.coeffs = [0.08, -0.2, 0.002, -0.001, 0.05];
+        let mut c = cam(200, 150, 180.0);
+        c.ppx = 101.3;
+        let e = Extrinsics {
+            rotation: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            translation: [0.015, 0.0, 0.0003],
+        };
+        let mut seed = 0x1234_5678_u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let depth: Vec<u16> = (0..160 * 120)
+            .map(|i| match next() % 9 {
+                0 => 0,
+                1 => 250 + (next() % 300) as u16,
+                _ => 1500 + ((i % 160) * 7) as u16 + (next() % 40) as u16,
+            })
+            .collect();
+        let region = PixelRect {
+            x0: 20,
+            y0: 10,
+            x1: 170,
+            y1: 140,
+        };
+        for m in [
+            AlignMethod::Generic,
+            AlignMethod::SdkX86Rounding,
+            AlignMethod::SdkX86Truncating,
+        ] {
+            let ctx = AlignContext::new(d, c, e, 0.001, m);
+            let whole = ctx.align(&depth).unwrap();
+            let lazy = AlignOnDemand::new(&ctx, &depth, region).unwrap();
+            // One pixel in the top-left tile first: one tile.
+            assert_eq!(lazy.raw(25, 12), whole[12 * 200 + 25]);
+            assert_eq!(lazy.tiles_aligned(), 1);
+            let mut order: Vec<u32> = (0..200 * 150).collect();
+            for i in (1..order.len()).rev() {
+                order.swap(i, (next() % (i as u64 + 1)) as usize);
+            }
+            for &i in &order {
+                let (x, y) = (i % 200, i / 200);
+                let want = if region.contains(x as i64, y as i64) {
+                    whole[i as usize]
+                } else {
+                    0
+                };
+                assert_eq!(lazy.raw(x, y), want, "{m:?} at ({x},{y})");
+            }
+            assert!(lazy.tiles_aligned() <= 7 * 5);
         }
     }
 

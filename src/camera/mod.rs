@@ -26,7 +26,7 @@ pub mod align;
 pub mod intrinsics;
 pub mod projection;
 
-pub use align::{align_depth_to_color, AlignContext, AlignMethod, PixelRect};
+pub use align::{align_depth_to_color, AlignContext, AlignMethod, AlignOnDemand, PixelRect};
 pub use intrinsics::{DistortionModel, Extrinsics, Intrinsics};
 pub use projection::{
     deproject_pixel_to_point, project_pinhole, project_point_to_pixel, transform_point_to_point,

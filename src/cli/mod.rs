@@ -22,6 +22,7 @@ use manipulens::pose::{
     PoseModel,
 };
 use manipulens::progress::Progress;
+use manipulens::runtime::Threads;
 use manipulens::simulate::{heatmap, planar};
 use manipulens::source;
 
@@ -338,6 +339,11 @@ struct AssessArgs {
     /// One Euro speed coefficient (per px/s); higher = less lag when moving.
     #[arg(long, default_value_t = OneEuroParams::default().beta, requires = "smooth")]
     smooth_beta: f64,
+    /// Cores the run may use (default: all). Inference gets N − 1 threads (at least 1, at
+    /// most 4); the reader, arm and writer stages are one thread each, and OpenCV's own
+    /// parallel loops are off (its images here are too small to gain from them).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+    threads: Option<u16>,
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -691,9 +697,13 @@ fn assess(args: AssessArgs) -> Result<()> {
             Box::new(OpenPoseJsonSource::open(dir)?),
             format!("openpose-json {}", dir.display()),
         ),
-        None => args
-            .backend
-            .build(manipulens::runtime::Threads::pipelined())?,
+        None => {
+            let cores = Threads::cores_or_all(args.threads.map(usize::from));
+            // Colour conversion and the 256 × 256 crop are too small to split: OpenCV's
+            // worker threads only took cores from the stages.
+            opencv::core::set_num_threads(1).context("cannot set OpenCV's threads")?;
+            args.backend.build(Threads::pipelined_on(cores))?
+        }
     };
     let config = assess_config(&args, backend_name)?;
     let stop = StopFlag::default();

@@ -1,14 +1,14 @@
 //! One frame through the stages after the pose model: world up, depth in the colour camera,
 //! the arm stage and the assessment of each arm, merged into the frame's record.
 
-use std::borrow::Cow;
-
 use super::summary::ArmTally;
 use super::{AssessConfig, PipelineError};
-use crate::arm::{AlignedDepth, ArmFailure, ArmStage, DepthView, DepthWindow, Skeleton3d};
+use crate::arm::{
+    AlignedDepth, ArmFailure, ArmStage, DepthPixels, DepthView, DepthWindow, Skeleton3d,
+};
 use crate::assess::uncertainty::direction_sigmas;
 use crate::assess::ArmAssessor;
-use crate::camera::{AlignContext, AlignMethod, CameraError, PixelRect};
+use crate::camera::{AlignContext, AlignMethod, AlignOnDemand, CameraError, PixelRect};
 use crate::kinematics::Side;
 use crate::pose::{Body25, Detection};
 use crate::record::{
@@ -169,7 +169,7 @@ impl<'c> FrameStages<'c> {
             aligned: AlignedDepth {
                 width: frame.color.width,
                 height: frame.color.height,
-                data: &data,
+                data: data.pixels(),
                 scale: frame.depth.scale,
                 valid,
             },
@@ -214,18 +214,19 @@ impl<'c> FrameStages<'c> {
     }
 
     /// Depth in colour for the arm stage: as recorded when aligned, else around the subject —
-    /// taken from the whole frame when it was aligned for the log, else aligned only there. The
-    /// stage sees the same region either way, so the numbers do not depend on what is logged.
+    /// taken from the whole frame when it was aligned for the log, else aligned there on
+    /// demand (only the tiles the stage reads). The stage sees the same region and the same
+    /// values either way, so the numbers do not depend on what is logged.
     fn depth_in_color<'f>(
         &self,
         frame: &'f RgbdFrame,
         body: &Body25,
         aligned_whole: Option<&'f [u16]>,
-    ) -> Result<(Cow<'f, [u16]>, PixelRect), CameraError> {
+    ) -> Result<(ColorDepth<'f>, PixelRect), CameraError> {
         let (w, h) = (frame.color.width, frame.color.height);
         let whole = PixelRect::whole(w, h);
         let Some(ctx) = &self.align else {
-            return Ok((Cow::Borrowed(&frame.depth.data), whole));
+            return Ok((ColorDepth::Ready(&frame.depth.data), whole));
         };
         // The arm's pixels reach past its keypoints (the hand beyond the wrist, the arm's
         // width): the keypoints' box, grown by a share of its size.
@@ -244,10 +245,10 @@ impl<'c> FrameStages<'c> {
             })
             .unwrap_or(whole);
         if let Some(d) = aligned_whole {
-            return Ok((Cow::Borrowed(d), region));
+            return Ok((ColorDepth::Ready(d), region));
         }
         Ok((
-            Cow::Owned(ctx.align_region(&frame.depth.data, region)?),
+            ColorDepth::OnDemand(AlignOnDemand::new(ctx, &frame.depth.data, region)?),
             region,
         ))
     }
@@ -313,6 +314,23 @@ impl<'c> FrameStages<'c> {
                 assessment_rotation: a.assessment_rotation,
             }),
             cloud: staged.estimate.cloud,
+        }
+    }
+}
+
+/// The frame's depth in colour as the arm stage reads it.
+enum ColorDepth<'f> {
+    /// Already in colour (recorded aligned, or aligned whole for the log).
+    Ready(&'f [u16]),
+    /// Aligned where it is read.
+    OnDemand(AlignOnDemand<'f>),
+}
+
+impl ColorDepth<'_> {
+    fn pixels(&self) -> DepthPixels<'_> {
+        match self {
+            ColorDepth::Ready(d) => DepthPixels::Ready(d),
+            ColorDepth::OnDemand(a) => DepthPixels::OnDemand(a),
         }
     }
 }

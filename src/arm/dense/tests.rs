@@ -86,7 +86,7 @@ fn view(data: &[u16]) -> DepthView<'_> {
         aligned: AlignedDepth {
             width: W,
             height: H,
-            data,
+            data: data.into(),
             scale: 0.001,
             valid: PixelRect::whole(W, H),
         },

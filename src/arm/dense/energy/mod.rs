@@ -74,7 +74,7 @@ impl Residuals {
 }
 
 /// One term of the energy.
-pub trait Term: Sync {
+pub trait Term {
     /// Its name, for the log and the tests.
     fn name(&self) -> &'static str;
     /// How many residuals it writes (the same at every evaluation of one solve).
