@@ -334,7 +334,7 @@ impl AlignContext {
                 hi = hi.max(raw);
             }
         }
-        (hi != 0).then(|| (lo as f32 * self.depth_scale, hi as f32 * self.depth_scale))
+        (hi != 0).then_some((lo as f32 * self.depth_scale, hi as f32 * self.depth_scale))
     }
 
     /// Aligns exactly inside `region` (clipped to the colour image), given the frame's depth

@@ -248,7 +248,11 @@ impl<'c> FrameStages<'c> {
             return Ok((ColorDepth::Ready(d), region));
         }
         Ok((
-            ColorDepth::OnDemand(AlignOnDemand::new(ctx, &frame.depth.data, region)?),
+            ColorDepth::OnDemand(Box::new(AlignOnDemand::new(
+                ctx,
+                &frame.depth.data,
+                region,
+            )?)),
             region,
         ))
     }
@@ -323,7 +327,7 @@ enum ColorDepth<'f> {
     /// Already in colour (recorded aligned, or aligned whole for the log).
     Ready(&'f [u16]),
     /// Aligned where it is read.
-    OnDemand(AlignOnDemand<'f>),
+    OnDemand(Box<AlignOnDemand<'f>>),
 }
 
 impl ColorDepth<'_> {
