@@ -1,11 +1,21 @@
-//! Whole `assess` pipeline against the bare pose model on the same frames (issue "assess"
-//! acceptance: pipeline ≥ 75 % of the bare model's throughput with jpeg images on).
+//! Whole `assess` pipeline against the bare pose model on the same frames (issue
+//! "throughput": whole run ≥ 80 % of the bare model's frames/s, ≤ 5 ms of non-model CPU per
+//! frame, with JPEG colour and depth logged).
 //!
 //! `cargo bench --bench pipeline [-- capture.bag]` (default: the bundled sample;
-//! `MANIPULENS_BENCH_ARM_FIT=rays` for the first arm estimator). Both runs use
-//! a fresh BlazePose instance, so both pay the first-frame acquisition once. Peak memory of the
-//! command itself: `/usr/bin/time -v manipulens assess …` (this process also holds the decoded
-//! frames of the bare run).
+//! `MANIPULENS_BENCH_ARM_FIT=rays` for the first arm estimator, `MANIPULENS_BENCH_THREADS=N`
+//! for `assess --threads N`, `MANIPULENS_BENCH_ROUNDS`). Both runs use a fresh BlazePose
+//! instance, so both pay the first-frame acquisition once.
+//!
+//! Per round it prints the bare model (frames/s, CPU per frame) and the whole run (frames/s,
+//! CPU per frame), and two readings of the non-model CPU:
+//! * `whole − bare`: the whole run's CPU per frame less the bare model's;
+//! * `outside pose`: the whole run's CPU less the CPU the pose stage's calls took on their own
+//!   thread (crop, inference, decoding) — exact with one inference thread (`--threads 2`), an
+//!   upper bound with more (their workers' CPU counts as "outside").
+//!
+//! Peak memory of the command itself: `/usr/bin/time -v manipulens assess …` (this process also
+//! holds the decoded frames of the bare run).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -15,7 +25,7 @@ use manipulens::kinematics::Side;
 use manipulens::pipeline::{
     self, AssessConfig, DepthImage, ImageLogging, Lengths, StopFlag, WorldUp,
 };
-use manipulens::pose::{BlazePose, PoseModel, RgbImage};
+use manipulens::pose::{BlazePose, Person, PoseError, PoseModel, RgbImage};
 use manipulens::source;
 
 /// Process CPU time (user + system, s) from `/proc/self/stat`, in clock ticks of 1/100 s (the
@@ -28,6 +38,38 @@ fn cpu_seconds() -> Option<f64> {
     let utime: f64 = f.get(11)?.parse().ok()?;
     let stime: f64 = f.get(12)?.parse().ok()?;
     Some((utime + stime) / 100.0)
+}
+
+/// CPU time of the calling thread (s).
+fn thread_cpu_seconds() -> f64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: a valid clock id and a valid out-pointer.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
+
+/// A pose model that adds up the CPU its calls take on the calling thread.
+struct Timed<M> {
+    model: M,
+    cpu_s: f64,
+}
+
+impl<M: PoseModel> PoseModel for Timed<M> {
+    fn name(&self) -> &str {
+        self.model.name()
+    }
+    fn estimate(&mut self, frame: RgbImage<'_>) -> Result<Vec<Person>, PoseError> {
+        let t = thread_cpu_seconds();
+        let r = self.model.estimate(frame);
+        self.cpu_s += thread_cpu_seconds() - t;
+        r
+    }
+    fn reset(&mut self) {
+        self.model.reset()
+    }
 }
 
 /// (busy, steal) jiffies of the whole machine from `/proc/stat`: a VM's host may take the
@@ -120,11 +162,19 @@ fn main() {
         });
         let bare = n / wall;
 
-        let mut model = BlazePose::new(manipulens::pose::BlazePoseConfig {
-            threads: manipulens::runtime::Threads::pipelined(),
-            ..Default::default()
-        })
-        .expect("bundled model");
+        let threads = match std::env::var("MANIPULENS_BENCH_THREADS") {
+            Ok(n) => manipulens::runtime::Threads::pipelined_on(n.parse().expect("threads")),
+            Err(_) => manipulens::runtime::Threads::pipelined(),
+        };
+        opencv::core::set_num_threads(1).expect("OpenCV threads");
+        let mut model = Timed {
+            model: BlazePose::new(manipulens::pose::BlazePoseConfig {
+                threads,
+                ..Default::default()
+            })
+            .expect("bundled model"),
+            cpu_s: 0.0,
+        };
         let mut frames_in = 0;
         let (wall, cpu_whole, steal_whole) = measure(|| {
             let summary =
@@ -135,15 +185,21 @@ fn main() {
         let whole = frames_in as f64 / wall;
         let log_mb = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0) as f64 / 1e6;
         let _ = std::fs::remove_file(&out);
+        let per = |s: f64| 1e3 * s / frames_in as f64;
         println!(
             "round {round}: bare BlazePose {bare:.1} frames/s ({:.1} ms CPU/frame, host steal \
-             {:.0} %), whole assess (jpeg images) {whole:.1} frames/s ({:.1} ms CPU/frame, \
-             steal {:.0} %) = {:.0} % of bare; log {log_mb:.1} MB",
+             {:.0} %); whole assess (jpeg images, {} inference threads) {whole:.1} frames/s \
+             ({:.1} ms CPU/frame, steal {:.0} %) = {:.0} % of bare; non-model CPU/frame: \
+             whole − bare {:.1} ms, outside pose {:.1} ms (pose stage {:.1} ms); log {log_mb:.1} MB",
             1e3 * cpu_bare / n,
             100.0 * steal_bare,
-            1e3 * cpu_whole / frames_in as f64,
+            threads.intra,
+            per(cpu_whole),
             100.0 * steal_whole,
-            100.0 * whole / bare
+            100.0 * whole / bare,
+            per(cpu_whole) - 1e3 * cpu_bare / n,
+            per(cpu_whole - model.cpu_s),
+            per(model.cpu_s),
         );
         best_bare = best_bare.max(bare);
         best_whole = best_whole.max(whole);
