@@ -213,6 +213,10 @@ fn unknown_formats_are_refused_by_content() {
     let e = source::open(&p).expect_err("refused");
     assert!(matches!(e, SourceError::UnknownFormat { .. }), "{e}");
     assert!(e.to_string().contains("notabag.bag"));
+    // An empty file says so, not "unrecognised leading bytes []".
+    let p = temp_copy("empty", b"");
+    let e = source::open(&p).expect_err("refused").to_string();
+    assert!(e.contains("empty") && e.contains("empty.bag"), "{e}");
     let p = temp_copy("oldbag", b"#ROSBAG V1.2\n....");
     let e = source::open(&p).expect_err("refused");
     assert!(e.to_string().contains("1.2"), "{e}");

@@ -197,6 +197,12 @@ pub fn sniff(path: &Path) -> Result<CaptureFormat, SourceError> {
         }
     }
     let head = &head[..n];
+    if head.is_empty() {
+        return Err(SourceError::UnknownFormat {
+            path: path.to_path_buf(),
+            what: "the file is empty (0 bytes): an interrupted copy or recording?".into(),
+        });
+    }
     if head.starts_with(b"#ROSBAG V2.0") {
         Ok(CaptureFormat::RosBag1)
     } else if head.starts_with(b"SQLite format 3\0") {
@@ -214,7 +220,10 @@ pub fn sniff(path: &Path) -> Result<CaptureFormat, SourceError> {
     } else {
         Err(SourceError::UnknownFormat {
             path: path.to_path_buf(),
-            what: format!("unrecognised leading bytes {head:02x?}"),
+            what: format!(
+                "unrecognised leading bytes {head:02x?} (expected a RealSense .bag, a rosbag2 \
+                 .db3 or .mcap, or a folder of images)"
+            ),
         })
     }
 }
