@@ -231,10 +231,14 @@ fn broken_toml_names_file_and_key() {
         e.contains("calibration.toml") && e.contains("line 2"),
         "{e}"
     );
-    // No calibration at all.
+    // No calibration at all: says what a folder capture needs, and where photos belong.
     std::fs::remove_file(&file).expect("rm");
     let e = source::open(d).unwrap_err().to_string();
     assert!(e.contains("calibration.toml"), "{e}");
+    assert!(
+        e.contains("needs") && e.contains("Capture formats") && e.contains("manipulens pose"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -388,7 +388,20 @@ fn decode_jpeg(data: &[u8]) -> Result<RgbImage, String> {
 impl ImageFolder {
     /// Opens a folder: reads `calibration.toml` and lists the image files.
     pub fn open(path: &Path) -> Result<Self, SourceError> {
-        let cal = FolderCalibration::read(&path.join(CALIBRATION_FILE))?;
+        let cal_path = path.join(CALIBRATION_FILE);
+        if !cal_path.is_file() {
+            // The commonest mistake: a folder of photos or of an export without its camera.
+            return Err(SourceError::UnknownFormat {
+                path: path.to_path_buf(),
+                what: format!(
+                    "a folder capture needs {CALIBRATION_FILE} (intrinsics, depth→colour \
+                     extrinsic, depth scale) beside its colour and depth images; see the README's \
+                     \"Capture formats\" (`manipulens synth --format folder` writes an example). \
+                     For 2-D keypoints of photos alone use `manipulens pose`"
+                ),
+            });
+        }
+        let cal = FolderCalibration::read(&cal_path)?;
         let io = |source| SourceError::Io {
             path: path.to_path_buf(),
             source,
