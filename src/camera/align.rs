@@ -85,6 +85,14 @@ pub struct PixelRect {
 }
 
 impl PixelRect {
+    /// No pixel at all.
+    pub const EMPTY: PixelRect = PixelRect {
+        x0: 0,
+        y0: 0,
+        x1: -1,
+        y1: -1,
+    };
+
     /// Every pixel of a `width` × `height` image.
     pub fn whole(width: u32, height: u32) -> PixelRect {
         PixelRect {
@@ -208,48 +216,14 @@ impl AlignContext {
 
     /// SSE paths: one corner of depth pixel (x, y) mapped to a colour pixel index pair.
     fn sse_corner(&self, x: i32, y: i32, off: f32, raw: u16) -> (i32, i32) {
-        let d = &self.depth;
-        let mut mx = (x as f32 + off - d.ppx) / d.fx;
-        let mut my = (y as f32 + off - d.ppy) / d.fy;
-        if d.model == DistortionModel::InverseBrownConrady {
-            let c = &d.coeffs;
-            let r2 = mx * mx + my * my;
-            let f = 1.0 + c[0] * r2 + c[1] * r2 * r2 + c[4] * r2 * r2 * r2;
-            let ux = mx * f + 2.0 * c[2] * mx * my + c[3] * (r2 + 2.0 * mx * mx);
-            let uy = my * f + 2.0 * c[3] * mx * my + c[2] * (r2 + 2.0 * my * my);
-            mx = ux;
-            my = uy;
-        }
-        let depth = raw as f32 * self.depth_scale;
-        let (px, py) = (depth * mx, depth * my);
-        let r = &self.depth_to_color.rotation;
-        let t = &self.depth_to_color.translation;
-        let ox = r[0] * px + (r[3] * py + (r[6] * depth + t[0]));
-        let oy = r[1] * px + (r[4] * py + (r[7] * depth + t[1]));
-        let oz = r[2] * px + (r[5] * py + (r[8] * depth + t[2]));
-        let mut u = ox / oz;
-        let mut v = oy / oz;
-        let k = &self.color;
-        if k.model == DistortionModel::ModifiedBrownConrady {
-            let c = &k.coeffs;
-            let r2 = u * u + v * v;
-            let r3 = c[1] * (r2 * r2) + c[4] * (r2 * (r2 * r2));
-            let f = 1.0 + (c[0] * r2 + r3);
-            let xf = u * f;
-            let yf = v * f;
-            let r4 = c[3] * (r2 + 2.0 * (xf * xf));
-            let dx = xf + (2.0 * (c[2] * (xf * yf)) + r4);
-            // The SDK's SSE code adds the x-tangential term r4 to y as well.
-            let dy = yf + (2.0 * (c[3] * (xf * yf)) + r4);
-            u = dx;
-            v = dy;
-        }
-        let pu = u * k.fx + k.ppx;
-        let pv = v * k.fy + k.ppy;
-        let truncate = self.method == AlignMethod::SdkX86Truncating;
-        (
-            sse_to_int(pu + 0.5, truncate),
-            sse_to_int(pv + 0.5, truncate),
+        sse_corner_at(
+            self,
+            x as f32 + off,
+            y as f32 + off,
+            raw,
+            self.depth.model == DistortionModel::InverseBrownConrady,
+            self.color.model == DistortionModel::ModifiedBrownConrady,
+            self.method == AlignMethod::SdkX86Truncating,
         )
     }
 
@@ -270,15 +244,21 @@ impl AlignContext {
                 } else {
                     (x0, y0)
                 };
-                Footprint {
-                    x0: x0.max(0),
-                    y0: y0.max(0),
-                    x1: x1.min(self.color.width as i32 - 1),
-                    y1: y1.min(self.color.height as i32 - 1),
-                }
+                self.sse_footprint((x0, y0), (x1, y1))
             }
         };
         (fp.x0 <= fp.x1 && fp.y0 <= fp.y1).then_some(fp)
+    }
+
+    /// SSE paths: the footprint between two corners, clipped at the image's border (the SDK
+    /// clips where the portable path drops).
+    fn sse_footprint(&self, (x0, y0): (i32, i32), (x1, y1): (i32, i32)) -> Footprint {
+        Footprint {
+            x0: x0.max(0),
+            y0: y0.max(0),
+            x1: x1.min(self.color.width as i32 - 1),
+            y1: y1.min(self.color.height as i32 - 1),
+        }
     }
 
     fn check_depth(&self, depth: &[u16]) -> Result<(), CameraError> {
@@ -412,12 +392,7 @@ impl AlignContext {
             y1: (y1 + m).ceil().min(self.depth.height as f32) as i32,
         }
         .clipped(self.depth.width, self.depth.height)
-        .or(Some(PixelRect {
-            x0: 0,
-            y0: 0,
-            x1: -1,
-            y1: -1,
-        }))
+        .or(Some(PixelRect::EMPTY))
     }
 
     /// Maps the depth pixels in `from` and writes their footprints, clipped to `to`, into `out`
@@ -455,7 +430,6 @@ impl AlignContext {
         let n = (from.x1 - from.x0 + 1).max(0) as usize;
         let mut c0 = RowCorners::new(n);
         let mut c1 = RowCorners::new(if self.two_corners { n } else { 0 });
-        let (w, h) = (self.color.width as i32, self.color.height as i32);
         for y in from.y0..=from.y1 {
             let row = &depth[y as usize * dw + from.x0 as usize..][..n];
             sse_row(self, row, from.x0, y, -0.5, &mut c0);
@@ -465,24 +439,12 @@ impl AlignContext {
             } else {
                 &c0
             };
-            // The footprints clipped to the image and to `to` at once.
-            let (tx0, ty0) = (to.x0.max(0), to.y0.max(0));
-            let (tx1, ty1) = (to.x1.min(w - 1), to.y1.min(h - 1));
             for (i, &raw) in row.iter().enumerate() {
-                let (xa, xb) = (c0.u[i].max(tx0), c1.u[i].min(tx1));
-                let (ya, yb) = (c0.v[i].max(ty0), c1.v[i].min(ty1));
-                if raw == 0 || xa > xb || ya > yb {
+                if raw == 0 {
                     continue;
                 }
-                // Keep the nearest: 0 (no depth yet) wraps to the largest value, so one `min`.
-                let near = raw - 1;
-                for cy in ya..=yb {
-                    let start = cy as usize * cw;
-                    let span = &mut out[start + xa as usize..=start + xb as usize];
-                    for o in span {
-                        *o = o.wrapping_sub(1).min(near) + 1;
-                    }
-                }
+                let fp = self.sse_footprint((c0.u[i], c0.v[i]), (c1.u[i], c1.v[i]));
+                write_footprint(out, cw, fp, to, raw);
             }
         }
     }
@@ -585,12 +547,7 @@ impl<'a> AlignOnDemand<'a> {
             ctx: ctx.clone(),
             depth,
             range_m: ctx.depth_range_m(depth),
-            region: region.clipped(w, h).unwrap_or(PixelRect {
-                x0: 0,
-                y0: 0,
-                x1: -1,
-                y1: -1,
-            }),
+            region: region.clipped(w, h).unwrap_or(PixelRect::EMPTY),
             tiles_x,
             out: std::cell::RefCell::new(vec![0; ctx.color.pixel_count()]),
             done: std::cell::RefCell::new(vec![false; tiles]),
@@ -642,13 +599,16 @@ impl<'a> AlignOnDemand<'a> {
 /// non-zero) value.
 #[inline]
 fn write_footprint(out: &mut [u16], cw: usize, fp: Footprint, to: PixelRect, raw: u16) {
+    let (xa, xb) = (fp.x0.max(to.x0), fp.x1.min(to.x1));
+    if xa > xb {
+        return;
+    }
+    // 0 (no depth yet) wraps to the largest value, so keeping the nearest is one `min`.
+    let near = raw - 1;
     for cy in fp.y0.max(to.y0)..=fp.y1.min(to.y1) {
-        let orow = cy as usize * cw;
-        for cx in fp.x0.max(to.x0)..=fp.x1.min(to.x1) {
-            let o = &mut out[orow + cx as usize];
-            if *o == 0 || raw < *o {
-                *o = raw;
-            }
+        let start = cy as usize * cw;
+        for o in &mut out[start + xa as usize..=start + xb as usize] {
+            *o = o.wrapping_sub(1).min(near) + 1;
         }
     }
 }
@@ -730,53 +690,78 @@ fn sse_row_kernel<const DEPTH_DIST: bool, const COLOR_DIST: bool, const TRUNCATE
     off: f32,
     out: &mut RowCorners,
 ) {
-    let d = &ctx.depth;
-    let k = &ctx.color;
-    let (dc, kc) = (&d.coeffs, &k.coeffs);
-    let r = &ctx.depth_to_color.rotation;
-    let t = &ctx.depth_to_color.translation;
-    let scale = ctx.depth_scale;
-    let my0 = (y as f32 + off - d.ppy) / d.fy;
     let n = row.len();
     let (us, vs) = (&mut out.u[..n], &mut out.v[..n]);
     for i in 0..n {
-        let raw = row[i];
-        let mut mx = ((x0 + i as i32) as f32 + off - d.ppx) / d.fx;
-        let mut my = my0;
-        if DEPTH_DIST {
-            let c = dc;
-            let r2 = mx * mx + my * my;
-            let f = 1.0 + c[0] * r2 + c[1] * r2 * r2 + c[4] * r2 * r2 * r2;
-            let ux = mx * f + 2.0 * c[2] * mx * my + c[3] * (r2 + 2.0 * mx * mx);
-            let uy = my * f + 2.0 * c[3] * mx * my + c[2] * (r2 + 2.0 * my * my);
-            mx = ux;
-            my = uy;
-        }
-        let depth = raw as f32 * scale;
-        let (px, py) = (depth * mx, depth * my);
-        let ox = r[0] * px + (r[3] * py + (r[6] * depth + t[0]));
-        let oy = r[1] * px + (r[4] * py + (r[7] * depth + t[1]));
-        let oz = r[2] * px + (r[5] * py + (r[8] * depth + t[2]));
-        let mut u = ox / oz;
-        let mut v = oy / oz;
-        if COLOR_DIST {
-            let c = kc;
-            let r2 = u * u + v * v;
-            let r3 = c[1] * (r2 * r2) + c[4] * (r2 * (r2 * r2));
-            let f = 1.0 + (c[0] * r2 + r3);
-            let xf = u * f;
-            let yf = v * f;
-            let r4 = c[3] * (r2 + 2.0 * (xf * xf));
-            let dx = xf + (2.0 * (c[2] * (xf * yf)) + r4);
-            let dy = yf + (2.0 * (c[3] * (xf * yf)) + r4);
-            u = dx;
-            v = dy;
-        }
-        let pu = u * k.fx + k.ppx;
-        let pv = v * k.fy + k.ppy;
-        us[i] = sse_to_int(pu + 0.5, TRUNCATE);
-        vs[i] = sse_to_int(pv + 0.5, TRUNCATE);
+        let (u, v) = sse_corner_at(
+            ctx,
+            (x0 + i as i32) as f32 + off,
+            y as f32 + off,
+            row[i],
+            DEPTH_DIST,
+            COLOR_DIST,
+            TRUNCATE,
+        );
+        us[i] = u;
+        vs[i] = v;
     }
+}
+
+/// The SSE paths' corner at depth image coordinates `(px, py)` (a pixel ± 0.5) with raw depth
+/// `raw`, as colour pixel indices: the SDK's arithmetic in its order. One body for the
+/// per-pixel path and the row kernel (where the flags are constants, so it has no branches).
+#[inline(always)]
+fn sse_corner_at(
+    ctx: &AlignContext,
+    px: f32,
+    py: f32,
+    raw: u16,
+    depth_distorted: bool,
+    color_distorted: bool,
+    truncate: bool,
+) -> (i32, i32) {
+    let d = &ctx.depth;
+    let mut mx = (px - d.ppx) / d.fx;
+    let mut my = (py - d.ppy) / d.fy;
+    if depth_distorted {
+        let c = &d.coeffs;
+        let r2 = mx * mx + my * my;
+        let f = 1.0 + c[0] * r2 + c[1] * r2 * r2 + c[4] * r2 * r2 * r2;
+        let ux = mx * f + 2.0 * c[2] * mx * my + c[3] * (r2 + 2.0 * mx * mx);
+        let uy = my * f + 2.0 * c[3] * mx * my + c[2] * (r2 + 2.0 * my * my);
+        mx = ux;
+        my = uy;
+    }
+    let depth = raw as f32 * ctx.depth_scale;
+    let (x, y) = (depth * mx, depth * my);
+    let r = &ctx.depth_to_color.rotation;
+    let t = &ctx.depth_to_color.translation;
+    let ox = r[0] * x + (r[3] * y + (r[6] * depth + t[0]));
+    let oy = r[1] * x + (r[4] * y + (r[7] * depth + t[1]));
+    let oz = r[2] * x + (r[5] * y + (r[8] * depth + t[2]));
+    let mut u = ox / oz;
+    let mut v = oy / oz;
+    let k = &ctx.color;
+    if color_distorted {
+        let c = &k.coeffs;
+        let r2 = u * u + v * v;
+        let r3 = c[1] * (r2 * r2) + c[4] * (r2 * (r2 * r2));
+        let f = 1.0 + (c[0] * r2 + r3);
+        let xf = u * f;
+        let yf = v * f;
+        let r4 = c[3] * (r2 + 2.0 * (xf * xf));
+        let dx = xf + (2.0 * (c[2] * (xf * yf)) + r4);
+        // The SDK's SSE code adds the x-tangential term r4 to y as well.
+        let dy = yf + (2.0 * (c[3] * (xf * yf)) + r4);
+        u = dx;
+        v = dy;
+    }
+    let pu = u * k.fx + k.ppx;
+    let pv = v * k.fy + k.ppy;
+    (
+        sse_to_int(pu + 0.5, truncate),
+        sse_to_int(pv + 0.5, truncate),
+    )
 }
 
 /// Aligns one depth frame to the colour camera (convenience wrapper around [`AlignContext`]).
@@ -801,6 +786,34 @@ pub fn align_depth_to_color(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A D435's depth → colour extrinsic: a 15 mm baseline and a small rotation.
+    fn d435_depth_to_color() -> Extrinsics {
+        Extrinsics {
+            rotation: [
+                0.9999908,
+                -0.00042400218,
+                -0.0042583356,
+                0.00042762858,
+                0.9999995,
+                0.0008507242,
+                0.004257973,
+                -0.00085253734,
+                0.9999906,
+            ],
+            translation: [0.0147, 0.00012, 0.00031],
+        }
+    }
+
+    /// A seeded xorshift64 generator (deterministic test scenes).
+    fn xorshift(mut seed: u64) -> impl FnMut() -> u64 {
+        move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        }
+    }
 
     fn cam(w: u32, h: u32, f: f32) -> Intrinsics {
         Intrinsics {
@@ -886,27 +899,8 @@ mod tests {
         let mut color_k = cam(120, 80, 101.0);
         color_k.ppx = 59.1;
         color_k.ppy = 40.6;
-        let e = Extrinsics {
-            rotation: [
-                0.9999908,
-                -0.00042400218,
-                -0.0042583356,
-                0.00042762858,
-                0.9999995,
-                0.0008507242,
-                0.004257973,
-                -0.00085253734,
-                0.9999906,
-            ],
-            translation: [0.0147, 0.00012, 0.00031],
-        };
-        let mut seed = 0x9e37_79b9_u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let e = d435_depth_to_color();
+        let mut next = xorshift(0x9e37_79b9_u64);
         let depth: Vec<u16> = (0..96 * 64)
             .map(|_| match next() % 8 {
                 0 => 0,
@@ -964,13 +958,7 @@ mod tests {
             rotation: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
             translation: [0.015, 0.0, 0.0003],
         };
-        let mut seed = 0x1234_5678_u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let mut next = xorshift(0x1234_5678_u64);
         let depth: Vec<u16> = (0..160 * 120)
             .map(|i| match next() % 9 {
                 0 => 0,
@@ -1033,27 +1021,8 @@ mod tests {
         color_k.fy = 308.125;
         color_k.ppx = 211.75;
         color_k.ppy = 121.4375;
-        let e = Extrinsics {
-            rotation: [
-                0.9999908,
-                -0.00042400218,
-                -0.0042583356,
-                0.00042762858,
-                0.9999995,
-                0.0008507242,
-                0.004257973,
-                -0.00085253734,
-                0.9999906,
-            ],
-            translation: [0.0147, 0.00012, 0.00031],
-        };
-        let mut seed = 0x2545_f491_u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let e = d435_depth_to_color();
+        let mut next = xorshift(0x2545_f491_u64);
         let mut depth = vec![0u16; 424 * 240];
         for (i, d) in depth.iter_mut().enumerate() {
             let (x, y) = ((i % 424) as f32, (i / 424) as f32);
@@ -1062,7 +1031,11 @@ mod tests {
             if (x - 200.0).hypot(y - 120.0) < 50.0 {
                 z = 300.0 + (next() % 400) as f32;
             }
-            *d = if next() % 10 == 0 { 0 } else { z as u16 };
+            *d = if next().is_multiple_of(10) {
+                0
+            } else {
+                z as u16
+            };
         }
         let regions = [
             PixelRect {
