@@ -36,3 +36,15 @@ SYN="$(mktemp -d)"
 ./target/release/manipulens synth -o "$SYN/c1.bag" --config 1 --ik full --hours 6 --frames 12 \
     --width 424 --height 240 --no-compression --seed 8 >/dev/null
 "$RSVENV/bin/python" tests/python/playback_synth.py "$SYN/c1.bag"
+
+# The Panda as a generic chain against the Robotics Toolbox for Python (roboticstoolbox-python
+# 1.5.0, pinned, in a private virtualenv): FK, jacob0 position rows, Yoshikawa, radii, axes, r, l.
+RTBVENV="$MANIPULENS_ROOT/.cache/venv-rtb"
+if [[ ! -x "$RTBVENV/bin/python" ]]; then
+    python3 -m venv "$RTBVENV"
+    "$RTBVENV/bin/python" -m pip install --quiet --disable-pip-version-check \
+        roboticstoolbox-python==1.5.0 spatialmath-python==1.1.19 spatialgeometry==1.4.2 rtb-data==2.0.0 \
+        xacrodoc==2.0.1 xacro==2.2.0 numpy==2.4.6 scipy==1.17.1 matplotlib==3.11.2
+fi
+"$RTBVENV/bin/python" tests/python/validate_chain_rtb.py ./target/release/manipulens models/chains/panda.toml
+echo "chain-rtb-validation: 1 passed, 0 failed"

@@ -13,6 +13,8 @@ use tracing::info;
 use manipulens::arm::subject::{DEFAULT_FOREARM, DEFAULT_UPPER_ARM};
 use manipulens::arm::{ArmFit, LengthSource, SubjectPriors};
 use manipulens::assess::{AssessOptions, Direction};
+use manipulens::kinematics::anthropometry::{Segment, Sex, Subject};
+use manipulens::kinematics::chain::builtin as chains;
 use manipulens::kinematics::{ArmModelKind, Side};
 use manipulens::pipeline::{
     self, AssessConfig, DepthImage, ImageLogging, Lengths, RunProgress, StopFlag, WorldUp,
@@ -23,6 +25,7 @@ use manipulens::pose::{
 };
 use manipulens::progress::Progress;
 use manipulens::runtime::Threads;
+use manipulens::simulate::chain::{assess_chain, CoreWeighting};
 use manipulens::simulate::{heatmap, planar};
 use manipulens::source;
 
@@ -419,6 +422,103 @@ enum Simulate {
     /// The planar 2-DoF arm study: max |Δr| and |Δl| for configuration estimates off by a few
     /// degrees (paper Fig. "maxDeviation").
     Planar(PlanarArgs),
+    /// Radii, r, l, δr, δl of any kinematic chain at given configurations: a built-in
+    /// (arm4-right, arm4-left, arm7-right, arm7-left, panda), a TOML joint list or DH table, or a
+    /// URDF.
+    Chain(ChainArgs),
+}
+
+cli_enum! {
+    /// `--weighting`.
+    WeightingArg => CoreWeighting {
+        /// Υ = I: the velocity ellipsoid (r, l in m/rad; δ in rad).
+        Velocity,
+        /// Υ = M⁻¹(q): the mobility tensor from the chain's inertial data (r, l in m/s per N·s).
+        Mobility,
+    }
+}
+
+cli_enum! {
+    /// `--subject-sex`.
+    SexArg => Sex {
+        /// De Leva's male table.
+        Male,
+        /// De Leva's female table.
+        Female,
+    }
+}
+
+#[derive(Args)]
+struct ChainArgs {
+    /// The chain: a built-in name, a `.toml` description or a `.urdf` file.
+    chain: String,
+    /// For a URDF: the end link (default: the one leaf link).
+    #[arg(long, value_name = "LINK")]
+    end: Option<String>,
+    /// Set a description parameter, e.g. `--param forearm=0.27` (repeatable).
+    #[arg(long = "param", value_name = "NAME=VALUE", value_parser = parse_param)]
+    params: Vec<(String, f64)>,
+    /// A configuration "q1,q2,…" in radians (repeatable).
+    #[arg(long = "q", value_name = "Q1,Q2,…", value_parser = parse_list, allow_hyphen_values = true)]
+    q: Vec<Vec<f64>>,
+    /// Configurations from a JSON file: an array of arrays of radians.
+    #[arg(long, value_name = "FILE")]
+    q_file: Option<PathBuf>,
+    /// This many configurations drawn uniformly within the joint limits (±π where a joint has
+    /// none).
+    #[arg(long, value_name = "N")]
+    random: Option<usize>,
+    /// Seed of `--random`.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Clock hours in the base frame's x–y plane (x = 12 o'clock, y = 9 o'clock).
+    #[arg(long, value_delimiter = ',', default_value = "3,4,5,6,7,8,9")]
+    hours: Vec<f64>,
+    /// Extra direction "x,y,z" in the base frame (repeatable).
+    #[arg(long = "direction", value_name = "X,Y,Z", value_parser = parse_triple)]
+    directions: Vec<[f64; 3]>,
+    /// End-point displacement d for δr = d/r and δl = d/l (m).
+    #[arg(long, default_value_t = 0.1)]
+    displacement: f64,
+    /// The core matrix's weighting Υ.
+    #[arg(long, value_enum, default_value_t = WeightingArg::Velocity)]
+    weighting: WeightingArg,
+    /// Body mass (kg) for anthropometric bodies (default: de Leva's mean subject).
+    #[arg(long, value_name = "KG")]
+    subject_mass: Option<f64>,
+    /// Stature (m): scales the human arms' segment lengths not set with `--param`.
+    #[arg(long, value_name = "M")]
+    subject_height: Option<f64>,
+    /// Which of de Leva's tables.
+    #[arg(long, value_enum, default_value_t = SexArg::Male)]
+    subject_sex: SexArg,
+    /// Also print the full 6-row geometric Jacobian.
+    #[arg(long)]
+    twist: bool,
+    /// Print JSON on stdout instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+fn parse_param(s: &str) -> Result<(String, f64), String> {
+    let (k, v) = s.split_once('=').ok_or("expected NAME=VALUE")?;
+    let v: f64 = v.trim().parse().map_err(|e| format!("{v:?}: {e}"))?;
+    if !v.is_finite() {
+        return Err("the value must be finite".into());
+    }
+    Ok((k.trim().to_string(), v))
+}
+
+fn parse_list(s: &str) -> Result<Vec<f64>, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(v)
+    } else {
+        Err("values must be finite".into())
+    }
 }
 
 #[derive(Args)]
@@ -466,6 +566,7 @@ fn parse_pair(s: &str) -> Result<(f64, f64), String> {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Simulate(Simulate::Planar(args)) => simulate_planar(args),
+        Command::Simulate(Simulate::Chain(args)) => simulate_chain(args),
         Command::Inspect(args) => inspect(args),
         Command::Assess(args) => assess(args),
         Command::Pose(args) => pose(args),
@@ -797,6 +898,152 @@ fn print_summary(s: &pipeline::SessionSummary, config: &AssessConfig) {
     }
     println!();
     println!("log: {}", config.output.display());
+}
+
+fn simulate_chain(args: ChainArgs) -> Result<()> {
+    let subject = Subject::new(
+        args.subject_mass,
+        args.subject_height,
+        args.subject_sex.into(),
+    )
+    .map_err(anyhow::Error::msg)?;
+    let mut params: std::collections::BTreeMap<String, f64> = args.params.into_iter().collect();
+    let desc_params = chains::builtin(&args.chain)
+        .map(|d| d.parameters().clone())
+        .unwrap_or_default();
+    if args.subject_height.is_some() {
+        // Human arms: lengths from the stature where not set by hand.
+        for seg in [Segment::UpperArm, Segment::Forearm, Segment::Hand] {
+            if desc_params.contains_key(seg.as_str()) {
+                params
+                    .entry(seg.as_str().to_string())
+                    .or_insert_with(|| subject.segment_length(seg));
+            }
+        }
+    }
+    let chain = chains::load(&args.chain, args.end.as_deref(), &params, Some(subject))?;
+    let mut configs = args.q;
+    if let Some(path) = &args.q_file {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let more: Vec<Vec<f64>> = serde_json::from_str(&text).with_context(|| {
+            format!(
+                "{}: expected a JSON array of arrays of radians",
+                path.display()
+            )
+        })?;
+        configs.extend(more);
+    }
+    if let Some(n) = args.random {
+        let mut state = args.seed.max(1);
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..n {
+            configs.push(
+                chain
+                    .joints
+                    .iter()
+                    .map(|j| {
+                        let (lo, hi) = j
+                            .limits
+                            .unwrap_or((-std::f64::consts::PI, std::f64::consts::PI));
+                        lo + (hi - lo) * uniform()
+                    })
+                    .collect(),
+            );
+        }
+    }
+    if configs.is_empty() {
+        configs.push(vec![0.0; chain.dof()]);
+    }
+    let mut directions: Vec<Direction> = args.hours.iter().map(|&h| Direction::hour(h)).collect();
+    for (i, v) in args.directions.iter().enumerate() {
+        directions.push(Direction::vector(i, *v)?);
+    }
+    let weighting: CoreWeighting = args.weighting.into();
+    let mut results = Vec::with_capacity(configs.len());
+    for (k, q) in configs.iter().enumerate() {
+        let a = assess_chain(
+            &chain,
+            q,
+            &directions,
+            weighting,
+            args.displacement,
+            args.twist,
+        )
+        .with_context(|| format!("configuration {k}"))?;
+        results.push(a);
+    }
+    if args.json {
+        let doc = serde_json::json!({
+            "chain": {
+                "name": chain.name,
+                "dof": chain.dof(),
+                "joints": chain.joint_names(),
+                "end": chain.end_name,
+            },
+            "weighting": weighting,
+            "displacement_m": args.displacement,
+            "subject": (weighting == CoreWeighting::Mobility).then_some(subject),
+            "configurations": results,
+        });
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+        return Ok(());
+    }
+    let unit = match weighting {
+        CoreWeighting::Velocity => "m/rad",
+        CoreWeighting::Mobility => "m/s per N·s",
+    };
+    println!(
+        "chain {} ({} joints: {}), end point {}, {:?} weighting",
+        chain.name,
+        chain.dof(),
+        chain.joint_names().join(", "),
+        chain.end_name,
+        weighting
+    );
+    for a in &results {
+        println!();
+        let q: Vec<String> = a.q.iter().map(|v| format!("{:.4}", v)).collect();
+        println!("q = [{}] rad", q.join(", "));
+        if !a.outside_limits.is_empty() {
+            println!("  outside limits: {}", a.outside_limits.join(", "));
+        }
+        println!(
+            "  end point {:.4} {:.4} {:.4} m; radii {:.5} {:.5} {:.5} {unit}; sqrt(det Λ) {:.6}",
+            a.position[0],
+            a.position[1],
+            a.position[2],
+            a.radii[0],
+            a.radii[1],
+            a.radii[2],
+            a.yoshikawa
+        );
+        println!(
+            "  {:>6} {:>12} {:>12} {:>12} {:>12}",
+            "dir", "r", "l", "δr", "δl"
+        );
+        let fmt = |d: Option<f64>| match (d, weighting) {
+            (Some(v), CoreWeighting::Velocity) => format!("{:.2}°", v.to_degrees()),
+            (Some(v), CoreWeighting::Mobility) => format!("{v:.4}"),
+            (None, _) => "∞".to_string(),
+        };
+        for d in &a.directions {
+            println!(
+                "  {:>6} {:>12.5} {:>12.5} {:>12} {:>12}",
+                d.label,
+                d.r,
+                d.l,
+                fmt(d.delta_r),
+                fmt(d.delta_l)
+            );
+        }
+    }
+    Ok(())
 }
 
 fn simulate_planar(args: PlanarArgs) -> Result<()> {

@@ -3,11 +3,17 @@
 //! * [`frames`]: the torso frame B and the gravity-aligned assessment frame A built from 3-D
 //!   keypoints in the camera frame C;
 //! * [`arm`]: joint angles q1…q4 from shoulder/elbow/wrist, forward kinematics and the analytic
-//!   Jacobians of the reduced (q1, q2, q4; 3×3) and full (q1…q4; 3×4) models.
+//!   Jacobians of the reduced (q1, q2, q4; 3×3) and full (q1…q4; 3×4) models;
+//! * [`chain`]: any serial chain as data (TOML joint lists, DH tables, a URDF subset) with
+//!   generic forward kinematics, geometric Jacobians and the joint-space inertia `M(q)`; the arm
+//!   above and a 7-DoF arm ship as descriptions;
+//! * [`anthropometry`]: segment masses and inertias of the arm (de Leva 1996) for `M(q)`.
 //!
 //! Everything is in metres and radians; vectors are expressed in the frame their name says.
 
+pub mod anthropometry;
 pub mod arm;
+pub mod chain;
 pub mod frames;
 
 pub use arm::{ArmAngles, ArmModel, ArmModelKind, Side};
