@@ -589,3 +589,119 @@ fn two_pass_smoothing_moves_the_angles_only_within_the_fits_noise() {
         "moved by {median}° (median), {max}° (max)"
     );
 }
+
+/// `--weighting mobility` adds the mobility ellipsoid beside the velocity one: its radii are
+/// the square roots of the eigenvalues of `J M⁻¹ Jᵀ`, recomputed here from the logged Jacobian
+/// and an `M(q)` of the shipped arm description bound to the logged lengths and the subject;
+/// every r lies between the smallest and largest radius and below l; the velocity fields are
+/// those of a run without the option.
+#[test]
+fn the_mobility_weighting_logs_its_own_fields_from_the_arm_inertia() {
+    use manipulens::kinematics::anthropometry::{Segment, Sex, Subject};
+    use manipulens::kinematics::chain::builtin::{human_arm, ArmLengths, HumanArm};
+    use manipulens::kinematics::Side;
+    use nalgebra::DMatrix;
+
+    let run = |name: &str, extra: &[&str]| {
+        let out = tmp(name);
+        let mut args = vec![
+            SAMPLE,
+            "-o",
+            out.to_str().unwrap(),
+            "--frames",
+            "0:12",
+            "--images",
+            "none",
+            "--hours",
+            "3,6,9",
+        ];
+        args.extend_from_slice(extra);
+        let o = assess(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        read_log(&out).0
+    };
+    let mobility = run(
+        "mobility.mcap",
+        &[
+            "--weighting",
+            "mobility",
+            "--subject-mass",
+            "80",
+            "--subject-sex",
+            "female",
+        ],
+    );
+    let velocity = run("velocity.mcap", &[]);
+    let subject = Subject::new(Some(80.0), None, Sex::Female).unwrap();
+    let topic = "/arm/right/assessment";
+    let mut checked = 0;
+    for ((_, m), (_, v)) in mobility[topic].iter().zip(&velocity[topic]) {
+        let (m, v) = (json(m), json(v));
+        if m["status"] != "assessed" {
+            continue;
+        }
+        for key in ["r_h3", "l_h6", "radius_1", "q2_rad", "delta_r_h9_rad"] {
+            assert_eq!(m[key], v[key], "{key}");
+        }
+        assert!(v.get("r_mobility_h3").is_none());
+        let q: Vec<f64> = (1..=4)
+            .map(|i| m[format!("q{i}_rad")].as_f64().unwrap())
+            .collect();
+        let lengths = ArmLengths {
+            upper_arm: m["upper_arm_m"].as_f64().unwrap(),
+            forearm: m["forearm_m"].as_f64().unwrap(),
+            hand: subject.segment_length(Segment::Hand),
+        };
+        let chain = human_arm(HumanArm::Four, Side::Right, lengths, Some(subject)).unwrap();
+        let mm = chain
+            .mass_matrix(&chain.state(&q).unwrap())
+            .unwrap()
+            .to_dmatrix();
+        let keep = [0, 1, 3];
+        let m3 = DMatrix::from_fn(3, 3, |r, c| mm[(keep[r], keep[c])]);
+        let jb: Vec<f64> = m["jacobian_b"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        let j = DMatrix::from_row_slice(3, 3, &jb);
+        let core = &j * m3.try_inverse().unwrap() * j.transpose();
+        let mut eig: Vec<f64> = core
+            .symmetric_eigen()
+            .eigenvalues
+            .iter()
+            .map(|e| e.sqrt())
+            .collect();
+        eig.sort_by(|a, b| b.partial_cmp(a).unwrap());
+        for (i, want) in eig.iter().enumerate() {
+            let got = m[format!("radius_mobility_{}", i + 1)].as_f64().unwrap();
+            assert!(
+                (got - want).abs() < 1e-9 * want,
+                "radius {i}: {got} vs {want}"
+            );
+        }
+        let (rmin, rmax) = (eig[2], eig[0]);
+        for h in ["h3", "h6", "h9"] {
+            let r = m[format!("r_mobility_{h}")].as_f64().unwrap();
+            let l = m[format!("l_mobility_{h}")].as_f64().unwrap();
+            assert!(
+                rmin * (1.0 - 1e-12) <= r && r <= l * (1.0 + 1e-12) && l <= rmax * (1.0 + 1e-12)
+            );
+            let dr = m[format!("delta_r_mobility_{h}")].as_f64().unwrap();
+            assert!((dr - 0.1 / r).abs() < 1e-12 * dr);
+        }
+        checked += 1;
+    }
+    assert!(checked >= 10, "only {checked} assessed frames");
+    // The mass belongs to the mobility weighting only.
+    let o = assess(&[
+        SAMPLE,
+        "-o",
+        tmp("x.mcap").to_str().unwrap(),
+        "--subject-mass",
+        "80",
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--weighting mobility"));
+}

@@ -10,12 +10,16 @@ use nalgebra::{DMatrix, Matrix3, Vector3};
 use serde::Serialize;
 use thiserror::Error;
 
+use crate::kinematics::anthropometry::Subject;
 use crate::kinematics::{ArmAngles, ArmModel, ArmModelKind, AssessmentFrame, TorsoFrame};
 use crate::manipulability::{Ellipsoid, ManipulabilityError, Tolerance};
 
+pub mod mobility;
 pub mod skeleton;
 pub mod smooth;
 pub mod uncertainty;
+
+pub use mobility::{MobilityAssessment, MobilityDirection};
 
 pub use skeleton::{ArmAssessor, AssessedArm, Lengths};
 
@@ -37,6 +41,9 @@ pub enum AssessError {
     /// The manipulability math rejected its input.
     #[error(transparent)]
     Math(#[from] ManipulabilityError),
+    /// The arm's inertia (mobility weighting) could not be formed.
+    #[error("mobility tensor: {0}")]
+    Inertia(String),
 }
 
 /// One assessment direction in the assessment frame A.
@@ -94,6 +101,10 @@ pub struct AssessOptions {
     pub directions: Vec<Direction>,
     /// Hand displacement `d` for δ (m).
     pub displacement: f64,
+    /// Also the mobility ellipsoid (`Υ = M⁻¹(q)`) for this subject's segments; `None`: the
+    /// velocity ellipsoid only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mobility: Option<Subject>,
 }
 
 impl Default for AssessOptions {
@@ -102,6 +113,7 @@ impl Default for AssessOptions {
             model: ArmModelKind::Reduced,
             directions: Direction::paper_set(),
             displacement: DEFAULT_DISPLACEMENT_M,
+            mobility: None,
         }
     }
 }
@@ -144,6 +156,8 @@ pub struct ArmAssessment {
     pub inverse_condition_number: f64,
     /// One entry per requested direction, in order.
     pub directions: Vec<DirectionResult>,
+    /// The mobility ellipsoid, when the options ask for it.
+    pub mobility: Option<MobilityAssessment>,
 }
 
 /// Assesses one arm: Jacobian in B → ellipsoid → r, l, δ along every direction.
@@ -174,8 +188,12 @@ pub fn assess_arm(
     // B → A: v_A = R_Aᵀ R_B v_B.
     let b_to_a = frame_a.rotation.inverse() * torso.rotation;
     let mut directions = Vec::with_capacity(options.directions.len());
+    let mut directions_b = Vec::with_capacity(options.directions.len());
     for dir in &options.directions {
         let nu_b = b_to_a.inverse() * Vector3::from(dir.vector_a);
+        if options.mobility.is_some() {
+            directions_b.push((dir.label.clone(), nu_b));
+        }
         let rl = ellipsoid.radii_along(nu_b.as_slice())?;
         directions.push(DirectionResult {
             label: dir.label.clone(),
@@ -206,6 +224,17 @@ pub fn assess_arm(
         }
     }
     let radii = ellipsoid.radii();
+    let mobility = match &options.mobility {
+        Some(subject) => Some(mobility::assess_mobility(
+            arm,
+            options.model,
+            &q,
+            subject,
+            &directions_b,
+            d,
+        )?),
+        None => None,
+    };
     Ok(ArmAssessment {
         q,
         jacobian_b,
@@ -217,5 +246,6 @@ pub fn assess_arm(
         condition_number: ellipsoid.condition_number(),
         inverse_condition_number: ellipsoid.inverse_condition_number(),
         directions,
+        mobility,
     })
 }

@@ -369,6 +369,18 @@ struct AssessArgs {
     /// uses the half second after each frame).
     #[arg(long)]
     causal: bool,
+    /// `mobility`: also the mobility ellipsoid `Λ = J M⁻¹(q) Jᵀ` from the subject's segment
+    /// inertias (de Leva 1996), logged as `r_mobility_<dir>`, `l_mobility_<dir>`, … beside the
+    /// velocity ellipsoid's fields.
+    #[arg(long, value_enum, default_value_t = WeightingArg::Velocity)]
+    weighting: WeightingArg,
+    /// The subject's body mass (kg) for the mobility tensor (default: de Leva's mean subject,
+    /// 73.0 kg male / 61.9 kg female).
+    #[arg(long, value_name = "KG")]
+    subject_mass: Option<f64>,
+    /// Which of de Leva's segment tables the mobility tensor uses.
+    #[arg(long, value_enum, default_value_t = SexArg::Male)]
+    subject_sex: SexArg,
 }
 
 fn parse_triple(s: &str) -> Result<[f64; 3], String> {
@@ -737,6 +749,22 @@ fn assess_config(args: &AssessArgs, pose_backend: String) -> Result<AssessConfig
         height_m: args.subject_height,
     };
     subject.validate()?;
+    let mobility = match args.weighting {
+        WeightingArg::Velocity => {
+            if args.subject_mass.is_some() {
+                bail!("--subject-mass is for --weighting mobility");
+            }
+            None
+        }
+        WeightingArg::Mobility => Some(
+            Subject::new(
+                args.subject_mass,
+                args.subject_height,
+                args.subject_sex.into(),
+            )
+            .map_err(anyhow::Error::msg)?,
+        ),
+    };
     Ok(AssessConfig {
         subject,
         input: args.capture.clone(),
@@ -750,6 +778,7 @@ fn assess_config(args: &AssessArgs, pose_backend: String) -> Result<AssessConfig
             model: args.model.into(),
             directions,
             displacement: args.displacement,
+            mobility,
         },
         frames: args.frames,
         world_up: args.world_up,

@@ -265,6 +265,7 @@ fn open_sink(
         images: config.images,
         crash_safe: config.crash_safe,
         directions: config.assess.directions.clone(),
+        mobility: config.assess.mobility.is_some(),
     };
     Ok(McapSink::create(&config.output, options, calib, &start)?)
 }

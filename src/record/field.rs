@@ -39,6 +39,29 @@ pub const AXES_A: &str = "axes_a";
 /// Jacobian in B.
 pub const JACOBIAN_B: &str = "jacobian_b";
 
+/// Principal radius `i` (1…3) of the mobility ellipsoid: `radius_mobility_1`.
+pub fn radius_mobility(i: usize) -> String {
+    format!("radius_mobility_{i}")
+}
+/// `sqrt(det Λ)` of the mobility ellipsoid.
+pub const DETERMINANT_ROOT_MOBILITY: &str = "determinant_root_mobility";
+/// Mobility-ellipsoid radius along a direction: `r_mobility_h3`.
+pub fn r_mobility(label: &str) -> String {
+    format!("r_mobility_{label}")
+}
+/// Mobility pseudo-ellipsoid radius: `l_mobility_h3`.
+pub fn l_mobility(label: &str) -> String {
+    format!("l_mobility_{label}")
+}
+/// `d / r` with the mobility weighting (√kg·m/s): `delta_r_mobility_h3`.
+pub fn delta_r_mobility(label: &str) -> String {
+    format!("delta_r_mobility_{label}")
+}
+/// `d / l` with the mobility weighting: `delta_l_mobility_h3`.
+pub fn delta_l_mobility(label: &str) -> String {
+    format!("delta_l_mobility_{label}")
+}
+
 /// Joint angle `i` (1…4) in radians: `q2_rad`.
 pub fn q_rad(i: usize) -> String {
     format!("q{i}_rad")

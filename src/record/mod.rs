@@ -21,6 +21,7 @@ use serde_json::{json, Value};
 use crate::arm::DepthSource;
 use crate::assess::uncertainty::RadiusSigmas;
 use crate::assess::ArmAssessment;
+use crate::assess::{MobilityAssessment, MobilityDirection};
 use crate::kinematics::{ArmAngles, ArmModelKind, Side};
 
 /// Outcome of one frame (`/frame/status`), or of one arm in one frame.
@@ -197,6 +198,8 @@ pub struct ArmNumbers {
     /// Variances of q1…q4 (rad²) from the arm fit, when it gave them: what the smoother
     /// weighs the frame by (not logged; the σ of r and l are).
     pub q_variance: Option<[f64; 4]>,
+    /// The mobility ellipsoid (`Υ = M⁻¹`), in sessions that ask for it.
+    pub mobility: Option<MobilityAssessment>,
 }
 
 /// `r`, `l`, `δr`, `δl` along one direction, logged as `r_<label>`, `l_<label>`, … .
@@ -271,6 +274,7 @@ impl ArmNumbers {
                 })
                 .collect(),
             q_variance: None,
+            mobility: a.mobility.clone(),
         }
     }
 }
@@ -278,7 +282,7 @@ impl ArmNumbers {
 impl ArmNumbers {
     /// A record with the session's direction labels and placeholder values: what
     /// [`schema::arm_assessment`] walks to name every field a session can write.
-    pub fn template(labels: &[String]) -> Self {
+    pub fn template(labels: &[String], mobility: bool) -> Self {
         let unknown = JointRecord {
             camera_m: None,
             depth: DepthSource::Missing,
@@ -312,6 +316,20 @@ impl ArmNumbers {
                 })
                 .collect(),
             q_variance: None,
+            mobility: mobility.then(|| MobilityAssessment {
+                radii: [0.0; 3],
+                determinant_root: 0.0,
+                directions: labels
+                    .iter()
+                    .map(|label| MobilityDirection {
+                        label: label.clone(),
+                        r: 0.0,
+                        l: 0.0,
+                        delta_r: None,
+                        delta_l: None,
+                    })
+                    .collect(),
+            }),
         }
     }
 
@@ -405,6 +423,31 @@ impl ArmNumbers {
                 Kind::Number,
                 d.sigma_l.map(|v| json!(v)),
             );
+        }
+        if let Some(m) = &self.mobility {
+            for (i, r) in m.radii.iter().enumerate() {
+                out.put(&field::radius_mobility(i + 1), Kind::Number, Some(json!(r)));
+            }
+            out.put(
+                field::DETERMINANT_ROOT_MOBILITY,
+                Kind::Number,
+                Some(json!(m.determinant_root)),
+            );
+            for d in &m.directions {
+                let l = &d.label;
+                out.put(&field::r_mobility(l), Kind::Number, Some(json!(d.r)));
+                out.put(&field::l_mobility(l), Kind::Number, Some(json!(d.l)));
+                out.put(
+                    &field::delta_r_mobility(l),
+                    Kind::Number,
+                    d.delta_r.map(|v| json!(v)),
+                );
+                out.put(
+                    &field::delta_l_mobility(l),
+                    Kind::Number,
+                    d.delta_l.map(|v| json!(v)),
+                );
+            }
         }
     }
 }

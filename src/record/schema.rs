@@ -81,14 +81,14 @@ pub fn frame_status() -> Value {
 
 /// The schema of `/arm/<side>/assessment` for a session assessing the directions `labels`:
 /// the status fields always, the numbers when assessed.
-pub fn arm_assessment(labels: &[String]) -> Value {
+pub fn arm_assessment(labels: &[String], mobility: bool) -> Value {
     let mut s = SchemaFields::default();
     ArmRecord {
         frame: 0,
         side: Side::Right,
         status: Status::Assessed,
         reason: String::new(),
-        numbers: Some(ArmNumbers::template(labels)),
+        numbers: Some(ArmNumbers::template(labels, mobility)),
     }
     .emit(&mut s);
     s.into_schema(
@@ -163,7 +163,7 @@ mod tests {
     #[test]
     fn the_arm_schema_is_the_full_message() {
         let labels = ["h3", "h4.5", "v0"];
-        let schema = arm_assessment(&labels.map(String::from));
+        let schema = arm_assessment(&labels.map(String::from), false);
         let props = schema["properties"].as_object().unwrap();
         let msg = full(&labels).to_json();
         let msg = msg.as_object().unwrap();
@@ -192,7 +192,7 @@ mod tests {
         let msg = r.to_json();
         let keys: Vec<_> = msg.as_object().unwrap().keys().cloned().collect();
         assert_eq!(keys, ["frame", "reason", "side", "status"]);
-        let schema = arm_assessment(&["h3".to_string()]);
+        let schema = arm_assessment(&["h3".to_string()], false);
         assert_eq!(
             schema["required"],
             json!(["frame", "side", "status", "reason"])

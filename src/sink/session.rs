@@ -58,6 +58,8 @@ pub struct McapSinkOptions {
     pub crash_safe: bool,
     /// The session's directions (for the arrows and the arm schema's field names).
     pub directions: Vec<Direction>,
+    /// Whether arm messages carry the mobility ellipsoid's fields.
+    pub mobility: bool,
 }
 
 /// The session log in MCAP for Foxglove.
@@ -96,7 +98,7 @@ impl McapSink {
         let labels: Vec<String> = options.directions.iter().map(|d| d.label.clone()).collect();
         Ok(McapSink {
             session,
-            arm_schema: schema::arm_assessment(&labels),
+            arm_schema: schema::arm_assessment(&labels, options.mobility),
             status_schema: schema::frame_status(),
             options,
             calibration: calibration.clone(),

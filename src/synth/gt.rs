@@ -334,6 +334,7 @@ fn reference(
         model,
         directions: vec![Direction::vector(0, [nu_a.x, nu_a.y, nu_a.z]).ok()?],
         displacement: d,
+        mobility: None,
     };
     let angles = ArmAngles {
         q: *q,
