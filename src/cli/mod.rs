@@ -24,6 +24,7 @@ use manipulens::pose::{
 use manipulens::progress::Progress;
 use manipulens::runtime::Threads;
 use manipulens::simulate::{heatmap, planar};
+use manipulens::sink::layout;
 use manipulens::source;
 
 mod synth;
@@ -62,6 +63,11 @@ enum Command {
     /// Render a synthetic RealSense capture of a humanoid performing a protocol, with ground
     /// truth (`<output>.gt.json`).
     Synth(cli_synth::SynthArgs),
+    /// Write a Foxglove / Lichtblick layout (JSON, "Import layout from file") for logs written
+    /// by `assess` with the same --arm, --hours, --direction, --images and --arm-fit: colour
+    /// image with keypoints, 3-D scene, plots of r and l per direction and of q1…q4, frame
+    /// status.
+    Layout(LayoutArgs),
 }
 
 /// CLI mirrors of the library's option enums (the library does not depend on clap); each
@@ -280,19 +286,13 @@ enum ArmChoice {
     Both,
 }
 
+/// The arms and directions of a session: they name the log's arm topics and per-direction
+/// fields, so `assess` and `layout` take them alike.
 #[derive(Args)]
-struct AssessArgs {
-    /// The capture (RealSense .bag).
-    capture: PathBuf,
-    /// Output MCAP file.
-    #[arg(short, long, default_value = "session.mcap")]
-    output: PathBuf,
+struct ArmsAndDirections {
     /// Which arm (the paper assesses the right one).
     #[arg(long, value_enum, default_value_t = ArmChoice::Right)]
     arm: ArmChoice,
-    /// Arm model: `reduced` = q1, q2, q4 with q3 held at 0 (the paper), `full` = q1..q4.
-    #[arg(long, value_enum, default_value_t = ModelArg::Reduced)]
-    model: ModelArg,
     /// Clock hours of the horizontal directions (comma-separated; 3 = the subject's right,
     /// 6 = towards the body, 9 = left, 12 = forward).
     #[arg(long, value_delimiter = ',', default_value = "3,4,5,6,7,8,9")]
@@ -300,6 +300,63 @@ struct AssessArgs {
     /// Extra custom direction "x,y,z" in the assessment frame (repeatable).
     #[arg(long = "direction", value_name = "X,Y,Z", value_parser = parse_triple)]
     directions: Vec<[f64; 3]>,
+}
+
+impl ArmsAndDirections {
+    /// The arms, in the order they are assessed.
+    fn arms(&self) -> Vec<Side> {
+        match self.arm {
+            ArmChoice::Right => vec![Side::Right],
+            ArmChoice::Left => vec![Side::Left],
+            ArmChoice::Both => vec![Side::Right, Side::Left],
+        }
+    }
+
+    /// The directions: the hours, then the custom vectors (labels `h<hour>`, `v<index>`).
+    fn directions(&self) -> Result<Vec<Direction>> {
+        let mut directions: Vec<Direction> =
+            self.hours.iter().map(|&h| Direction::hour(h)).collect();
+        for (i, v) in self.directions.iter().enumerate() {
+            directions.push(Direction::vector(i, *v)?);
+        }
+        if directions.is_empty() {
+            bail!("no direction to assess");
+        }
+        Ok(directions)
+    }
+}
+
+#[derive(Args)]
+struct LayoutArgs {
+    /// Output layout file (JSON).
+    #[arg(short, long, default_value = "layout.json")]
+    output: PathBuf,
+    #[command(flatten)]
+    session: ArmsAndDirections,
+    /// The session's image logging: `none` leaves out the image panel.
+    #[arg(long, value_enum, default_value_t = ImagesArg::Jpeg)]
+    images: ImagesArg,
+    /// The session's arm fit: `rays` logs no arm point cloud, so the 3-D panel names none.
+    #[arg(long, value_enum, default_value_t = ArmFitArg::Dense)]
+    arm_fit: ArmFitArg,
+}
+
+#[derive(Args)]
+struct AssessArgs {
+    /// The capture (RealSense .bag).
+    capture: PathBuf,
+    /// Output MCAP file.
+    #[arg(short, long, default_value = "session.mcap")]
+    output: PathBuf,
+    #[command(flatten)]
+    session: ArmsAndDirections,
+    /// Arm model: `reduced` = q1, q2, q4 with q3 held at 0 (the paper), `full` = q1..q4.
+    #[arg(long, value_enum, default_value_t = ModelArg::Reduced)]
+    model: ModelArg,
+    /// Also write a Foxglove / Lichtblick layout for the log beside it,
+    /// `<log stem>.layout.json` (as `manipulens layout` with this run's options).
+    #[arg(long)]
+    layout: bool,
     /// Hand displacement d for δr = d/r and δl = d/l (m).
     #[arg(long, default_value_t = 0.1)]
     displacement: f64,
@@ -472,7 +529,36 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Experiment(args) => experiment(args),
         Command::Report(args) => report(args),
         Command::Synth(args) => cli_synth::run(args),
+        Command::Layout(args) => layout(args),
     }
+}
+
+/// The layout options of a session with these arms, directions, images and arm fit.
+fn layout_options(
+    arms: Vec<Side>,
+    directions: Vec<Direction>,
+    images: ImageLogging,
+    arm_fit: ArmFit,
+) -> layout::LayoutOptions {
+    layout::LayoutOptions {
+        arms,
+        directions,
+        images: images != ImageLogging::None,
+        arm_points: arm_fit == ArmFit::Dense,
+    }
+}
+
+fn layout(args: LayoutArgs) -> Result<()> {
+    let options = layout_options(
+        args.session.arms(),
+        args.session.directions()?,
+        args.images.into(),
+        args.arm_fit.into(),
+    );
+    layout::write_layout(&args.output, &options)
+        .with_context(|| format!("cannot write {}", args.output.display()))?;
+    println!("layout: {}", args.output.display());
+    Ok(())
 }
 
 fn experiment(args: ExperimentArgs) -> Result<()> {
@@ -610,13 +696,7 @@ fn inspect(args: InspectArgs) -> Result<()> {
 
 /// The assess options, validated once, with the backend's name.
 fn assess_config(args: &AssessArgs, pose_backend: String) -> Result<AssessConfig> {
-    let mut directions: Vec<Direction> = args.hours.iter().map(|&h| Direction::hour(h)).collect();
-    for (i, v) in args.directions.iter().enumerate() {
-        directions.push(Direction::vector(i, *v)?);
-    }
-    if directions.is_empty() {
-        bail!("no direction to assess");
-    }
+    let directions = args.session.directions()?;
     if !(args.displacement.is_finite() && args.displacement > 0.0) {
         bail!("--displacement must be a positive number of metres");
     }
@@ -640,11 +720,7 @@ fn assess_config(args: &AssessArgs, pose_backend: String) -> Result<AssessConfig
         subject,
         input: args.capture.clone(),
         output: args.output.clone(),
-        arms: match args.arm {
-            ArmChoice::Right => vec![Side::Right],
-            ArmChoice::Left => vec![Side::Left],
-            ArmChoice::Both => vec![Side::Right, Side::Left],
-        },
+        arms: args.session.arms(),
         assess: AssessOptions {
             model: args.model.into(),
             directions,
@@ -715,10 +791,37 @@ fn assess(args: AssessArgs) -> Result<()> {
         eprintln!();
     }
     let summary = result?;
+    // The layout once the log is finished (also when interrupted: the log holds every frame).
+    let layout_file = if args.layout {
+        let path = layout::layout_path_for(&config.output);
+        let options = layout_options(
+            config.arms.clone(),
+            config.assess.directions.clone(),
+            config.images,
+            config.arm_fit,
+        );
+        layout::write_layout(&path, &options)
+            .with_context(|| format!("cannot write the layout {}", path.display()))?;
+        Some(path)
+    } else {
+        None
+    };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print_summary(&summary, &config);
+    }
+    if let Some(path) = &layout_file {
+        // stdout stays pure JSON with --json.
+        let line = format!(
+            "layout: {} (Foxglove / Lichtblick: Import layout from file)",
+            path.display()
+        );
+        if args.json {
+            eprintln!("{line}");
+        } else {
+            println!("{line}");
+        }
     }
     if summary.interrupted {
         bail!(

@@ -12,9 +12,12 @@
 //! * [`foxglove_msgs`]: builders turning manipulens types into Foxglove messages.
 //! * [`images`]: JPEG and millimetre-depth encodings of the frame's images.
 //! * [`topics`]: the topic layout, shared with readers of the log (the report tool).
+//! * [`layout`]: the Foxglove / Lichtblick layout that opens a session log, generated from
+//!   the same topic and field names.
 
 pub mod foxglove_msgs;
 pub mod images;
+pub mod layout;
 pub mod mcap_log;
 pub mod session;
 pub mod topics;
