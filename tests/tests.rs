@@ -10,6 +10,7 @@ mod assess_math;
 mod cli_assess;
 mod experiment;
 mod kinematics;
+mod layout;
 mod manipulability;
 mod manipulability_props;
 mod openpose_conversion;
