@@ -24,6 +24,7 @@ fn exact_keypoints_give_the_true_delta_r() {
             lift: false,
         },
         ArmModelKind::Reduced,
+        None,
         &dir.path().join("truth.mcap"),
     )
     .unwrap();
@@ -59,6 +60,7 @@ fn deviations_grow_with_the_injected_noise() {
                 lift: false,
             },
             ArmModelKind::Reduced,
+            None,
             &dir.path().join("exact.mcap"),
         )
         .unwrap();
@@ -74,6 +76,7 @@ fn deviations_grow_with_the_injected_noise() {
                 lift: false,
             },
             ArmModelKind::Reduced,
+            None,
             &dir.path().join("noisy.mcap"),
         )
         .unwrap();
@@ -129,6 +132,7 @@ fn synthetic_configuration_1_exact_keypoints_recover_delta_r_and_noise_hits_r_ha
                 lift: false,
             },
             ArmModelKind::Reduced,
+            None,
             &dir.path().join(name),
         )
         .unwrap()
@@ -163,4 +167,82 @@ fn synthetic_configuration_1_exact_keypoints_recover_delta_r_and_noise_hits_r_ha
     }
     println!("configuration 1, 2 px: summed |Δδr| {dr:.2}°, |Δδl| {dl:.2}°");
     assert!(dr > 1.5 * dl, "δr moved {dr:.2}°, δl {dl:.2}°");
+}
+
+/// With the mobility weighting and exact keypoints, d/r_M at a stroke's start is 0.1/r of the
+/// mobility ellipsoid at the true configuration (recomputed here with the general weighted
+/// ellipsoid from the chain's M), and it tracks the true inertia-weighted joint motion
+/// ‖Δq‖_M of the stroke within 10 % on average (the paper's δr ≈ ‖Δq‖, in the M-norm).
+#[test]
+fn exact_keypoints_give_the_true_mobility_delta() {
+    use manipulens::kinematics::anthropometry::{Segment, Sex, Subject};
+    use manipulens::kinematics::chain::builtin::{human_arm, ArmLengths, HumanArm};
+    use manipulens::kinematics::Side;
+    use manipulens::manipulability::{Ellipsoid, Tolerance, Weighting};
+    use nalgebra::{DMatrix, Vector3};
+
+    let (bag, truth) = sample();
+    let dir = tempfile::tempdir().unwrap();
+    let subject = Subject::new(Some(70.0), None, Sex::Male).unwrap();
+    let run = run_capture(
+        &bag,
+        &truth,
+        KeypointChoice::Truth {
+            noise: KeypointNoise::default(),
+            seed: 1,
+            lift: false,
+        },
+        ArmModelKind::Reduced,
+        Some(&subject),
+        &dir.path().join("mobility.mcap"),
+    )
+    .unwrap();
+    let gt: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/sample/dev_D1_c2_h369.gt.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    let (mut err, mut total) = (0.0, 0.0);
+    for (i, (s, t)) in run.segments.iter().zip(&truth.segments).enumerate() {
+        let m = s.mobility.as_ref().unwrap();
+        let (q0, _) = t.q_start_end_rad.unwrap();
+        let k = &truth.keypoints[t.start_frame as usize];
+        let d = |a: [f64; 3], b: [f64; 3]| (Vector3::from(a) - Vector3::from(b)).norm();
+        let lengths = ArmLengths {
+            upper_arm: d(k[2].unwrap(), k[3].unwrap()),
+            forearm: d(k[3].unwrap(), k[4].unwrap()),
+            hand: subject.segment_length(Segment::Hand),
+        };
+        let chain = human_arm(HumanArm::Four, Side::Right, lengths, Some(subject)).unwrap();
+        let q = [q0[0], q0[1], 0.0, q0[3]];
+        let state = chain.state(&q).unwrap();
+        let full = chain.mass_matrix(&state).unwrap().to_dmatrix();
+        let keep = [0, 1, 3];
+        let m3 = DMatrix::from_fn(3, 3, |r, c| full[(keep[r], keep[c])]);
+        let j4 = chain.position_jacobian(&q).unwrap();
+        let j = DMatrix::from_fn(3, 3, |r, c| j4[(r, keep[c])]);
+        let e =
+            Ellipsoid::from_jacobian(&j, &Weighting::mobility(&m3).unwrap(), Tolerance::default())
+                .unwrap();
+        // The stroke's direction in B, as the ground truth gives it.
+        let nu: Vec<f64> = gt["segments"][i]["nu_B"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let want = 0.1 / e.radius(&nu).unwrap();
+        let got = m.delta_r.unwrap();
+        assert!(
+            ((got - want) / want).abs() < 1e-6,
+            "hour {} {}: d/r_M {got} vs {want}",
+            s.hour,
+            s.phase
+        );
+        err += (got - m.dq_true.unwrap()).abs();
+        total += m.dq_true.unwrap();
+    }
+    assert!(err < 0.1 * total, "mean |d/r_M − ‖Δq‖_M| {err} of {total}");
 }

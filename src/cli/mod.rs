@@ -171,6 +171,16 @@ struct ExperimentArgs {
     /// Arm model: `reduced` (q1, q2, q4; the paper) or `full`.
     #[arg(long, value_enum, default_value_t = ModelArg::Reduced)]
     model: ModelArg,
+    /// `mobility`: also compare d/r and d/l of the mobility ellipsoid with the true
+    /// inertia-weighted joint motion ‖Δq‖_M = √(Δqᵀ M Δq) (experiment.md's extra tables).
+    #[arg(long, value_enum, default_value_t = WeightingArg::Velocity)]
+    weighting: WeightingArg,
+    /// Body mass (kg) for the mobility tensor (default: de Leva's mean subject).
+    #[arg(long, value_name = "KG")]
+    subject_mass: Option<f64>,
+    /// Which of de Leva's segment tables.
+    #[arg(long, value_enum, default_value_t = SexArg::Male)]
+    subject_sex: SexArg,
     /// Pixel noise levels of the sweep (px, comma-separated).
     #[arg(long, value_delimiter = ',', default_value = "0,0.5,1,2,4")]
     noise_px: Vec<f64>,
@@ -736,9 +746,17 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
             })
             .collect()
     };
+    let mobility = match args.weighting {
+        WeightingArg::Velocity => None,
+        WeightingArg::Mobility => Some(
+            Subject::new(args.subject_mass, None, args.subject_sex.into())
+                .map_err(anyhow::Error::msg)?,
+        ),
+    };
     let plan = ExperimentPlan {
         captures,
         model: args.model.into(),
+        mobility,
         bundled: !args.no_bundled,
         pixel_sigmas: args.noise_px.clone(),
         depth_sigma_m: args.noise_depth_mm / 1000.0,

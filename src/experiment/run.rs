@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::assess::{AssessOptions, Direction};
+use crate::kinematics::anthropometry::Subject;
 use crate::kinematics::{ArmModelKind, Side};
 use crate::pipeline::{self, AssessConfig, ImageLogging, Lengths, StopFlag, WorldUp};
 use crate::pose::PoseModel;
@@ -53,6 +54,21 @@ pub struct SegmentResult {
     pub delta_r_deg: Option<f64>,
     /// Estimated δl (deg).
     pub delta_l_deg: Option<f64>,
+    /// The same comparison with the mobility weighting, in runs that ask for it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mobility: Option<MobilitySegment>,
+}
+
+/// One stroke with the mobility weighting: `d/r_M`, `d/l_M` against the true inertia-weighted
+/// joint motion `‖Δq‖_M = sqrt(Δqᵀ M(q_start) Δq)` (√kg·m; docs/CONVENTIONS.md, "Metrics").
+#[derive(Debug, Clone, Serialize)]
+pub struct MobilitySegment {
+    /// True ‖Δq‖_M over the model's joints, with the true segment lengths at the start.
+    pub dq_true: Option<f64>,
+    /// Estimated `d / r_M` at the start frame.
+    pub delta_r: Option<f64>,
+    /// Estimated `d / l_M`.
+    pub delta_l: Option<f64>,
 }
 
 /// One run's result.
@@ -94,6 +110,72 @@ impl RunResult {
         }
         (Some(er / n as f64), Some(el / n as f64), n)
     }
+
+    /// The same with the mobility weighting: mean |d/r_M − ‖Δq‖_M| and |d/l_M − ‖Δq‖_M|
+    /// (√kg·m).
+    pub fn mean_abs_errors_mobility(
+        &self,
+        config: Option<u8>,
+    ) -> (Option<f64>, Option<f64>, usize) {
+        let mut n = 0;
+        let (mut er, mut el) = (0.0, 0.0);
+        for m in self
+            .segments
+            .iter()
+            .filter(|s| config.is_none() || s.config == config)
+            .filter_map(|s| s.mobility.as_ref())
+        {
+            if let (Some(t), Some(r), Some(l)) = (m.dq_true, m.delta_r, m.delta_l) {
+                er += (r - t).abs();
+                el += (l - t).abs();
+                n += 1;
+            }
+        }
+        if n == 0 {
+            return (None, None, 0);
+        }
+        (Some(er / n as f64), Some(el / n as f64), n)
+    }
+}
+
+/// `sqrt(Δqᵀ M Δq)` of the true stroke over the model's joints, with the right arm's true
+/// segment lengths at the start frame.
+fn true_inertia_weighted_motion(
+    truth: &Truth,
+    start_frame: u64,
+    q: ([f64; 4], [f64; 4]),
+    model: ArmModelKind,
+    subject: &Subject,
+) -> Option<f64> {
+    use crate::kinematics::anthropometry::Segment;
+    use crate::kinematics::chain::builtin::{human_arm, ArmLengths, HumanArm};
+    let k = truth.keypoints.get(start_frame as usize)?;
+    let (s, e, w) = (k[2]?, k[3]?, k[4]?);
+    let dist = |a: [f64; 3], b: [f64; 3]| {
+        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    };
+    let lengths = ArmLengths {
+        upper_arm: dist(s, e),
+        forearm: dist(e, w),
+        hand: subject.segment_length(Segment::Hand),
+    };
+    let chain = human_arm(HumanArm::Four, Side::Right, lengths, Some(*subject)).ok()?;
+    let (mut q0, q1) = q;
+    let joints: &[usize] = match model {
+        ArmModelKind::Reduced => {
+            q0[2] = 0.0;
+            &[0, 1, 3]
+        }
+        ArmModelKind::Full => &[0, 1, 2, 3],
+    };
+    let m = chain.mass_matrix(&chain.state(&q0).ok()?).ok()?;
+    let mut quad = 0.0;
+    for &a in joints {
+        for &b in joints {
+            quad += (q1[a] - q0[a]) * m.get(a, b) * (q1[b] - q0[b]);
+        }
+    }
+    (quad >= 0.0).then(|| quad.sqrt())
 }
 
 /// Assesses `capture` with the chosen keypoints and compares every stroke with the truth. The
@@ -103,6 +185,7 @@ pub fn run_capture(
     truth: &Truth,
     keypoints: KeypointChoice,
     model: ArmModelKind,
+    mobility: Option<&Subject>,
     log: &Path,
 ) -> Result<RunResult, ExperimentError> {
     let mut hours: Vec<f64> = truth.segments.iter().map(|s| s.hour).collect();
@@ -146,6 +229,7 @@ pub fn run_capture(
         assess: AssessOptions {
             model,
             directions: hours.iter().map(|&h| Direction::hour(h)).collect(),
+            mobility: mobility.copied(),
             ..Default::default()
         },
         frames: None,
@@ -215,6 +299,13 @@ pub fn run_capture(
                 delta_r_true_deg: true_r.map(f64::to_degrees),
                 delta_r_deg: deg(field::delta_r_deg(&label)),
                 delta_l_deg: deg(field::delta_l_deg(&label)),
+                mobility: mobility.map(|subject| MobilitySegment {
+                    dq_true: s.q_start_end_rad.and_then(|q| {
+                        true_inertia_weighted_motion(truth, s.start_frame, q, model, subject)
+                    }),
+                    delta_r: deg(field::delta_r_mobility(&label)),
+                    delta_l: deg(field::delta_l_mobility(&label)),
+                }),
             }
         })
         .collect();

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::kinematics::anthropometry::Subject;
 use crate::kinematics::ArmModelKind;
 
 use super::{run_capture, ExperimentError, KeypointChoice, KeypointNoise, RunResult, Truth};
@@ -16,6 +17,9 @@ pub struct ExperimentPlan {
     pub captures: Vec<(PathBuf, PathBuf)>,
     /// Arm model.
     pub model: ArmModelKind,
+    /// Also the mobility weighting, for this subject.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mobility: Option<Subject>,
     /// Also run the bundled pose model (slow: pose inference on every frame).
     pub bundled: bool,
     /// Pixel noise levels (px) of the sweep, with the exact keypoints (0 is always run).
@@ -94,7 +98,14 @@ pub fn run_experiment(
             lift: false,
         };
         progress(&format!("{}: exact keypoints", capture.display()));
-        let exact = run_capture(capture, &truth, exact_choice, plan.model, &log("exact"))?;
+        let exact = run_capture(
+            capture,
+            &truth,
+            exact_choice,
+            plan.model,
+            plan.mobility.as_ref(),
+            &log("exact"),
+        )?;
         let bundled = if plan.bundled {
             progress(&format!("{}: bundled pose model", capture.display()));
             Some(run_capture(
@@ -102,6 +113,7 @@ pub fn run_experiment(
                 &truth,
                 KeypointChoice::Bundled,
                 plan.model,
+                plan.mobility.as_ref(),
                 &log("bundled"),
             )?)
         } else {
@@ -131,7 +143,7 @@ pub fn run_experiment(
                     seed: plan.seed.wrapping_add(1 + k as u64),
                     lift: false,
                 };
-                let run = run_capture(capture, &truth, choice, plan.model, &log("noisy"))?;
+                let run = run_capture(capture, &truth, choice, plan.model, None, &log("noisy"))?;
                 for (s, x) in run.segments.iter().zip(&exact.segments) {
                     if let (Some(r), Some(l), Some(xr), Some(xl)) =
                         (s.delta_r_deg, s.delta_l_deg, x.delta_r_deg, x.delta_l_deg)
@@ -241,6 +253,46 @@ impl ExperimentResult {
                         opt(r, 2),
                         opt(l, 2)
                     );
+                }
+            }
+            if self.plan.mobility.is_some() {
+                let _ = writeln!(
+                    s,
+                    "\nMobility weighting (Υ = M⁻¹): d/r_M and d/l_M at the stroke's start against \
+                     the true ‖Δq‖_M = √(Δqᵀ M(q_start) Δq) [√kg·m]:\n\n\
+                     | config | stroke | direction (hour) | true ‖Δq‖_M | d/r_M exact kp | d/l_M exact kp |\n|---|---|---|---|---|---|"
+                );
+                for seg in &c.exact.segments {
+                    let Some(m) = &seg.mobility else { continue };
+                    let _ = writeln!(
+                        s,
+                        "| {} | {} {} | {} | {} | {} | {} |",
+                        seg.config.map_or("–".into(), |c| c.to_string()),
+                        seg.stroke_hour,
+                        seg.phase,
+                        seg.hour,
+                        opt(m.dq_true, 4),
+                        opt(m.delta_r, 4),
+                        opt(m.delta_l, 4)
+                    );
+                }
+                let _ = writeln!(
+                    s,
+                    "\nMean absolute error against ‖Δq‖_M [√kg·m]:\n\n| config | keypoints | d/r_M | d/l_M | strokes |\n|---|---|---|---|---|"
+                );
+                for cfg in c.configs.iter().map(|c| Some(*c)).chain([None]) {
+                    let name = cfg.map_or("all".into(), |c| c.to_string());
+                    let runs = std::iter::once(("exact", &c.exact))
+                        .chain(c.bundled.as_ref().map(|b| ("bundled model", b)));
+                    for (label, run) in runs {
+                        let (r, l, n) = run.mean_abs_errors_mobility(cfg);
+                        let _ = writeln!(
+                            s,
+                            "| {name} | {label} | {} | {} | {n} |",
+                            opt(r, 4),
+                            opt(l, 4)
+                        );
+                    }
                 }
             }
             let _ = writeln!(

@@ -36,6 +36,8 @@ pub struct TrueSegment {
     pub delta_r_full_rad: Option<f64>,
     /// True δl (rad) of the full model at the start.
     pub delta_l_full_rad: Option<f64>,
+    /// True q1…q4 (rad) at the start and at the end of the stroke, when given.
+    pub q_start_end_rad: Option<([f64; 4], [f64; 4])>,
 }
 
 /// What is true about a capture.
@@ -55,6 +57,13 @@ pub struct Truth {
 
 fn num(v: &Value) -> Option<f64> {
     v.as_f64().filter(|x| x.is_finite())
+}
+
+fn quad(v: &Value) -> Option<[f64; 4]> {
+    match v.as_array()?.as_slice() {
+        [a, b, c, d] => Some([num(a)?, num(b)?, num(c)?, num(d)?]),
+        _ => None,
+    }
 }
 
 fn triple(v: &Value) -> Option<[f64; 3]> {
@@ -141,6 +150,10 @@ impl Truth {
                 delta_l_reduced_rad: reference("reduced", "delta_l_rad"),
                 delta_r_full_rad: reference("full", "delta_r_rad"),
                 delta_l_full_rad: reference("full", "delta_l_rad"),
+                q_start_end_rad: match (quad(&s["q_start_rad"]), quad(&s["q_end_rad"])) {
+                    (Some(a), Some(b)) => Some((a, b)),
+                    _ => None,
+                },
             });
         }
         Ok(Truth {

@@ -105,7 +105,7 @@ mod tests {
     use crate::record::{DirectionRecord, JointRecord};
 
     /// A record with every optional field present.
-    fn full(labels: &[&str]) -> ArmRecord {
+    fn full(labels: &[&str], mobility: bool) -> ArmRecord {
         let joint = JointRecord {
             camera_m: Some([0.1, -0.2, 2.0]),
             depth: DepthSource::Constrained,
@@ -144,6 +144,20 @@ mod tests {
                     })
                     .collect(),
                 q_variance: None,
+                mobility: mobility.then(|| crate::assess::MobilityAssessment {
+                    radii: [0.9, 0.7, 0.6],
+                    determinant_root: 0.4,
+                    directions: labels
+                        .iter()
+                        .map(|l| crate::assess::MobilityDirection {
+                            label: l.to_string(),
+                            r: 0.7,
+                            l: 0.75,
+                            delta_r: Some(0.14),
+                            delta_l: Some(0.13),
+                        })
+                        .collect(),
+                }),
             }),
         }
     }
@@ -162,10 +176,17 @@ mod tests {
     /// The schema names exactly the fields of a full message, each with the message's type.
     #[test]
     fn the_arm_schema_is_the_full_message() {
+        for mobility in [false, true] {
+            the_arm_schema_is_the_full_message_with(mobility);
+        }
+    }
+
+    fn the_arm_schema_is_the_full_message_with(mobility: bool) {
         let labels = ["h3", "h4.5", "v0"];
-        let schema = arm_assessment(&labels.map(String::from), false);
+        let schema = arm_assessment(&labels.map(String::from), mobility);
         let props = schema["properties"].as_object().unwrap();
-        let msg = full(&labels).to_json();
+        assert_eq!(props.contains_key("r_mobility_h4.5"), mobility);
+        let msg = full(&labels, mobility).to_json();
         let msg = msg.as_object().unwrap();
         let mut keys: Vec<_> = msg.keys().collect();
         keys.sort();
