@@ -16,7 +16,7 @@ if [[ ! -x "$VENV/bin/python" ]]; then
 fi
 LOG="$(mktemp -d)/sample.mcap"
 ./target/release/manipulens assess fixtures/sample/dev_D1_c2_h369.bag -o "$LOG" \
-    --arm both --frames 0:12 --images jpeg >/dev/null
+    --arm both --frames 0:12 --images jpeg --weighting mobility >/dev/null
 "$VENV/bin/python" tests/python/validate_mcap.py "$LOG"
 echo "mcap-validation: 1 passed, 0 failed"
 
