@@ -399,6 +399,41 @@ fn layout_fits_a_both_arms_log_with_custom_directions() {
     );
 }
 
+/// With the mobility weighting the layout also plots r_M and l_M, and every path resolves.
+#[test]
+fn layout_fits_a_mobility_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let (log, layout) = session(
+        dir.path(),
+        &[
+            "--hours",
+            "3,6",
+            "--weighting",
+            "mobility",
+            "--images",
+            "none",
+        ],
+    );
+    assert_well_formed(&layout);
+    assert_eq!(problems(&layout, &log), Vec::<String>::new());
+    let text = layout.to_string();
+    assert!(
+        text.contains("/arm/right/assessment.r_mobility_h6"),
+        "{text}"
+    );
+    assert!(
+        text.contains("/arm/right/assessment.l_mobility_h3"),
+        "{text}"
+    );
+    // A mobility layout against a velocity log is reported.
+    let other = dir.path().join("v");
+    std::fs::create_dir(&other).unwrap();
+    let (velocity_log, _) = session(&other, &["--hours", "3,6", "--images", "none"]);
+    assert!(problems(&layout, &velocity_log)
+        .iter()
+        .any(|p| p.contains("r_mobility_h3")));
+}
+
 /// The check can fail: a layout for other hours, another arm, other logging or a made-up path
 /// is reported against the log.
 #[test]

@@ -352,6 +352,9 @@ struct LayoutArgs {
     /// The session's arm fit: `rays` logs no arm point cloud, so the 3-D panel names none.
     #[arg(long, value_enum, default_value_t = ArmFitArg::Dense)]
     arm_fit: ArmFitArg,
+    /// The session's weighting: `mobility` adds plots of the mobility ellipsoid's r and l.
+    #[arg(long, value_enum, default_value_t = WeightingArg::Velocity)]
+    weighting: WeightingArg,
 }
 
 #[derive(Args)]
@@ -662,12 +665,14 @@ fn layout_options(
     directions: Vec<Direction>,
     images: ImageLogging,
     arm_fit: ArmFit,
+    mobility: bool,
 ) -> layout::LayoutOptions {
     layout::LayoutOptions {
         arms,
         directions,
         images: images != ImageLogging::None,
         arm_points: arm_fit == ArmFit::Dense,
+        mobility,
     }
 }
 
@@ -677,6 +682,7 @@ fn layout(args: LayoutArgs) -> Result<()> {
         args.session.directions()?,
         args.images.into(),
         args.arm_fit.into(),
+        args.weighting == WeightingArg::Mobility,
     );
     layout::write_layout(&args.output, &options)
         .with_context(|| format!("cannot write {}", args.output.display()))?;
@@ -947,6 +953,7 @@ fn assess(args: AssessArgs) -> Result<()> {
             config.assess.directions.clone(),
             config.images,
             config.arm_fit,
+            config.assess.mobility.is_some(),
         );
         layout::write_layout(&path, &options)
             .with_context(|| format!("cannot write the layout {}", path.display()))?;

@@ -55,6 +55,9 @@ pub struct LayoutOptions {
     pub images: bool,
     /// The arm point clouds are logged (the dense arm fit, `--arm-fit dense`).
     pub arm_points: bool,
+    /// The mobility ellipsoid's fields are logged (`--weighting mobility`): their r and l get
+    /// plots of their own.
+    pub mobility: bool,
 }
 
 /// Colours of the directions' series (Tableau 10), repeated when there are more directions.
@@ -100,7 +103,12 @@ pub fn foxglove_layout(options: &LayoutOptions) -> Value {
     let arms: Vec<(Side, Value)> = options
         .arms
         .iter()
-        .map(|&side| (side, arm_plots(&mut configs, side, &options.directions)))
+        .map(|&side| {
+            (
+                side,
+                arm_plots(&mut configs, side, &options.directions, options.mobility),
+            )
+        })
         .collect();
     let plots = match arms.as_slice() {
         [] => None,
@@ -278,7 +286,12 @@ fn plot(paths: Vec<Value>, y_label: &str) -> Value {
 }
 
 /// One arm's plots: r per direction, l per direction, q1…q4 (deg), stacked.
-fn arm_plots(configs: &mut Map<String, Value>, side: Side, directions: &[Direction]) -> Value {
+fn arm_plots(
+    configs: &mut Map<String, Value>,
+    side: Side,
+    directions: &[Direction],
+    mobility: bool,
+) -> Value {
     let s = side.as_str();
     let topic = topics::arm_topic(s, "assessment");
     let radius_plot = |name: fn(&str) -> String| -> Vec<Value> {
@@ -321,7 +334,23 @@ fn arm_plots(configs: &mut Map<String, Value>, side: Side, directions: &[Directi
         &format!("{s} arm: joint angles q1…q4"),
         plot(q_paths, "q [deg]"),
     );
-    split("column", 36.0, r, split("column", 50.0, l, q))
+    let velocity = split("column", 36.0, r, split("column", 50.0, l, q));
+    if !mobility {
+        return velocity;
+    }
+    let rm = panel(
+        configs,
+        &format!("Plot!r_mobility_{s}"),
+        &format!("{s} arm: mobility ellipsoid radius r_M per direction"),
+        plot(radius_plot(field::r_mobility), "r_M [m/s per N·s]"),
+    );
+    let lm = panel(
+        configs,
+        &format!("Plot!l_mobility_{s}"),
+        &format!("{s} arm: mobility pseudo-ellipsoid radius l_M per direction"),
+        plot(radius_plot(field::l_mobility), "l_M [m/s per N·s]"),
+    );
+    split("column", 60.0, velocity, split("column", 50.0, rm, lm))
 }
 
 /// The frame status over time (and each arm's), and the current frame's record.
@@ -372,6 +401,7 @@ mod tests {
             directions: hours.iter().map(|&h| Direction::hour(h)).collect(),
             images: true,
             arm_points: true,
+            mobility: false,
         }
     }
 
