@@ -577,6 +577,9 @@ struct ChainArgs {
     /// Also print the full 6-row geometric Jacobian.
     #[arg(long)]
     twist: bool,
+    /// Also the force ellipsoid, the dual of the chosen one (core `Λ⁻¹`).
+    #[arg(long)]
+    force: bool,
     /// Print JSON on stdout instead of a table.
     #[arg(long)]
     json: bool,
@@ -1131,6 +1134,7 @@ fn simulate_chain(args: ChainArgs) -> Result<()> {
             weighting,
             args.displacement,
             args.twist,
+            args.force,
         )
         .with_context(|| format!("configuration {k}"))?;
         results.push(a);
@@ -1198,6 +1202,15 @@ fn simulate_chain(args: ChainArgs) -> Result<()> {
                 fmt(d.delta_r),
                 fmt(d.delta_l)
             );
+        }
+        if let Some(f) = &a.force {
+            println!(
+                "  force ellipsoid radii {:.5} {:.5} {:.5}",
+                f.radii[0], f.radii[1], f.radii[2]
+            );
+            for d in &f.directions {
+                println!("  {:>6} force r {:>10.5}  l {:>10.5}", d.label, d.r, d.l);
+            }
         }
     }
     Ok(())

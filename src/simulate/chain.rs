@@ -5,7 +5,8 @@
 //! twist Jacobian on request), the ellipsoid of `Λ = J Υ Jᵀ` (Υ = I, or `M⁻¹(q)` for chains
 //! with inertial data), and along every direction r, l, δr = d/r, δl = d/l. Directions are in
 //! the chain's base frame; clock hours use the conventions' formula with the base's x forward
-//! and y left.
+//! and y left. `--force` adds the dual (force) ellipsoid, core `Λ⁻¹`, whose radius along ν is
+//! `1/l` and whose pseudo-ellipsoid radius is `1/r` of the chosen ellipsoid.
 
 use nalgebra::DMatrix;
 use serde::Serialize;
@@ -66,6 +67,32 @@ pub struct ChainAssessment {
     pub axes: [[f64; 3]; 3],
     /// Per direction.
     pub directions: Vec<ChainDirection>,
+    /// The dual (force) ellipsoid, core `Λ⁻¹`, when asked for and `Λ` is not singular.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub force: Option<ForceEllipsoid>,
+}
+
+/// The force ellipsoid: the dual of the chosen core matrix (radii `1/rᵢ` on the same axes).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ForceEllipsoid {
+    /// Principal radii, descending (N per N·m for the velocity weighting).
+    pub radii: [f64; 3],
+    /// Unit principal axes, same order.
+    pub axes: [[f64; 3]; 3],
+    /// Per direction: the force ellipsoid's radius (`1/l` of the chosen ellipsoid) and its
+    /// pseudo-ellipsoid radius (`1/r`).
+    pub directions: Vec<ForceDirection>,
+}
+
+/// The force ellipsoid along one direction.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ForceDirection {
+    /// The direction's label.
+    pub label: String,
+    /// Radius along the direction.
+    pub r: f64,
+    /// Pseudo-ellipsoid radius along the direction.
+    pub l: f64,
 }
 
 /// r, l, δr, δl along one direction.
@@ -99,6 +126,7 @@ pub fn assess_chain(
     weighting: CoreWeighting,
     displacement: f64,
     twist: bool,
+    force: bool,
 ) -> Result<ChainAssessment, ChainStudyError> {
     if !(displacement.is_finite() && displacement > 0.0) {
         return Err(ChainStudyError::Displacement(displacement));
@@ -136,6 +164,30 @@ pub fn assess_chain(
         let a = ellipsoid.axis(i);
         [a[0], a[1], a[2]]
     };
+    let force = match (force, ellipsoid.dual()) {
+        (true, Ok(dual)) => {
+            let r = dual.radii();
+            let ax = |i: usize| {
+                let a = dual.axis(i);
+                [a[0], a[1], a[2]]
+            };
+            let mut dirs = Vec::with_capacity(directions.len());
+            for d in directions {
+                let rl = dual.radii_along(&d.vector_a)?;
+                dirs.push(ForceDirection {
+                    label: d.label.clone(),
+                    r: rl.r,
+                    l: rl.l,
+                });
+            }
+            Some(ForceEllipsoid {
+                radii: [r[0], r[1], r[2]],
+                axes: [ax(0), ax(1), ax(2)],
+                directions: dirs,
+            })
+        }
+        _ => None,
+    };
     let outside_limits = chain
         .joints
         .iter()
@@ -159,6 +211,7 @@ pub fn assess_chain(
         radii: [radii[0], radii[1], radii[2]],
         axes: [axis(0), axis(1), axis(2)],
         directions: out_dirs,
+        force,
     })
 }
 
@@ -171,4 +224,51 @@ fn first_massless_joint(chain: &Chain, m: &DMatrix<f64>) -> String {
             || "(a combination of joints)".to_string(),
             |i| chain.joints[i].name.clone(),
         )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::chain::builtin::builtin;
+
+    #[test]
+    fn the_force_ellipsoid_is_the_inverse_core_and_swaps_r_and_l() {
+        let chain = builtin("panda").unwrap().chain().unwrap();
+        let q = [0.1, -0.4, 0.2, -2.0, 0.3, 1.8, 0.5];
+        let dirs = [
+            Direction::hour(4.0),
+            Direction::vector(0, [0.2, 0.5, 0.8]).unwrap(),
+        ];
+        let a = assess_chain(&chain, &q, &dirs, CoreWeighting::Velocity, 0.1, false, true).unwrap();
+        let f = a.force.as_ref().unwrap();
+        // Λ⁻¹ from the Jacobian, independently: its radii are 1/sqrt(eig(J Jᵀ)).
+        let j = chain.position_jacobian(&q).unwrap();
+        let core = &j * j.transpose();
+        let inv = core.try_inverse().unwrap();
+        let mut want: Vec<f64> = inv
+            .symmetric_eigen()
+            .eigenvalues
+            .iter()
+            .map(|e| e.sqrt())
+            .collect();
+        want.sort_by(|x, y| y.partial_cmp(x).unwrap());
+        for (got, want) in f.radii.iter().zip(&want) {
+            assert!((got - want).abs() < 1e-9 * want, "{got} vs {want}");
+        }
+        for (d, fd) in a.directions.iter().zip(&f.directions) {
+            assert!((fd.r - 1.0 / d.l).abs() < 1e-9 * fd.r);
+            assert!((fd.l - 1.0 / d.r).abs() < 1e-9 * fd.l);
+        }
+        let none = assess_chain(
+            &chain,
+            &q,
+            &dirs,
+            CoreWeighting::Velocity,
+            0.1,
+            false,
+            false,
+        )
+        .unwrap();
+        assert!(none.force.is_none());
+    }
 }
