@@ -138,7 +138,7 @@ impl ArmAngles {
 
 impl ArmModel {
     /// The chain's cumulative rotations R1, R1R2, R1R2R3, R1R2R3R4.
-    fn chain(&self, q: &[f64; 4]) -> [Rotation3<f64>; 4] {
+    pub(crate) fn chain(&self, q: &[f64; 4]) -> [Rotation3<f64>; 4] {
         let m = self.side.mirror();
         let r1 = rx(m * q[0]);
         let r12 = r1 * ry(-q[1]);

@@ -7,6 +7,8 @@
 //! * [`chain`]: any serial chain as data (TOML joint lists, DH tables, a URDF subset) with
 //!   generic forward kinematics, geometric Jacobians and the joint-space inertia `M(q)`; the arm
 //!   above and a 7-DoF arm ship as descriptions;
+//! * [`wrist`]: forearm rotation and wrist angles q5…q7 of the 7-DoF arm from the hand
+//!   landmarks (wrist, index and pinky knuckles, thumb), held and flagged where undefined;
 //! * [`anthropometry`]: segment masses and inertias of the arm (de Leva 1996) for `M(q)`.
 //!
 //! Everything is in metres and radians; vectors are expressed in the frame their name says.
@@ -15,9 +17,11 @@ pub mod anthropometry;
 pub mod arm;
 pub mod chain;
 pub mod frames;
+pub mod wrist;
 
 pub use arm::{ArmAngles, ArmModel, ArmModelKind, Side};
 pub use frames::{AssessmentFrame, BodyPoints, TorsoFrame};
+pub use wrist::{HandLandmarks, WristAngles, WristHold};
 
 use thiserror::Error;
 
