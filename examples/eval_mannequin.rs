@@ -51,6 +51,7 @@ impl PoseModel for GroundTruthPose {
             track_id: 1,
             score: 1.0,
             body,
+            hands: Default::default(),
         }])
     }
 }

@@ -46,6 +46,7 @@ fn ground_truth_3d_keypoints_reproduce_angles_and_reference_metrics() {
                 person_id: 0,
                 body,
                 keypoints_3d: Some(k3),
+                hands: Default::default(),
             }],
         )
         .unwrap();

@@ -20,6 +20,7 @@ fn scene(q: [f64; 4], side: Side) -> (BodyPoints, Vector3<f64>, ArmModel) {
         side,
         upper: 0.31,
         fore: 0.27,
+        hand: manipulens::kinematics::arm::DEFAULT_HAND_M,
     };
     let sh_y = if side == Side::Right { -0.2 } else { 0.2 };
     let shoulder = lean * Vector3::new(0.0, sh_y, 0.5);

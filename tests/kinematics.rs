@@ -11,6 +11,7 @@ fn model(side: Side) -> ArmModel {
         side,
         upper: 0.3,
         fore: 0.26,
+        hand: manipulens::kinematics::arm::DEFAULT_HAND_M,
     }
 }
 
@@ -89,6 +90,7 @@ fn undefined_angles_keep_the_previous_value_and_are_flagged() {
         q: [0.2, 0.1, 0.7, 0.5],
         q1_undefined: false,
         q3_undefined: false,
+        wrist: None,
     };
     let (e, w) = m.forward(&[0.3, 0.2, 0.0, 0.0]); // straight elbow: q3 undefined
     let a = ArmAngles::from_keypoints(&Vector3::zeros(), &e, &w, Side::Right, Some(&prev)).unwrap();

@@ -7,8 +7,8 @@ use manipulens::pose::openpose_json::{
     file_name, frame_to_json, parse_frame, read_frame, write_frame, JsonPerson,
 };
 use manipulens::pose::{
-    run_on_images, Body25, Joint, Keypoint, OpenPoseJsonSource, Person, PoseError, PoseModel,
-    RgbImage,
+    run_on_images, Body25, HandKeypoints, Hands, Joint, Keypoint, OpenPoseJsonSource, Person,
+    PoseError, PoseModel, RgbImage,
 };
 use opencv::core::Vec3b;
 use opencv::imgcodecs;
@@ -48,7 +48,54 @@ fn person(track_id: u64, dx: f32) -> Person {
         track_id,
         score: 0.9,
         body,
+        hands: Default::default(),
     }
+}
+
+/// Hand landmarks travel through `hand_*_keypoints_2d` (21 points: 0 wrist, 2 thumb, 5 index,
+/// 17 pinky); a person without hands is written with empty hand arrays and read back without.
+#[test]
+fn hand_landmarks_round_trip_through_the_hand_arrays() {
+    let dir = tmp("hands");
+    let mut with = person(3, 0.0);
+    with.hands = Hands {
+        right: Some(HandKeypoints {
+            index: Keypoint::new(310.25, 200.5, 0.8),
+            pinky: Keypoint::new(300.0, 205.75, 0.6),
+            thumb: Keypoint::MISSING,
+        }),
+        left: None,
+    };
+    let without = person(4, 100.0);
+    let path = dir.join(file_name("frame_000002"));
+    let people: Vec<JsonPerson> = [&with, &without].map(JsonPerson::from).to_vec();
+    write_frame(&path, &people).unwrap();
+    let frame = read_frame(&path).unwrap();
+    let got = frame.people[0].to_person(0).hands;
+    let (g, w) = (got.right.unwrap(), with.hands.right.unwrap());
+    assert_eq!(g.index.position(), w.index.position());
+    assert_eq!(g.index.confidence, w.index.confidence);
+    assert_eq!(g.pinky.position(), w.pinky.position());
+    assert!(!g.thumb.is_present());
+    assert_eq!(got.left, None);
+    assert_eq!(frame.people[1].hands, Hands::default());
+    let raw: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let hand = raw["people"][0]["hand_right_keypoints_2d"].as_array().unwrap();
+    assert_eq!(hand.len(), 63);
+    let rw = with.body.get(Joint::RWrist);
+    assert_eq!(hand[0].as_f64().unwrap() as f32, rw.x + 0.5, "the wrist is point 0");
+    assert_eq!(hand[15].as_f64().unwrap() as f32, 310.25 + 0.5, "index MCP is point 5");
+    assert_eq!(hand[51].as_f64().unwrap() as f32, 300.5, "pinky MCP is point 17");
+    assert_eq!(hand[6].as_f64().unwrap(), 0.0, "a missing thumb is zeros");
+    assert!(raw["people"][0]["hand_left_keypoints_2d"]
+        .as_array()
+        .unwrap()
+        .is_empty());
+    // A hand array of the wrong size is an error naming it.
+    let bad = r#"{"version":1.3,"people":[{"pose_keypoints_2d":[],"hand_left_keypoints_2d":[1,2,3]}]}"#;
+    let e = parse_frame(bad, Path::new("x.json")).unwrap_err().to_string();
+    assert!(e.contains("hand_left_keypoints_2d"), "{e}");
 }
 
 #[test]

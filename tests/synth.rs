@@ -182,6 +182,7 @@ fn bag_round_trips_through_the_source_reader() {
     let bag = dir.path().join("s.bag");
     let opts = SynthOptions {
         max_frames: Some(24),
+        wrist: false,
         ..small_opts(true)
     };
     let rig = Rig::new(&opts);
@@ -314,6 +315,7 @@ fn image_folder_round_trips_through_the_source_reader() {
     let out = dir.path().join("cap");
     let opts = SynthOptions {
         max_frames: Some(5),
+        wrist: false,
         ..small_opts(false)
     };
     let rig = Rig::new(&opts);

@@ -14,6 +14,9 @@
 //! * [`given::GivenEstimator`]: the pose backend measured the keypoints in 3-D (e.g. OpenPose
 //!   JSON with `pose_keypoints_3d`); they are used as they are.
 //!
+//! The hand landmarks of the 7-DoF arm (index, pinky, thumb) are deprojected next to the
+//! placed wrist by [`hand`].
+//!
 //! What the session learns about the person (segment lengths) is the [`subject`] model; the
 //! previous-frame state of a method lives in its estimator, one per arm. [`stage::ArmStage`]
 //! runs the lifting, the input checks, the subject model and the estimator for a frame.
@@ -21,6 +24,7 @@
 pub mod dense;
 pub mod depth;
 pub mod given;
+pub mod hand;
 pub mod keypoint;
 pub mod rays;
 pub mod segment;
@@ -30,6 +34,7 @@ pub mod subject;
 pub use depth::{
     depth_at, lift_keypoint, surface_offset_m, AlignedDepth, DepthPixels, DepthWindow,
 };
+pub use hand::{lift_hand, Hand3d, HandLift};
 pub use keypoint::{ArmJoints, DepthSource, Keypoint3d, Skeleton3d};
 pub use stage::{ArmFit, ArmStage, DepthView};
 pub use subject::{ArmSubject, Length, LengthSource, SubjectPriors};

@@ -13,11 +13,12 @@ use thiserror::Error;
 use crate::kinematics::{ArmAngles, ArmModel, ArmModelKind, AssessmentFrame, TorsoFrame};
 use crate::manipulability::{Ellipsoid, ManipulabilityError, Tolerance};
 
+pub mod arm7;
 pub mod skeleton;
 pub mod smooth;
 pub mod uncertainty;
 
-pub use skeleton::{ArmAssessor, AssessedArm, Lengths};
+pub use skeleton::{ArmAssessor, AssessedArm, AssessedHand, HandLength, Lengths};
 
 /// The paper's hand displacement: 10 cm in 1 s.
 pub const DEFAULT_DISPLACEMENT_M: f64 = 0.1;
@@ -37,6 +38,9 @@ pub enum AssessError {
     /// The manipulability math rejected its input.
     #[error(transparent)]
     Math(#[from] ManipulabilityError),
+    /// The 7-DoF arm's chain could not be bound or evaluated.
+    #[error(transparent)]
+    Chain(#[from] crate::kinematics::chain::ChainError),
 }
 
 /// One assessment direction in the assessment frame A.
@@ -88,7 +92,7 @@ impl Direction {
 /// What is assessed and how.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AssessOptions {
-    /// Reduced (q1, q2, q4) or full (q1…q4) model.
+    /// Reduced (q1, q2, q4), full (q1…q4) or 7-DoF (q1…q7) model.
     pub model: ArmModelKind,
     /// The directions, in A.
     pub directions: Vec<Direction>,
@@ -126,7 +130,7 @@ pub struct DirectionResult {
 pub struct ArmAssessment {
     /// Joint angles used (rad); q3 is 0 for the reduced model.
     pub q: [f64; 4],
-    /// Jacobian in B, row-major (3×3 reduced or 3×4 full).
+    /// Jacobian in B, row-major (3×3 reduced, 3×4 full or 3×7 arm7).
     pub jacobian_b: Vec<f64>,
     /// Core matrix `Λ` in A, row-major 3×3.
     pub core_a: [f64; 9],
@@ -167,6 +171,11 @@ pub fn assess_arm(
         }
         ArmModelKind::Full => {
             let j = arm.jacobian_full(&angles.q);
+            let e = Ellipsoid::from_static_jacobian(&j, Tolerance::default())?;
+            ([q1, q2, q3, q4], j.transpose().as_slice().to_vec(), e)
+        }
+        ArmModelKind::Arm7 => {
+            let j = arm7::jacobian(arm, angles)?;
             let e = Ellipsoid::from_static_jacobian(&j, Tolerance::default())?;
             ([q1, q2, q3, q4], j.transpose().as_slice().to_vec(), e)
         }

@@ -243,6 +243,11 @@ impl<T> SessionSmoother<T> {
             q: n.q_rad,
             q1_undefined: n.q1_undefined,
             q3_undefined: n.q3_undefined,
+            wrist: n.wrist.map(|w| crate::kinematics::WristAngles {
+                q: w.q_rad,
+                undefined: w.undefined,
+                hold: w.hold,
+            }),
         };
         let mut variance = n.q_variance;
         for (i, s) in q.iter().enumerate() {
@@ -266,6 +271,7 @@ impl<T> SessionSmoother<T> {
             side,
             upper: n.upper_arm_m,
             fore: n.forearm_m,
+            hand: n.wrist.as_ref().map_or(crate::kinematics::arm::DEFAULT_HAND_M, |w| w.hand_m),
         };
         let Ok(assessment) = assess_arm(&torso, &frame_a, &angles, &model, &self.assess) else {
             return; // the unsmoothed numbers stay
@@ -278,6 +284,7 @@ impl<T> SessionSmoother<T> {
             angles,
             lengths_m: (n.upper_arm_m, n.forearm_m),
             assessment,
+            hand: None,
         };
         let sigmas = variance.and_then(|v| {
             let cov =
@@ -293,6 +300,7 @@ impl<T> SessionSmoother<T> {
             sigmas.as_deref(),
         );
         smoothed.q_variance = variance;
+        smoothed.wrist = n.wrist;
         *n = smoothed;
     }
 }

@@ -35,10 +35,14 @@ pub fn direction_sigmas(
     options: &super::AssessOptions,
     cov_q: &[[f64; 4]; 4],
 ) -> Option<Vec<RadiusSigmas>> {
+    if options.model == ArmModelKind::Arm7 {
+        return None;
+    }
     let arm = ArmModel {
         side,
         upper: assessed.lengths_m.0,
         fore: assessed.lengths_m.1,
+        hand: crate::kinematics::arm::DEFAULT_HAND_M,
     };
     let cov = Matrix4::from_fn(|i, j| cov_q[i][j]);
     let to_b = assessed.torso_rotation.inverse() * assessed.assessment_rotation;
@@ -63,7 +67,9 @@ pub fn radii_at(
         ArmModelKind::Reduced => {
             Ellipsoid::from_jacobian3(&arm.jacobian_reduced(q[0], q[1], q[3]))?
         }
-        ArmModelKind::Full => {
+        // The 7-DoF arm's σ are not computed (`direction_sigmas` gives none): the fit's
+        // covariance covers q1…q4 only.
+        ArmModelKind::Full | ArmModelKind::Arm7 => {
             Ellipsoid::from_static_jacobian(&arm.jacobian_full(q), Tolerance::default())?
         }
     };
@@ -113,6 +119,7 @@ mod tests {
             side: Side::Right,
             upper: 0.30,
             fore: 0.26,
+            hand: crate::kinematics::arm::DEFAULT_HAND_M,
         }
     }
 

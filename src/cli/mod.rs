@@ -94,6 +94,19 @@ cli_enum! {
 }
 
 cli_enum! {
+    /// `assess --model`.
+    AssessModelArg => ArmModelKind {
+        /// The paper's model: q1, q2, q4 with q3 held at 0 (3×3 Jacobian).
+        Reduced,
+        /// All four joints (3×4 Jacobian).
+        Full,
+        /// The 7-DoF arm: q1…q4, forearm rotation q5 and wrist q6, q7 from the hand landmarks
+        /// (3×7 Jacobian of the hand centre).
+        Arm7,
+    }
+}
+
+cli_enum! {
     /// `--images`.
     ImagesArg => ImageLogging {
         /// Colour as JPEG, depth as 16UC1 mm.
@@ -293,9 +306,10 @@ struct AssessArgs {
     /// Which arm (the paper assesses the right one).
     #[arg(long, value_enum, default_value_t = ArmChoice::Right)]
     arm: ArmChoice,
-    /// Arm model: `reduced` = q1, q2, q4 with q3 held at 0 (the paper), `full` = q1..q4.
-    #[arg(long, value_enum, default_value_t = ModelArg::Reduced)]
-    model: ModelArg,
+    /// Arm model: `reduced` = q1, q2, q4 with q3 held at 0 (the paper), `full` = q1..q4,
+    /// `arm7` = q1..q7 (forearm and wrist from the hand landmarks, Jacobian of the hand centre).
+    #[arg(long, value_enum, default_value_t = AssessModelArg::Reduced)]
+    model: AssessModelArg,
     /// Clock hours of the horizontal directions (comma-separated; 3 = the subject's right,
     /// 6 = towards the body, 9 = left, 12 = forward).
     #[arg(long, value_delimiter = ',', default_value = "3,4,5,6,7,8,9")]

@@ -115,6 +115,10 @@ pub struct SynthArgs {
     /// Keep only the first N frames.
     #[arg(long)]
     frames: Option<usize>,
+    /// Oriented hands (palm, fingers, thumb) and a smooth forearm/wrist motion (q5…q7) of the
+    /// right arm, with their ground truth (for `assess --model arm7`).
+    #[arg(long)]
+    wrist: bool,
 }
 
 /// Runs `manipulens synth`.
@@ -159,6 +163,7 @@ pub fn run(a: SynthArgs) -> Result<()> {
         },
         seed: a.seed,
         max_frames: a.frames,
+        wrist: a.wrist,
     };
     let gt = match a.format {
         FormatArg::Bag => synth::write_bag(

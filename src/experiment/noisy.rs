@@ -129,6 +129,7 @@ impl PoseModel for NoisyTruthPose {
             track_id: 1,
             score: 1.0,
             body,
+            hands: Default::default(),
         }])
     }
 

@@ -203,7 +203,8 @@ pub fn run_capture(
             let deg = |key: String| rec.and_then(|r| num(r, &key));
             let (dq, true_r) = match model {
                 ArmModelKind::Reduced => (s.dq_reduced_rad, s.delta_r_reduced_rad),
-                ArmModelKind::Full => (s.dq_all_rad, s.delta_r_full_rad),
+                // `experiment --model` offers reduced and full only.
+                ArmModelKind::Full | ArmModelKind::Arm7 => (s.dq_all_rad, s.delta_r_full_rad),
             };
             SegmentResult {
                 config: s.config,

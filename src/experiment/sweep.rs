@@ -181,6 +181,7 @@ impl ExperimentResult {
         let model = match self.plan.model {
             ArmModelKind::Reduced => "reduced (q1, q2, q4; ‖Δq‖ over q1, q2, q4)",
             ArmModelKind::Full => "full (q1…q4; ‖Δq‖ over all four)",
+            ArmModelKind::Arm7 => "7-DoF (q1…q7)",
         };
         let _ = writeln!(s, "# manipulens experiment\n");
         let _ = writeln!(

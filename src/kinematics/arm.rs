@@ -54,6 +54,9 @@ pub enum ArmModelKind {
     Reduced,
     /// All four joints (3×4 Jacobian).
     Full,
+    /// The 7-DoF arm (q1…q7, docs/CONVENTIONS.md "7-DoF arm"): the 3×7 position Jacobian of
+    /// the hand centre.
+    Arm7,
 }
 
 /// Joint angles (radians) with the flags of docs/CONVENTIONS.md.
@@ -65,6 +68,8 @@ pub struct ArmAngles {
     pub q1_undefined: bool,
     /// q3 was undefined (elbow straight) and holds the previous frame's value (or 0).
     pub q3_undefined: bool,
+    /// Forearm rotation and wrist angles q5…q7, for the 7-DoF arm.
+    pub wrist: Option<super::wrist::WristAngles>,
 }
 
 /// Segment lengths of one arm (metres).
@@ -76,7 +81,13 @@ pub struct ArmModel {
     pub upper: f64,
     /// Forearm, elbow to wrist.
     pub fore: f64,
+    /// Hand, wrist joint centre to the hand centre (third metacarpale); the 7-DoF arm only.
+    pub hand: f64,
 }
+
+/// De Leva's (1996) mean male hand length, wrist joint centre → third metacarpale (m): the
+/// shipped 7-DoF description's default.
+pub const DEFAULT_HAND_M: f64 = 0.0862;
 
 fn rx(a: f64) -> Rotation3<f64> {
     Rotation3::from_axis_angle(&Vector3::x_axis(), a)
@@ -132,6 +143,7 @@ impl ArmAngles {
             q: [q1, q2, q3, q4],
             q1_undefined,
             q3_undefined,
+            wrist: None,
         })
     }
 }

@@ -100,6 +100,7 @@ pub fn forearm_rotation(side: Side, q: &[f64; 4]) -> Rotation3<f64> {
         side,
         upper: 1.0,
         fore: 1.0,
+        hand: crate::kinematics::arm::DEFAULT_HAND_M,
     };
     arm.chain(q)[3]
 }
@@ -319,6 +320,7 @@ mod tests {
             side,
             upper: 0.3,
             fore: 0.26,
+            hand: crate::kinematics::arm::DEFAULT_HAND_M,
         };
         let (_, wrist) = arm.forward(&q);
         let h = hand_rotation(side, &q, &wq);
@@ -391,6 +393,7 @@ mod tests {
                 side,
                 upper: 0.3,
                 fore: 0.26,
+                hand: crate::kinematics::arm::DEFAULT_HAND_M,
             };
             let (_, wrist) = arm.forward(&q);
             let h = hand_rotation(side, &q, &wq);

@@ -4,13 +4,14 @@
 use super::summary::ArmTally;
 use super::{AssessConfig, PipelineError};
 use crate::arm::{
-    AlignedDepth, ArmFailure, ArmStage, DepthPixels, DepthView, DepthWindow, Skeleton3d,
+    lift_hand, AlignedDepth, ArmFailure, ArmStage, DepthPixels, DepthView, DepthWindow, HandLift,
+    Skeleton3d,
 };
 use crate::assess::uncertainty::direction_sigmas;
 use crate::assess::ArmAssessor;
 use crate::camera::{AlignContext, AlignMethod, AlignOnDemand, CameraError, PixelRect};
-use crate::kinematics::Side;
-use crate::pose::{Body25, Detection};
+use crate::kinematics::{ArmModelKind, Side};
+use crate::pose::{Body25, Detection, Hands};
 use crate::record::{
     ArmGeometry, ArmNumbers, ArmOutcome, ArmRecord, FrameRecord, FrameStatusRecord, JointRecord,
     Status, StatusCounts,
@@ -56,7 +57,7 @@ impl<'c> FrameStages<'c> {
             assessors: config
                 .arms
                 .iter()
-                .map(|&s| ArmAssessor::new(s, config.lengths))
+                .map(|&s| ArmAssessor::new(s, config.lengths).with_height(config.subject.height_m))
                 .collect(),
             tallies: config.arms.iter().map(|&s| ArmTally::new(s, n)).collect(),
             counts: StatusCounts::default(),
@@ -108,9 +109,13 @@ impl<'c> FrameStages<'c> {
                 }
                 self.set_status(&mut record, Status::NoPerson, reason);
             }
-            Detection::Subject { body, given_3d } => {
+            Detection::Subject {
+                body,
+                given_3d,
+                hands,
+            } => {
                 self.align_whole(frame, &mut record);
-                self.subject(frame, *body, given_3d, &up, &mut record);
+                self.subject(frame, *body, given_3d, &hands, &up, &mut record);
             }
         }
         self.counts.add(record.status.status);
@@ -151,6 +156,7 @@ impl<'c> FrameStages<'c> {
         frame: &RgbdFrame,
         body: Body25,
         given_3d: Option<Vec<Option<[f64; 3]>>>,
+        hands: &Hands,
         up: &nalgebra::Vector3<f64>,
         record: &mut FrameRecord,
     ) {
@@ -184,7 +190,7 @@ impl<'c> FrameStages<'c> {
         let mut assessed_any = false;
         for k in 0..self.config.arms.len() {
             let side = self.config.arms[k];
-            let outcome = self.arm(k, frame.index, &body, &mut skeleton, &depth, up);
+            let outcome = self.arm(k, frame.index, &body, hands, &mut skeleton, &depth, up);
             match &outcome.geometry {
                 Some(_) => assessed_any = true,
                 None if first_failure.is_none() => {
@@ -258,11 +264,13 @@ impl<'c> FrameStages<'c> {
     }
 
     /// Arm `k`: placed by the arm stage, then assessed.
+    #[allow(clippy::too_many_arguments)]
     fn arm(
         &mut self,
         k: usize,
         index: u64,
         body: &Body25,
+        hands: &Hands,
         skeleton: &mut Skeleton3d,
         depth: &DepthView,
         up: &nalgebra::Vector3<f64>,
@@ -279,7 +287,22 @@ impl<'c> FrameStages<'c> {
         };
         self.tallies[k].placed(staged.estimate.joints[1].source);
         let lengths = (staged.upper_arm.m, staged.forearm.m);
-        let a = match self.assessors[k].assess(skeleton, up, lengths, &self.config.assess) {
+        // The 7-DoF arm's hand landmarks, lifted next to the placed wrist.
+        let hand = match (self.config.assess.model, hands.side(side)) {
+            (ArmModelKind::Arm7, Some(h)) => {
+                let wrist = skeleton[crate::arm::ArmJoints::of(side).wrist].vector();
+                wrist.map(|w| lift_hand(h, &w, depth, &HandLift::default()))
+            }
+            _ => None,
+        };
+        let assessed = self.assessors[k].assess(
+            skeleton,
+            hand.as_ref(),
+            up,
+            lengths,
+            &self.config.assess,
+        );
+        let a = match assessed {
             Ok(a) => a,
             Err(f) => return failed(f),
         };
@@ -299,6 +322,17 @@ impl<'c> FrameStages<'c> {
             joints,
             sigmas.as_deref(),
         );
+        numbers.wrist = match (a.angles.wrist, a.hand) {
+            (Some(w), Some(h)) => Some(crate::record::WristRecord {
+                q_rad: w.q,
+                undefined: w.undefined,
+                hold: w.hold,
+                hand_m: h.length_m,
+                hand_source: h.source,
+                landmarks_c: h.landmarks_c,
+            }),
+            _ => None,
+        };
         numbers.q_variance = staged
             .estimate
             .covariance
@@ -438,6 +472,7 @@ mod tests {
         let detection = Detection::Subject {
             body: Box::new(body_without_right_elbow()),
             given_3d: None,
+            hands: Hands::default(),
         };
         let record = stages.process(&frame(&calib), detection).unwrap();
         assert_eq!(record.status.status, Status::MissingKeypoint);
@@ -486,6 +521,7 @@ mod tests {
         let detection = Detection::Subject {
             body: Box::new(body_without_right_elbow()),
             given_3d: None,
+            hands: Hands::default(),
         };
         let record = stages.process(&f, detection).unwrap();
         assert_eq!(record.status.status, Status::NoDepth);

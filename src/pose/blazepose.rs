@@ -36,7 +36,7 @@ use opencv::prelude::*;
 use ort::session::Session;
 use ort::value::TensorRef;
 
-use super::body25::{Body25, Joint, Keypoint, Person};
+use super::body25::{Body25, HandKeypoints, Hands, Joint, Keypoint, Person};
 use super::roi::Roi;
 use super::select::{SelectionPolicy, SubjectSelector};
 use super::{PoseError, PoseModel, RgbImage};
@@ -450,6 +450,7 @@ impl BlazePose {
             track_id,
             score: est.presence,
             body: to_body25(&est.points, &est.visibility),
+            hands: to_hands(&est.points, &est.visibility),
         }
     }
 }
@@ -608,9 +609,44 @@ fn to_body25(points: &[[f32; 2]; NUM_LANDMARKS], vis: &[f32; NUM_LANDMARKS]) -> 
     body
 }
 
+/// BlazePose's hand landmarks (pinky, index, thumb of each side: 17…22) in the public pixel
+/// convention, with their visibilities as confidences.
+fn to_hands(points: &[[f32; 2]; NUM_LANDMARKS], vis: &[f32; NUM_LANDMARKS]) -> Hands {
+    let kp = |i: usize| Keypoint::new(points[i][0] - 0.5, points[i][1] - 0.5, vis[i]);
+    let hand = |pinky: usize, index: usize, thumb: usize| HandKeypoints {
+        index: kp(index),
+        pinky: kp(pinky),
+        thumb: kp(thumb),
+    };
+    Hands {
+        right: Some(hand(18, 20, 22)),
+        left: Some(hand(17, 19, 21)),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn hand_landmarks_are_kept_per_side() {
+        let mut points = [[0.0f32; 2]; NUM_LANDMARKS];
+        for (i, p) in points.iter_mut().enumerate() {
+            *p = [i as f32 + 0.5, 100.0 + i as f32 + 0.5];
+        }
+        let mut vis = [0.9f32; NUM_LANDMARKS];
+        vis[21] = 0.0;
+        let h = to_hands(&points, &vis);
+        let r = h.right.unwrap();
+        assert_eq!(r.pinky.position(), Some([18.0, 118.0]));
+        assert_eq!(r.index.position(), Some([20.0, 120.0]));
+        assert_eq!(r.thumb.position(), Some([22.0, 122.0]));
+        let l = h.left.unwrap();
+        assert_eq!(l.pinky.position(), Some([17.0, 117.0]));
+        assert_eq!(l.index.position(), Some([19.0, 119.0]));
+        assert!(!l.thumb.is_present(), "visibility 0 is missing");
+        assert_eq!(r.index.confidence, 0.9);
+    }
 
     #[test]
     fn mapping_covers_body25_except_small_toes() {

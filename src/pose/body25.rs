@@ -257,6 +257,58 @@ impl std::ops::Index<Joint> for Body25 {
     }
 }
 
+/// The landmarks of one hand a pose model marks besides the wrist (BlazePose's index, pinky and
+/// thumb; OpenPose hand keypoints 5, 17 and 2), pixels as [`Keypoint`]; a landmark the model
+/// did not place is missing (confidence 0).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HandKeypoints {
+    /// Index finger knuckle (MCP).
+    pub index: Keypoint,
+    /// Pinky knuckle (MCP).
+    pub pinky: Keypoint,
+    /// Thumb (MCP).
+    pub thumb: Keypoint,
+}
+
+impl Default for HandKeypoints {
+    fn default() -> Self {
+        HandKeypoints {
+            index: Keypoint::MISSING,
+            pinky: Keypoint::MISSING,
+            thumb: Keypoint::MISSING,
+        }
+    }
+}
+
+impl HandKeypoints {
+    /// Whether no landmark is present.
+    pub fn is_empty(&self) -> bool {
+        ![self.index, self.pinky, self.thumb]
+            .iter()
+            .any(Keypoint::is_present)
+    }
+}
+
+/// Both hands' landmarks; a side is `None` when the model gives no hand landmarks (OpenPose
+/// BODY-25, OpenPose JSON without hand arrays).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Hands {
+    /// The subject's right hand.
+    pub right: Option<HandKeypoints>,
+    /// The subject's left hand.
+    pub left: Option<HandKeypoints>,
+}
+
+impl Hands {
+    /// The hand of `side`.
+    pub fn side(&self, side: crate::kinematics::Side) -> Option<&HandKeypoints> {
+        match side {
+            crate::kinematics::Side::Right => self.right.as_ref(),
+            crate::kinematics::Side::Left => self.left.as_ref(),
+        }
+    }
+}
+
 /// One detected person: keypoints, a detection score and an identity kept across frames.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Person {
@@ -266,4 +318,7 @@ pub struct Person {
     pub score: f32,
     /// The keypoints.
     pub body: Body25,
+    /// Hand landmarks, where the model gives them.
+    #[serde(default)]
+    pub hands: Hands,
 }

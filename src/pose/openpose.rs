@@ -380,6 +380,7 @@ pub fn to_persons(
                 track_id: rank as u64,
                 score: d.score(),
                 body,
+                hands: Default::default(),
             }
         })
         .collect()

@@ -7,8 +7,12 @@
 //! `pose_keypoints_2d` holds 25 × (x, y, c) in source pixels (`--keypoint_scale 0`);
 //! `pose_keypoints_3d` holds 25 × (x, y, z, c) when OpenPose's 3D module ran (else empty), in
 //! the units of OpenPose's camera calibration. A missing keypoint is written as zeros; here it
-//! becomes [`Keypoint::MISSING`] (confidence 0), never a point at (0, 0). Face and hand arrays
-//! are ignored on reading and written empty.
+//! becomes [`Keypoint::MISSING`] (confidence 0), never a point at (0, 0). Face arrays are
+//! ignored on reading and written empty. Of `hand_left_keypoints_2d` / `hand_right_keypoints_2d`
+//! (21 × (x, y, c): 0 wrist, 1–4 thumb, 5–8 index, …, 17–20 pinky) the index knuckle (5), the
+//! pinky knuckle (17) and the thumb's MCP (2) are read into [`Hands`]; an empty array means the
+//! hand was not estimated. A person with hand landmarks is written with all 21 points, the
+//! wrist (0) from the body's wrist and the three landmarks, the other points missing (zeros).
 //!
 //! On reading, `version` may be a number or a string and `person_id` a number or a one-element
 //! array (OpenPose writes `[-1]` when tracking is off); anything else that does not fit is an
@@ -33,7 +37,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::body25::{Body25, Keypoint, Person, BODY25_LEN};
+use super::body25::{Body25, HandKeypoints, Hands, Keypoint, Person, BODY25_LEN};
 use super::{PoseError, PoseModel, RgbImage};
 
 /// File-name suffix of OpenPose's per-frame JSON files.
@@ -72,6 +76,8 @@ pub struct JsonPerson {
     pub body: Body25,
     /// The 3D keypoints, when the file has them; lets the pipeline skip lifting.
     pub keypoints_3d: Option<[Keypoint3d; BODY25_LEN]>,
+    /// The hand landmarks, where the file has hand arrays.
+    pub hands: Hands,
 }
 
 impl JsonPerson {
@@ -94,6 +100,7 @@ impl JsonPerson {
             track_id: u64::try_from(self.person_id).unwrap_or(index as u64),
             score,
             body: self.body.clone(),
+            hands: self.hands,
         }
     }
 }
@@ -104,6 +111,7 @@ impl From<&Person> for JsonPerson {
             person_id: i64::try_from(p.track_id).unwrap_or(-1),
             body: p.body.clone(),
             keypoints_3d: None,
+            hands: p.hands,
         }
     }
 }
@@ -141,6 +149,63 @@ struct RawPerson {
     pose_keypoints_2d: Vec<f32>,
     #[serde(default)]
     pose_keypoints_3d: Vec<f32>,
+    #[serde(default)]
+    hand_left_keypoints_2d: Vec<f32>,
+    #[serde(default)]
+    hand_right_keypoints_2d: Vec<f32>,
+}
+
+/// Number of OpenPose hand keypoints.
+pub const HAND_LEN: usize = 21;
+/// OpenPose hand keypoint of the wrist, the thumb's MCP, the index MCP and the pinky MCP.
+const HAND_WRIST: usize = 0;
+const HAND_THUMB: usize = 2;
+const HAND_INDEX: usize = 5;
+const HAND_PINKY: usize = 17;
+
+/// One hand array of a file: `None` when empty, an error message when of the wrong size.
+fn read_hand(values: &[f32]) -> Result<Option<HandKeypoints>, String> {
+    match values.len() {
+        0 => Ok(None),
+        n if n == HAND_LEN * 3 => {
+            let kp = |i: usize| {
+                let v = &values[3 * i..3 * i + 3];
+                Keypoint::new(v[0] - PIXEL_OFFSET, v[1] - PIXEL_OFFSET, v[2])
+            };
+            Ok(Some(HandKeypoints {
+                index: kp(HAND_INDEX),
+                pinky: kp(HAND_PINKY),
+                thumb: kp(HAND_THUMB),
+            }))
+        }
+        n => Err(format!(
+            "has {n} values, expected {} (21 × x, y, c) or none",
+            HAND_LEN * 3
+        )),
+    }
+}
+
+/// A hand's 21 OpenPose points (x, y, c): the wrist and the three landmarks, zeros elsewhere.
+fn write_hand(hand: Option<&HandKeypoints>, wrist: &Keypoint) -> Vec<f32> {
+    let Some(h) = hand else {
+        return Vec::new();
+    };
+    let mut out = vec![0.0; HAND_LEN * 3];
+    for (i, k) in [
+        (HAND_WRIST, wrist),
+        (HAND_THUMB, &h.thumb),
+        (HAND_INDEX, &h.index),
+        (HAND_PINKY, &h.pinky),
+    ] {
+        if k.is_present() {
+            out[3 * i..3 * i + 3].copy_from_slice(&[
+                k.x + PIXEL_OFFSET,
+                k.y + PIXEL_OFFSET,
+                k.confidence,
+            ]);
+        }
+    }
+    out
 }
 
 #[derive(Serialize)]
@@ -154,8 +219,8 @@ struct OutPerson<'a> {
     person_id: [i64; 1],
     pose_keypoints_2d: Vec<f32>,
     face_keypoints_2d: &'a [f32],
-    hand_left_keypoints_2d: &'a [f32],
-    hand_right_keypoints_2d: &'a [f32],
+    hand_left_keypoints_2d: Vec<f32>,
+    hand_right_keypoints_2d: Vec<f32>,
     pose_keypoints_3d: Vec<f32>,
     face_keypoints_3d: &'a [f32],
     hand_left_keypoints_3d: &'a [f32],
@@ -234,10 +299,18 @@ pub fn parse_frame(text: &str, path: &Path) -> Result<JsonFrame, PoseError> {
                 ))
             }
         };
+        let hand = |values: &[f32], name: &str| {
+            read_hand(values).map_err(|m| json_error(path, format!("person {i}: {name} {m}")))
+        };
+        let hands = Hands {
+            right: hand(&p.hand_right_keypoints_2d, "hand_right_keypoints_2d")?,
+            left: hand(&p.hand_left_keypoints_2d, "hand_left_keypoints_2d")?,
+        };
         people.push(JsonPerson {
             person_id,
             body,
             keypoints_3d,
+            hands,
         });
     }
     Ok(JsonFrame {
@@ -278,8 +351,14 @@ pub fn frame_to_json(people: &[JsonPerson]) -> String {
                     })
                     .collect(),
                 face_keypoints_2d: &[],
-                hand_left_keypoints_2d: &[],
-                hand_right_keypoints_2d: &[],
+                hand_left_keypoints_2d: write_hand(
+                    p.hands.left.as_ref(),
+                    p.body.get(super::Joint::LWrist),
+                ),
+                hand_right_keypoints_2d: write_hand(
+                    p.hands.right.as_ref(),
+                    p.body.get(super::Joint::RWrist),
+                ),
                 pose_keypoints_3d: p
                     .keypoints_3d
                     .iter()

@@ -2,7 +2,7 @@
 //! the people found, and the optional One Euro smoothing of its 2-D keypoints.
 
 use super::{
-    Body25, KeypointSmoother, OneEuroParams, PoseError, PoseModel, RgbImage, SelectionPolicy,
+    Body25, Hands, KeypointSmoother, OneEuroParams, PoseError, PoseModel, RgbImage, SelectionPolicy,
     SubjectSelector,
 };
 use crate::source::RgbdFrame;
@@ -21,6 +21,8 @@ pub enum Detection {
         body: Box<Body25>,
         /// The backend's 3-D keypoints, BODY-25 order.
         given_3d: Option<Vec<Option<[f64; 3]>>>,
+        /// The subject's hand landmarks, where the model gives them (never smoothed).
+        hands: Hands,
     },
 }
 
@@ -58,6 +60,7 @@ impl<'m> PoseStage<'m> {
         let (w, h) = (frame.color.width, frame.color.height);
         let image = RgbImage::new(w, h, &frame.color.data)?;
         let persons = self.model.estimate(image)?;
+        let hands: Vec<Hands> = persons.iter().map(|p| p.hands).collect();
         let bodies: Vec<Body25> = persons.into_iter().map(|p| p.body).collect();
         let Some((subject, _id)) = self.selector.select(&bodies, w, h) else {
             if let Some(s) = self.smoother.as_mut() {
@@ -73,6 +76,7 @@ impl<'m> PoseStage<'m> {
         Ok(Detection::Subject {
             body: Box::new(body),
             given_3d,
+            hands: hands[subject],
         })
     }
 }

@@ -16,7 +16,22 @@ pub const REASON: &str = "reason";
 pub const Q1_UNDEFINED: &str = "q1_undefined";
 /// q3 undefined flag.
 pub const Q3_UNDEFINED: &str = "q3_undefined";
-/// Arm model of the Jacobian (`reduced`/`full`).
+/// Why the 7-DoF arm's q5…q7 are held in this frame (`missing_landmark`, `degenerate`,
+/// `thumb_mismatch`, `singular`); absent when none is.
+pub const WRIST_HOLD: &str = "wrist_hold";
+/// Hand length in the 7-DoF Jacobian (m), wrist joint centre → hand centre.
+pub const HAND_M: &str = "hand_m";
+/// Where the hand length came from (`height`, `measured`, `default`).
+pub const HAND_SOURCE: &str = "hand_source";
+/// The hand landmarks of the 7-DoF arm, field prefixes of [`joint_camera_m`].
+pub const HAND_LANDMARKS: [&str; 3] = ["index", "pinky", "thumb"];
+
+/// Joint angle `i` (5…7 of the 7-DoF arm) undefined flag: `q5_undefined`.
+pub fn q_undefined(i: usize) -> String {
+    format!("q{i}_undefined")
+}
+
+/// Arm model of the Jacobian (`reduced`/`full`/`arm7`).
 pub const MODEL: &str = "model";
 /// Upper-arm length in the Jacobian (m).
 pub const UPPER_ARM_M: &str = "upper_arm_m";
@@ -39,11 +54,11 @@ pub const AXES_A: &str = "axes_a";
 /// Jacobian in B.
 pub const JACOBIAN_B: &str = "jacobian_b";
 
-/// Joint angle `i` (1…4) in radians: `q2_rad`.
+/// Joint angle `i` (1…7) in radians: `q2_rad`.
 pub fn q_rad(i: usize) -> String {
     format!("q{i}_rad")
 }
-/// Joint angle `i` (1…4) in degrees: `q2_deg`.
+/// Joint angle `i` (1…7) in degrees: `q2_deg`.
 pub fn q_deg(i: usize) -> String {
     format!("q{i}_deg")
 }

@@ -21,7 +21,7 @@ use serde_json::{json, Value};
 use crate::arm::DepthSource;
 use crate::assess::uncertainty::RadiusSigmas;
 use crate::assess::ArmAssessment;
-use crate::kinematics::{ArmAngles, ArmModelKind, Side};
+use crate::kinematics::{ArmAngles, ArmModelKind, Side, WristHold};
 
 /// Outcome of one frame (`/frame/status`), or of one arm in one frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -197,6 +197,37 @@ pub struct ArmNumbers {
     /// Variances of q1…q4 (rad²) from the arm fit, when it gave them: what the smoother
     /// weighs the frame by (not logged; the σ of r and l are).
     pub q_variance: Option<[f64; 4]>,
+    /// The 7-DoF arm's forearm and wrist (`--model arm7` only).
+    pub wrist: Option<WristRecord>,
+}
+
+/// Where the 7-DoF arm's hand length came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HandSource {
+    /// `--subject-height` × de Leva's hand proportion.
+    Height,
+    /// The session median of |knuckle midpoint − wrist|.
+    Measured,
+    /// De Leva's mean male hand (0.0862 m), until five measurements were made.
+    Default,
+}
+
+/// The 7-DoF arm's q5…q7 with their flags, the hand length and the 3-D hand landmarks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WristRecord {
+    /// q5 (pronation +), q6 (flexion +), q7 (radial deviation +), rad.
+    pub q_rad: [f64; 3],
+    /// Which of q5…q7 hold the previous frame's value.
+    pub undefined: [bool; 3],
+    /// Why they are held, if they are.
+    pub hold: Option<WristHold>,
+    /// Hand length in the Jacobian (m).
+    pub hand_m: f64,
+    /// Where it came from.
+    pub hand_source: HandSource,
+    /// Index, pinky, thumb in the colour camera frame (m), where lifted.
+    pub landmarks_c: [Option<[f64; 3]>; 3],
 }
 
 /// `r`, `l`, `δr`, `δl` along one direction, logged as `r_<label>`, `l_<label>`, … .
@@ -271,6 +302,7 @@ impl ArmNumbers {
                 })
                 .collect(),
             q_variance: None,
+            wrist: None,
         }
     }
 }
@@ -312,6 +344,7 @@ impl ArmNumbers {
                 })
                 .collect(),
             q_variance: None,
+            wrist: None,
         }
     }
 
@@ -337,6 +370,39 @@ impl ArmNumbers {
             Kind::Boolean,
             Some(json!(self.q3_undefined)),
         );
+        let w = self.wrist.as_ref();
+        for i in 0..3 {
+            let q = w.map(|w| w.q_rad[i]);
+            out.put(&field::q_rad(i + 5), Kind::Number, q.map(|q| json!(q)));
+            out.put(
+                &field::q_deg(i + 5),
+                Kind::Number,
+                q.map(|q| json!(q.to_degrees())),
+            );
+            out.put(
+                &field::q_undefined(i + 5),
+                Kind::Boolean,
+                w.map(|w| json!(w.undefined[i])),
+            );
+        }
+        out.put(
+            field::WRIST_HOLD,
+            Kind::String,
+            w.and_then(|w| w.hold).map(|h| json!(h.name())),
+        );
+        out.put(field::HAND_M, Kind::Number, w.map(|w| json!(w.hand_m)));
+        out.put(
+            field::HAND_SOURCE,
+            Kind::String,
+            w.map(|w| json!(w.hand_source)),
+        );
+        for (i, name) in field::HAND_LANDMARKS.iter().enumerate() {
+            out.put(
+                &field::joint_camera_m(name),
+                Kind::NumberArray,
+                w.and_then(|w| w.landmarks_c[i]).map(|p| json!(p)),
+            );
+        }
         out.put(field::MODEL, Kind::String, Some(json!(self.model)));
         out.put(
             field::UPPER_ARM_M,

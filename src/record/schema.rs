@@ -144,6 +144,14 @@ mod tests {
                     })
                     .collect(),
                 q_variance: None,
+                wrist: Some(crate::record::WristRecord {
+                    q_rad: [0.1, -0.2, 0.05],
+                    undefined: [true, false, false],
+                    hold: Some(crate::kinematics::WristHold::Singular),
+                    hand_m: 0.09,
+                    hand_source: crate::record::HandSource::Measured,
+                    landmarks_c: [Some([0.1, 0.2, 1.9]); 3],
+                }),
             }),
         }
     }

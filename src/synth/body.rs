@@ -13,7 +13,7 @@
 //! trousers, shoes) let a pose model tell front from back and find the arm segments.
 
 use crate::arm::ArmJoints;
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Rotation3, Vector3};
 use serde::Serialize;
 
 use crate::kinematics::{ArmModel, Side};
@@ -60,7 +60,14 @@ impl BodyDims {
             side,
             upper: self.upper_arm,
             fore: self.forearm,
+            hand: self.hand(),
         }
+    }
+
+    /// Wrist joint centre → hand centre (third metacarpale): de Leva's mean male hand scaled by
+    /// the stature.
+    pub fn hand(&self) -> f64 {
+        crate::kinematics::arm::DEFAULT_HAND_M * self.height / 1.741
     }
 
     /// The assessed shoulder joint centre in W.
@@ -148,8 +155,97 @@ fn mat(c: [f32; 3]) -> Material {
     Material { albedo: c }
 }
 
+/// The hand landmarks of an oriented hand (W): what a pose model is to find.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HandPoints {
+    /// Index finger knuckle (MCP).
+    pub index: Vector3<f64>,
+    /// Pinky knuckle (MCP).
+    pub pinky: Vector3<f64>,
+    /// Thumb MCP.
+    pub thumb: Vector3<f64>,
+    /// Hand centre (third metacarpale): the knuckles' midpoint, [`BodyDims::hand`] from the
+    /// wrist along −z_H.
+    pub centre: Vector3<f64>,
+}
+
+/// Half the distance between the index and pinky knuckles, as a share of the stature.
+const KNUCKLE_HALF_WIDTH: f64 = 0.0175;
+
+/// The thumb's MCP in the hand frame H of the `side` hand (stature `h`): on the radial side
+/// (+x_H), towards the palm (palm normal `+y_H` right, `−y_H` left), part-way to the knuckles.
+fn thumb_mcp_h(dims: &BodyDims, side: Side) -> Vector3<f64> {
+    let h = dims.height;
+    let palm = -side.mirror();
+    Vector3::new(0.021 * h, palm * 0.006 * h, -0.45 * dims.hand())
+}
+
+/// The landmarks of the `side` hand with its wrist at `wrist` (W) and hand frame `rot` (H in W).
+pub fn hand_points(
+    dims: &BodyDims,
+    side: Side,
+    wrist: &Vector3<f64>,
+    rot: &Rotation3<f64>,
+) -> HandPoints {
+    let w = KNUCKLE_HALF_WIDTH * dims.height;
+    let l = dims.hand();
+    let at = |v: Vector3<f64>| wrist + rot * v;
+    HandPoints {
+        index: at(Vector3::new(w, 0.0, -l)),
+        pinky: at(Vector3::new(-w, 0.0, -l)),
+        thumb: at(thumb_mcp_h(dims, side)),
+        centre: at(Vector3::new(0.0, 0.0, -l)),
+    }
+}
+
+/// An oriented hand: a flattened palm, four slightly curled fingers and the thumb.
+fn hand_primitives(
+    dims: &BodyDims,
+    side: Side,
+    wrist: &Vector3<f64>,
+    rot: &Rotation3<f64>,
+    material: Material,
+    p: &mut Vec<Primitive>,
+) {
+    let h = dims.height;
+    let l = dims.hand();
+    let palm = -side.mirror();
+    let at = |v: Vector3<f64>| wrist + rot * v;
+    p.push(Primitive::ellipsoid(
+        at(Vector3::new(0.0, 0.0, -0.55 * l)),
+        *rot.matrix(),
+        Vector3::new(0.023 * h, 0.0085 * h, 0.62 * l),
+        material,
+    ));
+    let w = KNUCKLE_HALF_WIDTH * h;
+    for (i, x) in [w, w / 3.0, -w / 3.0, -w].into_iter().enumerate() {
+        let len = [0.044, 0.048, 0.045, 0.036][i] * h;
+        let base = Vector3::new(x, 0.0, -l);
+        let mid = base + Vector3::new(0.0, palm * 0.15 * len, -0.55 * len);
+        let tip = base + Vector3::new(0.0, palm * 0.45 * len, -0.9 * len);
+        let r = [0.0052, 0.0054, 0.005, 0.0044][i] * h;
+        p.push(Primitive::capsule(at(base), at(mid), r, material));
+        p.push(Primitive::capsule(at(mid), at(tip), r * 0.9, material));
+    }
+    let cmc = Vector3::new(0.012 * h, palm * 0.004 * h, -0.12 * l);
+    let mcp = thumb_mcp_h(dims, side);
+    let tip = mcp + Vector3::new(0.008 * h, palm * 0.012 * h, -0.028 * h);
+    p.push(Primitive::capsule(at(cmc), at(mcp), 0.0068 * h, material));
+    p.push(Primitive::capsule(at(mcp), at(tip), 0.0058 * h, material));
+}
+
 /// The primitives of the subject for the given joint centres (W).
 pub fn primitives(dims: &BodyDims, k: &Keypoints) -> Vec<Primitive> {
+    primitives_with_hands(dims, k, None)
+}
+
+/// The primitives of the subject; with `hands` (the right and left hand frames in W) the hands
+/// are oriented hands with fingers, else capsules along the forearms.
+pub fn primitives_with_hands(
+    dims: &BodyDims,
+    k: &Keypoints,
+    hands: Option<&[Rotation3<f64>; 2]>,
+) -> Vec<Primitive> {
     use palette::*;
     let h = dims.height;
     let mut p = Vec::with_capacity(48);
@@ -239,6 +335,11 @@ pub fn primitives(dims: &BodyDims, k: &Keypoints) -> Vec<Primitive> {
         p.push(Primitive::capsule(sh, sleeve_end, 0.03 * h, mat(SHIRT)));
         p.push(Primitive::capsule(sleeve_end, el, 0.024 * h, mat(SKIN)));
         p.push(Primitive::capsule(el, wr, 0.019 * h, mat(SKIN)));
+        if let Some(rots) = hands {
+            let rot = &rots[if side == Side::Right { 0 } else { 1 }];
+            hand_primitives(dims, side, &wr, rot, mat(SKIN), &mut p);
+            continue;
+        }
         let dir = (wr - el).normalize();
         p.push(Primitive::capsule(
             wr + dir * 0.012 * h,

@@ -102,6 +102,16 @@ pub struct FrameGt {
     pub keypoints_3d_color_m: BTreeMap<&'static str, [f64; 3]>,
     /// Their colour-image projections (px), by name.
     pub keypoints_2d_color_px: BTreeMap<&'static str, [f64; 2]>,
+    /// Right forearm rotation and wrist q5, q6, q7 (rad), with `--wrist`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub q_right_wrist_rad: Option<[f64; 3]>,
+    /// The right hand's landmarks in the colour frame (m): `index`, `pinky` (knuckles),
+    /// `thumb` (MCP) and `centre` (third metacarpale, the 7-DoF arm's end point), with `--wrist`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hand_right_3d_color_m: Option<BTreeMap<&'static str, [f64; 3]>>,
+    /// Their colour-image projections (px), with `--wrist`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hand_right_2d_color_px: Option<BTreeMap<&'static str, [f64; 2]>>,
     /// sha256 of the RGB8 buffer (row-major H×W×3).
     pub color_sha256: String,
     /// sha256 of the Z16 buffer (little-endian H×W).
@@ -339,6 +349,7 @@ fn reference(
         q: *q,
         q1_undefined: false,
         q3_undefined: false,
+        wrist: None,
     };
     let a = assess_arm(&torso, &frame_a, &angles, &dims.arm(Side::Right), &opts).ok()?;
     let dr = &a.directions[0];
@@ -375,7 +386,25 @@ impl GroundTruth {
             .enumerate()
             .map(|(i, f)| {
                 let k = keypoints_color(rig, dims, &f.q_right, &LEFT_ARM_REST);
+                let wrist = opts.wrist.then(|| super::protocol::wrist_motion(f.t_s));
+                let hand = wrist.map(|w| {
+                    let kw = body::keypoints(dims, &f.q_right, &LEFT_ARM_REST);
+                    let rot = crate::kinematics::wrist::hand_rotation(Side::Right, &f.q_right, &w);
+                    let hp = body::hand_points(dims, Side::Right, &kw[4], &rot);
+                    [
+                        ("index", hp.index),
+                        ("pinky", hp.pinky),
+                        ("thumb", hp.thumb),
+                        ("centre", hp.centre),
+                    ]
+                    .map(|(n, p)| (n, rig.color.to_camera(&p)))
+                });
                 FrameGt {
+                    q_right_wrist_rad: wrist,
+                    hand_right_3d_color_m: hand
+                        .map(|h| h.iter().map(|(n, p)| (*n, arr3(p))).collect()),
+                    hand_right_2d_color_px: hand
+                        .map(|h| h.iter().map(|(n, p)| (*n, rig.color.project(p))).collect()),
                     index: i,
                     timestamp_ms: sdk_timestamp_ms(frame_stamp_ns(i, opts.fps)),
                     color_frame_number: COLOR_FRAME0 + i as u32,

@@ -90,6 +90,11 @@ pub struct SynthOptions {
     pub seed: u64,
     /// Keep at most this many frames (from the start).
     pub max_frames: Option<usize>,
+    /// Render oriented hands (palm, four fingers, thumb) and move the right forearm and wrist
+    /// (q5…q7, [`protocol::wrist_motion`]); off: the hand is a capsule along the forearm, as in
+    /// captures made before the option existed (their output is unchanged).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub wrist: bool,
 }
 
 impl Default for SynthOptions {
@@ -108,6 +113,7 @@ impl Default for SynthOptions {
             degradations: Degradations::none(),
             seed: 1,
             max_frames: None,
+            wrist: false,
         }
     }
 }
@@ -273,9 +279,35 @@ pub const LEFT_ARM_REST: [f64; 4] = [
     12.0 * std::f64::consts::PI / 180.0,
 ];
 
+/// The resting left arm's forearm and wrist (q5…q7) with `--wrist`: neutral.
+pub const LEFT_WRIST_REST: [f64; 3] = [0.0; 3];
+
 /// The subject for the given joint centres in its room (floor, back wall), lit.
 pub fn scene_for(dims: &BodyDims, k: &body::Keypoints) -> Scene {
-    let mut primitives = body::primitives(dims, k);
+    scene_with_hands(dims, k, None)
+}
+
+/// The hand frames (H in W) of the right and left arm for their q1…q4 and q5…q7.
+pub fn hand_rotations(
+    q_right: &[f64; 4],
+    w_right: &[f64; 3],
+    q_left: &[f64; 4],
+    w_left: &[f64; 3],
+) -> [Rotation3<f64>; 2] {
+    use crate::kinematics::wrist::hand_rotation;
+    [
+        hand_rotation(Side::Right, q_right, w_right),
+        hand_rotation(Side::Left, q_left, w_left),
+    ]
+}
+
+/// [`scene_for`] with oriented hands when `hands` (right, left hand frames in W) are given.
+pub fn scene_with_hands(
+    dims: &BodyDims,
+    k: &body::Keypoints,
+    hands: Option<&[Rotation3<f64>; 2]>,
+) -> Scene {
+    let mut primitives = body::primitives_with_hands(dims, k, hands);
     use render::{Material, Primitive};
     primitives.push(Primitive::plane(
         Vector3::z(),
@@ -317,8 +349,22 @@ pub fn render_pair(
     degradations: &Degradations,
     frame_seed: u64,
 ) -> FramePair {
+    render_pair_with_wrist(rig, dims, q_right, q_left, None, degradations, frame_seed)
+}
+
+/// [`render_pair`] with oriented hands at the right and left wrist angles q5…q7 when given.
+pub fn render_pair_with_wrist(
+    rig: &Rig,
+    dims: &BodyDims,
+    q_right: &[f64; 4],
+    q_left: &[f64; 4],
+    wrists: Option<&[[f64; 3]; 2]>,
+    degradations: &Degradations,
+    frame_seed: u64,
+) -> FramePair {
     let k = body::keypoints(dims, q_right, q_left);
-    let scene = scene_for(dims, &k);
+    let hands = wrists.map(|w| hand_rotations(q_right, &w[0], q_left, &w[1]));
+    let scene = scene_with_hands(dims, &k, hands.as_ref());
     let mut color = render::render_color(&scene, &rig.color);
     let mut z = render::render_depth_m(&scene, &rig.depth);
     if !degradations.is_none() {
@@ -391,11 +437,15 @@ pub fn render_capture(
             }
         }
         let seed = noise::Rng::derive(opts.seed, i as u64 + 1).next_u64();
-        let pair = render_pair(
+        let wrists = opts
+            .wrist
+            .then(|| [protocol::wrist_motion(f.t_s), LEFT_WRIST_REST]);
+        let pair = render_pair_with_wrist(
             &rig,
             &dims,
             &f.q_right,
             &LEFT_ARM_REST,
+            wrists.as_ref(),
             &opts.degradations,
             seed,
         );

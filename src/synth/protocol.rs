@@ -439,3 +439,16 @@ pub fn plan(protocol: &Protocol, arm: &ArmModel, fps: u32) -> Result<Motion, Syn
     }
     Ok(Motion { frames, segments })
 }
+
+/// The right forearm's and wrist's motion of `synth --wrist` at time `t_s`: q5, q6, q7 (rad),
+/// three sines of incommensurate periods (5.0 s, 3.7 s, 4.3 s) with amplitudes 35°, 25° and
+/// 12° about a slight radial deviation (5°) — smooth, within the joints' active ranges, and
+/// independent of the arm's strokes (the hand centre moves with them, the wrist point does not).
+pub fn wrist_motion(t_s: f64) -> [f64; 3] {
+    use std::f64::consts::TAU;
+    [
+        35f64.to_radians() * (TAU * t_s / 5.0).sin(),
+        25f64.to_radians() * (TAU * t_s / 3.7 + 1.0).sin(),
+        5f64.to_radians() + 12f64.to_radians() * (TAU * t_s / 4.3 + 2.0).sin(),
+    ]
+}

@@ -105,6 +105,7 @@ impl TorsoAnchor {
             side: self.side,
             upper: x[UPPER],
             fore: x[FORE],
+            hand: crate::kinematics::arm::DEFAULT_HAND_M,
         };
         let (eb, wb) = model.forward(&[x[Q], x[Q + 1], x[Q + 2], x[Q + 3]]);
         let e = b.rotation * eb + s;

@@ -412,6 +412,7 @@ fn covariance_carried_to_r_and_l_matches_the_spread_over_noise_draws() {
         side: Side::Right,
         upper: 0.30,
         fore: 0.25,
+        hand: crate::kinematics::arm::DEFAULT_HAND_M,
     };
     // ν: the subject's left, horizontal (B's y), where r and l differ.
     let nu = Vector3::new(0.0, 1.0, 0.0);

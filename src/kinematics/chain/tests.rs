@@ -46,6 +46,7 @@ fn shipped_arm_equals_the_analytic_arm_on_both_sides() {
             side,
             upper: LENGTHS.upper_arm,
             fore: LENGTHS.forearm,
+            hand: LENGTHS.hand,
         };
         let mut worst: f64 = 0.0;
         for _ in 0..10_000 {
