@@ -68,14 +68,19 @@ fn main() {
     );
     println!("|---|---|---:|---|---|---|---|---|---|---|---:|---|---|---|");
     for spec in &args[1..] {
-        let (label, path) = spec.split_once('=').unwrap_or((spec.as_str(), spec.as_str()));
+        let (label, path) = spec
+            .split_once('=')
+            .unwrap_or((spec.as_str(), spec.as_str()));
         let records = arm_messages(Path::new(path));
         let mut err: Vec<Vec<f64>> = vec![Vec::new(); 7];
         let mut lm_err: Vec<Vec<f64>> = vec![Vec::new(); 3];
         let (mut n, mut held) = (0usize, 0usize);
         let mut model = String::new();
         for rec in records.iter().filter(|r| r[field::STATUS] == "assessed") {
-            let Some(f) = rec[field::FRAME].as_u64().and_then(|i| frames.get(i as usize)) else {
+            let Some(f) = rec[field::FRAME]
+                .as_u64()
+                .and_then(|i| frames.get(i as usize))
+            else {
                 continue;
             };
             n += 1;

@@ -83,6 +83,7 @@ fn r_and_l_match_an_independent_evaluation() {
         let joints: Vec<usize> = match kind {
             ArmModelKind::Reduced => vec![0, 1, 3],
             ArmModelKind::Full => vec![0, 1, 2, 3],
+            ArmModelKind::Arm7 => unreachable!("the 7-DoF arm is tested in assess_arm7"),
         };
         let mut qm = angles.q;
         if kind == ArmModelKind::Reduced {

@@ -81,20 +81,37 @@ fn hand_landmarks_round_trip_through_the_hand_arrays() {
     assert_eq!(frame.people[1].hands, Hands::default());
     let raw: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
-    let hand = raw["people"][0]["hand_right_keypoints_2d"].as_array().unwrap();
+    let hand = raw["people"][0]["hand_right_keypoints_2d"]
+        .as_array()
+        .unwrap();
     assert_eq!(hand.len(), 63);
     let rw = with.body.get(Joint::RWrist);
-    assert_eq!(hand[0].as_f64().unwrap() as f32, rw.x + 0.5, "the wrist is point 0");
-    assert_eq!(hand[15].as_f64().unwrap() as f32, 310.25 + 0.5, "index MCP is point 5");
-    assert_eq!(hand[51].as_f64().unwrap() as f32, 300.5, "pinky MCP is point 17");
+    assert_eq!(
+        hand[0].as_f64().unwrap() as f32,
+        rw.x + 0.5,
+        "the wrist is point 0"
+    );
+    assert_eq!(
+        hand[15].as_f64().unwrap() as f32,
+        310.25 + 0.5,
+        "index MCP is point 5"
+    );
+    assert_eq!(
+        hand[51].as_f64().unwrap() as f32,
+        300.5,
+        "pinky MCP is point 17"
+    );
     assert_eq!(hand[6].as_f64().unwrap(), 0.0, "a missing thumb is zeros");
     assert!(raw["people"][0]["hand_left_keypoints_2d"]
         .as_array()
         .unwrap()
         .is_empty());
     // A hand array of the wrong size is an error naming it.
-    let bad = r#"{"version":1.3,"people":[{"pose_keypoints_2d":[],"hand_left_keypoints_2d":[1,2,3]}]}"#;
-    let e = parse_frame(bad, Path::new("x.json")).unwrap_err().to_string();
+    let bad =
+        r#"{"version":1.3,"people":[{"pose_keypoints_2d":[],"hand_left_keypoints_2d":[1,2,3]}]}"#;
+    let e = parse_frame(bad, Path::new("x.json"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("hand_left_keypoints_2d"), "{e}");
 }
 

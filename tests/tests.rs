@@ -5,6 +5,7 @@
 mod common;
 mod sourcecheck;
 
+mod assess_arm7;
 mod assess_given_3d;
 mod assess_math;
 mod cli_assess;

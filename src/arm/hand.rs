@@ -98,8 +98,8 @@ pub fn lift_landmark(
         return None;
     }
     let p = p * ((n + lift.surface_offset_m) / n);
-    let near = (p.z - wrist_c.z).abs() <= lift.max_depth_gap_m
-        && (p - wrist_c).norm() <= lift.max_reach_m;
+    let near =
+        (p.z - wrist_c.z).abs() <= lift.max_depth_gap_m && (p - wrist_c).norm() <= lift.max_reach_m;
     near.then_some(p)
 }
 
@@ -178,7 +178,9 @@ mod tests {
             thumb: Keypoint::new(12.0, 12.0, 0.2),
         };
         let h = lift_hand(&hand, &wrist, &v, &lift);
-        let want = Vector3::from(v.deproject([20.0, 20.0], 1.5));
+        // The SDK's f32 depth: raw × scale in f32.
+        let d = (1500.0f32 * 0.001f32) as f64;
+        let want = Vector3::from(v.deproject([20.0, 20.0], d));
         let want = want * ((want.norm() + lift.surface_offset_m) / want.norm());
         assert!((h.index.unwrap() - want).norm() < 1e-9, "{:?}", h.index);
         assert_eq!(h.pinky, None, "no valid depth in the window");

@@ -39,7 +39,11 @@ pub fn jacobian(arm: &ArmModel, angles: &ArmAngles) -> Result<Jacobian7, ChainEr
                 forearm: arm.fore,
                 hand: arm.hand,
             };
-            *cached = Some((arm.side, key, human_arm(HumanArm::Seven, arm.side, lengths, None)?));
+            *cached = Some((
+                arm.side,
+                key,
+                human_arm(HumanArm::Seven, arm.side, lengths, None)?,
+            ));
         }
         let (_, _, chain) = cached.as_ref().expect("bound above");
         let state = chain.state(&q)?;

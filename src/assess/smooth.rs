@@ -271,7 +271,10 @@ impl<T> SessionSmoother<T> {
             side,
             upper: n.upper_arm_m,
             fore: n.forearm_m,
-            hand: n.wrist.as_ref().map_or(crate::kinematics::arm::DEFAULT_HAND_M, |w| w.hand_m),
+            hand: n
+                .wrist
+                .as_ref()
+                .map_or(crate::kinematics::arm::DEFAULT_HAND_M, |w| w.hand_m),
         };
         let Ok(assessment) = assess_arm(&torso, &frame_a, &angles, &model, &self.assess) else {
             return; // the unsmoothed numbers stay

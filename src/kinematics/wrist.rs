@@ -18,6 +18,10 @@
 //!   within 1 cm of each other, their midpoint within 2 cm of the wrist, or `I − P` along the
 //!   hand's axis), or the thumb lies on the pinky side of the hand (`(T − W)·x_H < 0`: index and
 //!   pinky swapped by the model);
+//! * all three when the result lies outside the shipped description's joint limits
+//!   ([`LIMITS_DEG`]: q5 −90…90°, q6 −80…90°, q7 −40…30°, active ranges widened): no hand
+//!   turns that far, so the landmarks are wrong (the pose model's coarse hand points flip the
+//!   hand frame);
 //! * q5 alone when the wrist is flexed to ±90° (`cos b < 1e-3`): then only `a − c·sin b` is
 //!   seen; q5 is held and q7 solved for the held q5, so the hand frame is still reproduced.
 
@@ -36,6 +40,9 @@ const MIN_HAND_REACH_M: f64 = 0.02;
 /// `I − P` must keep this share of its length once made orthogonal to the hand's axis.
 const MIN_ORTHOGONAL_SHARE: f64 = 0.2;
 
+/// Joint limits (degrees) of q5, q6, q7 in the shipped 7-DoF descriptions (both sides).
+pub const LIMITS_DEG: [(f64, f64); 3] = [(-90.0, 90.0), (-80.0, 90.0), (-40.0, 30.0)];
+
 /// Why the wrist angles of a frame are held.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -46,6 +53,8 @@ pub enum WristHold {
     Degenerate,
     /// The thumb is on the pinky side: index and pinky are not where the model says.
     ThumbMismatch,
+    /// The angles found lie outside the joints' limits ([`LIMITS_DEG`]).
+    OutOfRange,
     /// Wrist flexion at ±90°: q5 and q7 are not separable (q5 held, q7 solved).
     Singular,
 }
@@ -57,6 +66,7 @@ impl WristHold {
             WristHold::MissingLandmark => "missing_landmark",
             WristHold::Degenerate => "degenerate",
             WristHold::ThumbMismatch => "thumb_mismatch",
+            WristHold::OutOfRange => "out_of_range",
             WristHold::Singular => "singular",
         }
     }
@@ -207,8 +217,16 @@ impl WristAngles {
         }
         let a = (-r[(0, 1)]).atan2(r[(1, 1)]);
         let c = (-r[(2, 0)]).atan2(r[(2, 2)]);
+        let q = [-m * a, q6, -c];
+        let inside = q
+            .iter()
+            .zip(LIMITS_DEG)
+            .all(|(v, (lo, hi))| (lo.to_radians()..=hi.to_radians()).contains(v));
+        if !inside {
+            return Self::held(previous, WristHold::OutOfRange);
+        }
         WristAngles {
-            q: [-m * a, q6, -c],
+            q,
             undefined: [false; 3],
             hold: None,
         }
@@ -266,9 +284,8 @@ mod tests {
                 // The knuckle midpoint is the chain's end point.
                 let mid = (lm.index.unwrap() + lm.pinky.unwrap()) * 0.5;
                 assert!((mid - s.end_position()).norm() < 1e-12);
-                let arm =
-                    ArmAngles::from_keypoints(&Vector3::zeros(), &elbow, &wrist, side, None)
-                        .unwrap();
+                let arm = ArmAngles::from_keypoints(&Vector3::zeros(), &elbow, &wrist, side, None)
+                    .unwrap();
                 for i in 0..4 {
                     assert!((arm.q[i] - q[i]).abs() < 1e-9, "{side:?} q{}", i + 1);
                 }
@@ -291,25 +308,36 @@ mod tests {
     #[test]
     fn zero_posture_and_signs() {
         for side in [Side::Right, Side::Left] {
-            assert!((hand_rotation(side, &[0.0; 4], &[0.0; 3]).matrix() - Matrix3::identity())
-                .abs()
-                .max()
-                .lt(&1e-15));
+            assert!(
+                (hand_rotation(side, &[0.0; 4], &[0.0; 3]).matrix() - Matrix3::identity())
+                    .abs()
+                    .max()
+                    .lt(&1e-15)
+            );
             let m = side.mirror();
             // Pronation (+q5) turns the palm backwards: the thumb (x_H) turns towards the body,
             // which lies at +y_B of the right arm and −y_B of the left (medial = −m·y_B).
             let h = hand_rotation(side, &[0.0; 4], &[0.3, 0.0, 0.0]);
             let thumb = h * Vector3::x();
-            assert!(thumb.y * (-m) > 0.0, "{side:?}: pronation turns the thumb medially");
+            assert!(
+                thumb.y * (-m) > 0.0,
+                "{side:?}: pronation turns the thumb medially"
+            );
             // Flexion (+q6) moves the fingers (−z_H) towards the palm: the palm faces the body
             // at zero, i.e. +y for the right arm and −y for the left.
             let h = hand_rotation(side, &[0.0; 4], &[0.0, 0.3, 0.0]);
             let fingers = h * -Vector3::z();
-            assert!(fingers.y * (-m) > 0.0, "{side:?}: flexion moves the fingers medially");
+            assert!(
+                fingers.y * (-m) > 0.0,
+                "{side:?}: flexion moves the fingers medially"
+            );
             // Radial deviation (+q7) moves the fingers towards the thumb (forward).
             let h = hand_rotation(side, &[0.0; 4], &[0.0, 0.0, 0.3]);
             let fingers = h * -Vector3::z();
-            assert!(fingers.x > 0.0, "{side:?}: radial deviation moves the fingers forward");
+            assert!(
+                fingers.x > 0.0,
+                "{side:?}: radial deviation moves the fingers forward"
+            );
         }
     }
 
@@ -336,10 +364,7 @@ mod tests {
         assert_eq!(good.hold, None);
         let cases = [
             (
-                HandLandmarks {
-                    index: None,
-                    ..lm
-                },
+                HandLandmarks { index: None, ..lm },
                 WristHold::MissingLandmark,
             ),
             (
@@ -381,6 +406,24 @@ mod tests {
         // A non-finite wrist is held, not a panic.
         let w = WristAngles::from_landmarks(side, &q, &Vector3::repeat(f64::NAN), &lm, None);
         assert_eq!(w.hold, Some(WristHold::MissingLandmark));
+    }
+
+    /// The limits are the shipped descriptions', and angles beyond them are held.
+    #[test]
+    fn angles_beyond_the_limits_are_held() {
+        for side in [Side::Right, Side::Left] {
+            let chain = human_arm(HumanArm::Seven, side, LENGTHS, None).unwrap();
+            for (i, (lo, hi)) in LIMITS_DEG.iter().enumerate() {
+                let (a, b) = chain.joints[4 + i].limits.unwrap();
+                assert!((a - lo.to_radians()).abs() < 1e-12 && (b - hi.to_radians()).abs() < 1e-12);
+            }
+            let (q, wrist, _) = posture(side);
+            let h = hand_rotation(side, &q, &[0.2, 0.1, -0.9]); // 52° ulnar deviation
+            let lm = landmarks_of(&wrist, &h, 0.09, 0.04, &THUMB_H);
+            let w = WristAngles::from_landmarks(side, &q, &wrist, &lm, None);
+            assert_eq!(w.hold, Some(WristHold::OutOfRange));
+            assert_eq!(w.q, [0.0; 3]);
+        }
     }
 
     /// At ±90° flexion q5 is held and q7 solved so that the hand frame is reproduced.

@@ -295,13 +295,8 @@ impl<'c> FrameStages<'c> {
             }
             _ => None,
         };
-        let assessed = self.assessors[k].assess(
-            skeleton,
-            hand.as_ref(),
-            up,
-            lengths,
-            &self.config.assess,
-        );
+        let assessed =
+            self.assessors[k].assess(skeleton, hand.as_ref(), up, lengths, &self.config.assess);
         let a = match assessed {
             Ok(a) => a,
             Err(f) => return failed(f),

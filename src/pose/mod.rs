@@ -32,9 +32,7 @@ pub mod stage;
 
 pub use batch::{collect_images, draw_skeletons, run_on_images, ImageResult};
 pub use blazepose::{BlazePose, BlazePoseConfig};
-pub use body25::{
-    Body25, HandKeypoints, Hands, Joint, Keypoint, Person, BODY25_LEN, BODY25_NAMES,
-};
+pub use body25::{Body25, HandKeypoints, Hands, Joint, Keypoint, Person, BODY25_LEN, BODY25_NAMES};
 pub use error::PoseError;
 pub use image::RgbImage;
 pub use one_euro::{KeypointSmoother, OneEuroParams};

@@ -2,8 +2,8 @@
 //! the people found, and the optional One Euro smoothing of its 2-D keypoints.
 
 use super::{
-    Body25, Hands, KeypointSmoother, OneEuroParams, PoseError, PoseModel, RgbImage, SelectionPolicy,
-    SubjectSelector,
+    Body25, Hands, KeypointSmoother, OneEuroParams, PoseError, PoseModel, RgbImage,
+    SelectionPolicy, SubjectSelector,
 };
 use crate::source::RgbdFrame;
 
