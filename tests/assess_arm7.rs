@@ -240,3 +240,61 @@ fn assess_arm7_logs_the_wrist_and_the_chains_jacobian() {
         }
     }
 }
+
+/// 2-D keypoints from OpenPose JSON without hand arrays: the 7-DoF arm is still assessed, its
+/// q5…q7 held at 0 and flagged `missing_landmark` in every frame (no panic, no failed frame).
+#[test]
+fn keypoints_without_hands_hold_and_flag_the_wrist() {
+    use manipulens::pose::openpose_json::{file_name, write_frame, JsonPerson};
+    use manipulens::pose::{Body25, Keypoint, BODY25_NAMES};
+    let dir = tmp("nohands");
+    let bag = capture(&dir, &[]);
+    let gt: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("w.bag.gt.json")).unwrap()).unwrap();
+    let json_dir = dir.join("json");
+    std::fs::create_dir_all(&json_dir).unwrap();
+    for f in gt["frames"].as_array().unwrap() {
+        let mut body = Body25::default();
+        for (i, name) in BODY25_NAMES.iter().enumerate() {
+            let p = &f["keypoints_2d_color_px"][*name];
+            body.keypoints[i] = Keypoint::new(
+                p[0].as_f64().unwrap() as f32,
+                p[1].as_f64().unwrap() as f32,
+                1.0,
+            );
+        }
+        let stem = format!("frame_{:06}", f["index"].as_u64().unwrap());
+        let person = JsonPerson {
+            person_id: 0,
+            body,
+            keypoints_3d: None,
+            hands: Default::default(),
+        };
+        write_frame(&json_dir.join(file_name(&stem)), &[person]).unwrap();
+    }
+    let log = dir.join("nohands.mcap");
+    run(&[
+        "assess",
+        bag.to_str().unwrap(),
+        "--keypoints-json",
+        json_dir.to_str().unwrap(),
+        "--model",
+        "arm7",
+        "--images",
+        "none",
+        "-o",
+        log.to_str().unwrap(),
+    ]);
+    let msgs = arm_messages(&log);
+    assert_eq!(msgs.len(), 8);
+    for m in &msgs {
+        assert_eq!(m["status"], "assessed", "{m}");
+        assert_eq!(m[field::WRIST_HOLD], "missing_landmark");
+        for i in 5..=7 {
+            assert_eq!(m[field::q_rad(i)].as_f64(), Some(0.0));
+            assert_eq!(m[field::q_undefined(i)], true);
+        }
+        assert!(m.get(field::joint_camera_m("index")).is_none());
+        assert_eq!(m[field::HAND_SOURCE], "default");
+    }
+}
