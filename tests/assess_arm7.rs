@@ -104,12 +104,8 @@ fn synth_wrist_ground_truth_inverts_to_its_angles() {
         );
         let arm = ArmAngles::from_keypoints(&s, &e, &w, Side::Right, None).unwrap();
         let q = f["q_right_rad"].as_array().unwrap();
-        for i in 0..4 {
-            assert!(
-                (arm.q[i] - q[i].as_f64().unwrap()).abs() < 1e-9,
-                "q{}",
-                i + 1
-            );
+        for (i, (got, want)) in arm.q.iter().zip(q).enumerate() {
+            assert!((got - want.as_f64().unwrap()).abs() < 1e-9, "q{}", i + 1);
         }
         let h = &f["hand_right_3d_color_m"];
         let lm = HandLandmarks {
@@ -120,13 +116,11 @@ fn synth_wrist_ground_truth_inverts_to_its_angles() {
         let wa = WristAngles::from_landmarks(Side::Right, &arm.q, &w, &lm, None);
         assert_eq!(wa.hold, None);
         let qw = f["q_right_wrist_rad"].as_array().unwrap();
-        for i in 0..3 {
+        for (i, (got, want)) in wa.q.iter().zip(qw).enumerate() {
             assert!(
-                (wa.q[i] - qw[i].as_f64().unwrap()).abs() < 1e-9,
-                "q{}: {} vs {}",
-                i + 5,
-                wa.q[i],
-                qw[i]
+                (got - want.as_f64().unwrap()).abs() < 1e-9,
+                "q{}: {got} vs {want}",
+                i + 5
             );
         }
         // The hand centre is the chain's end point at the true angles.

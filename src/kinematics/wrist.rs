@@ -286,18 +286,16 @@ mod tests {
                 assert!((mid - s.end_position()).norm() < 1e-12);
                 let arm = ArmAngles::from_keypoints(&Vector3::zeros(), &elbow, &wrist, side, None)
                     .unwrap();
-                for i in 0..4 {
-                    assert!((arm.q[i] - q[i]).abs() < 1e-9, "{side:?} q{}", i + 1);
+                for (i, (got, want)) in arm.q.iter().zip(&q).enumerate() {
+                    assert!((got - want).abs() < 1e-9, "{side:?} q{}", i + 1);
                 }
                 let w = WristAngles::from_landmarks(side, &arm.q, &wrist, &lm, None);
                 assert_eq!(w.hold, None);
-                for i in 0..3 {
+                for (i, (got, want)) in w.q.iter().zip(&q[4..]).enumerate() {
                     assert!(
-                        (w.q[i] - q[4 + i]).abs() < 1e-9,
-                        "{side:?} q{}: {} vs {}",
-                        i + 5,
-                        w.q[i],
-                        q[4 + i]
+                        (got - want).abs() < 1e-9,
+                        "{side:?} q{}: {got} vs {want}",
+                        i + 5
                     );
                 }
             }
