@@ -1,8 +1,9 @@
 //! manipulens: robust manipulability assessment of human arms from RGB-D captures.
 //!
 //! The modules follow the data: [`source`] (recordings → RGB-D frames) → [`pose`] (2-D
-//! BODY-25 keypoints) → [`arm`] (the arm's joints in 3-D) → [`kinematics`] (frames and joint
-//! angles) → [`assess`] (r, l, δr, δl per direction) → [`sink`] (the MCAP log), wired by
+//! BODY-25 keypoints, and hand landmarks where the model has them) → [`arm`] (the arm's joints
+//! and hand landmarks in 3-D) → [`kinematics`] (frames and joint angles, q5…q7 of the 7-DoF
+//! arm) → [`assess`] (r, l, δr, δl per direction) → [`sink`] (the MCAP log), wired by
 //! [`pipeline`]. [`record`] defines every logged record once; [`manipulability`] is the pure
 //! math of the paper (Shahriari et al., IROS 2024): ellipsoid radius r, pseudo-ellipsoid
 //! radius l, their sensitivities and surface meshes. The frames, angles and directions follow

@@ -7,6 +7,9 @@
 //! the sha256 of the raw pixel buffers as written, and per stroke the true ‖Δq‖ over
 //! (q1, q2, q4) and over all joints with the true r, l, δr, δl at the stroke's start for the
 //! reduced and the full model (computed by [`crate::assess::assess_arm`] on the true keypoints).
+//! With `--wrist` each frame also has the right forearm's and wrist's q5…q7 and the hand's
+//! landmarks (index and pinky knuckles, thumb MCP, hand centre) in 3-D and in pixels; without
+//! it those keys are absent and the file is what it always was.
 
 use std::collections::BTreeMap;
 use std::path::Path;
