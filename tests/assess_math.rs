@@ -20,6 +20,7 @@ fn scene(q: [f64; 4], side: Side) -> (BodyPoints, Vector3<f64>, ArmModel) {
         side,
         upper: 0.31,
         fore: 0.27,
+        hand: manipulens::kinematics::arm::DEFAULT_HAND_M,
     };
     let sh_y = if side == Side::Right { -0.2 } else { 0.2 };
     let shoulder = lean * Vector3::new(0.0, sh_y, 0.5);
@@ -82,6 +83,7 @@ fn r_and_l_match_an_independent_evaluation() {
         let joints: Vec<usize> = match kind {
             ArmModelKind::Reduced => vec![0, 1, 3],
             ArmModelKind::Full => vec![0, 1, 2, 3],
+            ArmModelKind::Arm7 => unreachable!("the 7-DoF arm is tested in assess_arm7"),
         };
         let mut qm = angles.q;
         if kind == ArmModelKind::Reduced {

@@ -21,7 +21,7 @@ use super::AssessError;
 use crate::kinematics::anthropometry::{Segment, Subject};
 use crate::kinematics::chain::builtin::{human_arm, ArmLengths, HumanArm};
 use crate::kinematics::chain::Chain;
-use crate::kinematics::{ArmModel, ArmModelKind};
+use crate::kinematics::{ArmAngles, ArmModel, ArmModelKind};
 use crate::manipulability::{Ellipsoid, Tolerance};
 
 /// The mobility ellipsoid of one arm in one frame.
@@ -99,41 +99,60 @@ pub(crate) fn assess_mobility(
     arm: &ArmModel,
     kind: ArmModelKind,
     q: &[f64; 4],
+    angles: &ArmAngles,
     subject: &Subject,
     directions_b: &[(String, Vector3<f64>)],
     displacement: f64,
 ) -> Result<MobilityAssessment, AssessError> {
-    let chain = human_arm(
-        HumanArm::Four,
-        arm.side,
-        arm_lengths(arm, subject),
-        Some(*subject),
-    )
-    .map_err(|e| AssessError::Inertia(e.to_string()))?;
-    let state = chain
-        .state(q)
-        .map_err(|e| AssessError::Inertia(e.to_string()))?;
-    let m = chain
-        .mass_matrix(&state)
-        .map_err(|e| AssessError::Inertia(e.to_string()))?;
-    let j4 = state
-        .position_jacobian::<4>()
-        .expect("the shipped arm has 4 joints");
+    let inertia = |e: crate::kinematics::chain::ChainError| AssessError::Inertia(e.to_string());
     let not_spd = || AssessError::Inertia("the arm's joint-space inertia is singular".into());
     let ellipsoid = match kind {
-        ArmModelKind::Reduced => {
-            let keep = [0, 1, 3];
-            let j = SMatrix::<f64, 3, 3>::from_fn(|r, c| j4[(r, keep[c])]);
-            let m3 = m.select(&keep).expect("indices within the chain");
-            let jw = mobility_jacobian(&j, &m3).ok_or_else(not_spd)?;
-            Ellipsoid::from_static_jacobian(&jw, Tolerance::default())?
+        ArmModelKind::Arm7 => {
+            // The 7-DoF arm carries the hand on its own joints, with the session's hand length.
+            let lengths = ArmLengths {
+                upper_arm: arm.upper,
+                forearm: arm.fore,
+                hand: arm.hand,
+            };
+            let chain =
+                human_arm(HumanArm::Seven, arm.side, lengths, Some(*subject)).map_err(inertia)?;
+            chain_mobility_ellipsoid(&chain, &super::arm7::joint_angles(angles))?
         }
-        ArmModelKind::Full => {
-            let m4 = m.select(&[0, 1, 2, 3]).expect("indices within the chain");
-            let jw = mobility_jacobian(&j4, &m4).ok_or_else(not_spd)?;
-            Ellipsoid::from_static_jacobian(&jw, Tolerance::default())?
+        ArmModelKind::Reduced | ArmModelKind::Full => {
+            let chain = human_arm(
+                HumanArm::Four,
+                arm.side,
+                arm_lengths(arm, subject),
+                Some(*subject),
+            )
+            .map_err(inertia)?;
+            let state = chain.state(q).map_err(inertia)?;
+            let m = chain.mass_matrix(&state).map_err(inertia)?;
+            let j4 = state
+                .position_jacobian::<4>()
+                .ok_or_else(|| AssessError::Inertia("the 4-DoF arm has not 4 joints".into()))?;
+            if kind == ArmModelKind::Reduced {
+                let keep = [0, 1, 3];
+                let j = SMatrix::<f64, 3, 3>::from_fn(|r, c| j4[(r, keep[c])]);
+                let m3 = m.select(&keep).ok_or_else(not_spd)?;
+                let jw = mobility_jacobian(&j, &m3).ok_or_else(not_spd)?;
+                Ellipsoid::from_static_jacobian(&jw, Tolerance::default())?
+            } else {
+                let m4 = m.select(&[0, 1, 2, 3]).ok_or_else(not_spd)?;
+                let jw = mobility_jacobian(&j4, &m4).ok_or_else(not_spd)?;
+                Ellipsoid::from_static_jacobian(&jw, Tolerance::default())?
+            }
         }
     };
+    along(&ellipsoid, directions_b, displacement)
+}
+
+/// r, l, d/r, d/l of the mobility ellipsoid along every direction.
+fn along(
+    ellipsoid: &Ellipsoid,
+    directions_b: &[(String, Vector3<f64>)],
+    displacement: f64,
+) -> Result<MobilityAssessment, AssessError> {
     let mut directions = Vec::with_capacity(directions_b.len());
     for (label, nu) in directions_b {
         let rl = ellipsoid.radii_along(nu.as_slice())?;
@@ -161,6 +180,55 @@ mod tests {
     use crate::manipulability::Weighting;
     use nalgebra::DMatrix;
 
+    /// The 7-DoF arm's mobility ellipsoid is the general weighted ellipsoid of its 3×7
+    /// Jacobian with the 7×7 `M⁻¹`, and heavier subjects shrink it as 1/sqrt(mass).
+    #[test]
+    fn arm7_mobility_equals_the_general_weighted_ellipsoid() {
+        let subject = Subject::new(Some(65.0), Some(1.7), Sex::Female).unwrap();
+        let arm = ArmModel {
+            side: Side::Right,
+            upper: 0.29,
+            fore: 0.25,
+            hand: 0.075,
+        };
+        let wrist = crate::kinematics::wrist::WristAngles {
+            q: [0.3, -0.2, 0.1],
+            undefined: [false; 3],
+            hold: None,
+        };
+        let a = ArmAngles {
+            wrist: Some(wrist),
+            ..angles([0.5, 0.7, 0.2, 1.1])
+        };
+        let nu = Vector3::new(-0.6, 0.3, 0.2).normalize();
+        let got = assess_mobility(
+            &arm,
+            ArmModelKind::Arm7,
+            &a.q,
+            &a,
+            &subject,
+            &[("v0".into(), nu)],
+            0.1,
+        )
+        .unwrap();
+        let lengths = ArmLengths {
+            upper_arm: 0.29,
+            forearm: 0.25,
+            hand: 0.075,
+        };
+        let chain = human_arm(HumanArm::Seven, Side::Right, lengths, Some(subject)).unwrap();
+        let q = [0.5, 0.7, 0.2, 1.1, 0.3, -0.2, 0.1];
+        let state = chain.state(&q).unwrap();
+        let m = chain.mass_matrix(&state).unwrap().to_dmatrix();
+        let j = chain.position_jacobian(&q).unwrap();
+        let e =
+            Ellipsoid::from_jacobian(&j, &Weighting::mobility(&m).unwrap(), Tolerance::default())
+                .unwrap();
+        let rl = e.radii_along(nu.as_slice()).unwrap();
+        assert!((got.directions[0].r - rl.r).abs() < 1e-12 * rl.r);
+        assert!((got.directions[0].l - rl.l).abs() < 1e-12 * rl.l);
+    }
+
     #[test]
     fn weighted_jacobian_gives_the_core_j_minv_jt() {
         let j = SMatrix::<f64, 3, 4>::from_fn(|r, c| ((r * 5 + c * 3) % 7) as f64 * 0.1 - 0.2);
@@ -173,6 +241,15 @@ mod tests {
         assert!(mobility_jacobian(&j, &bad).is_none());
     }
 
+    fn angles(q: [f64; 4]) -> ArmAngles {
+        ArmAngles {
+            q,
+            q1_undefined: false,
+            q3_undefined: false,
+            wrist: None,
+        }
+    }
+
     #[test]
     fn arm_mobility_equals_the_general_weighted_ellipsoid() {
         let subject = Subject::new(Some(72.0), Some(1.75), Sex::Male).unwrap();
@@ -180,6 +257,7 @@ mod tests {
             side: Side::Left,
             upper: 0.3,
             fore: 0.27,
+            hand: 0.08,
         };
         let q = [0.4, 0.9, 0.0, 1.3];
         let nu = Vector3::new(0.3, -0.8, 0.2).normalize();
@@ -187,6 +265,7 @@ mod tests {
             &arm,
             ArmModelKind::Reduced,
             &q,
+            &angles(q),
             &subject,
             &[("v0".into(), nu)],
             0.1,
@@ -230,6 +309,7 @@ mod tests {
             &arm,
             ArmModelKind::Reduced,
             &q,
+            &angles(q),
             &heavy,
             &[("v0".into(), nu)],
             0.1,

@@ -100,6 +100,19 @@ cli_enum! {
 }
 
 cli_enum! {
+    /// `assess --model`.
+    AssessModelArg => ArmModelKind {
+        /// The paper's model: q1, q2, q4 with q3 held at 0 (3×3 Jacobian).
+        Reduced,
+        /// All four joints (3×4 Jacobian).
+        Full,
+        /// The 7-DoF arm: q1…q4, forearm rotation q5 and wrist q6, q7 from the hand landmarks
+        /// (3×7 Jacobian of the hand centre).
+        Arm7,
+    }
+}
+
+cli_enum! {
     /// `--images`.
     ImagesArg => ImageLogging {
         /// Colour as JPEG, depth as 16UC1 mm.
@@ -366,9 +379,10 @@ struct AssessArgs {
     output: PathBuf,
     #[command(flatten)]
     session: ArmsAndDirections,
-    /// Arm model: `reduced` = q1, q2, q4 with q3 held at 0 (the paper), `full` = q1..q4.
-    #[arg(long, value_enum, default_value_t = ModelArg::Reduced)]
-    model: ModelArg,
+    /// Arm model: `reduced` = q1, q2, q4 with q3 held at 0 (the paper), `full` = q1..q4,
+    /// `arm7` = q1..q7 (forearm and wrist from the hand landmarks, Jacobian of the hand centre).
+    #[arg(long, value_enum, default_value_t = AssessModelArg::Reduced)]
+    model: AssessModelArg,
     /// Also write a Foxglove / Lichtblick layout for the log beside it,
     /// `<log stem>.layout.json` (as `manipulens layout` with this run's options).
     #[arg(long)]

@@ -167,6 +167,8 @@ fn true_inertia_weighted_motion(
             &[0, 1, 3]
         }
         ArmModelKind::Full => &[0, 1, 2, 3],
+        // The experiment's ground truth has no wrist motion to weigh.
+        ArmModelKind::Arm7 => return None,
     };
     let m = chain.mass_matrix(&chain.state(&q0).ok()?).ok()?;
     let mut quad = 0.0;
@@ -287,7 +289,8 @@ pub fn run_capture(
             let deg = |key: String| rec.and_then(|r| num(r, &key));
             let (dq, true_r) = match model {
                 ArmModelKind::Reduced => (s.dq_reduced_rad, s.delta_r_reduced_rad),
-                ArmModelKind::Full => (s.dq_all_rad, s.delta_r_full_rad),
+                // `experiment --model` offers reduced and full only.
+                ArmModelKind::Full | ArmModelKind::Arm7 => (s.dq_all_rad, s.delta_r_full_rad),
             };
             SegmentResult {
                 config: s.config,
