@@ -6,12 +6,14 @@
 //! [`pipeline`]. [`record`] defines every logged record once; [`manipulability`] is the pure
 //! math of the paper (Shahriari et al., IROS 2024): ellipsoid radius r, pseudo-ellipsoid
 //! radius l, their sensitivities and surface meshes. The frames, angles and directions follow
-//! `docs/CONVENTIONS.md`. The library prints nothing; the `manipulens` binary is its CLI.
+//! `docs/CONVENTIONS.md`. [`batch`] runs many captures (resumable, side by side, sharded over
+//! machines). The library prints nothing; the `manipulens` binary is its CLI.
 
 #![deny(missing_docs)]
 
 pub mod arm;
 pub mod assess;
+pub mod batch;
 pub mod camera;
 pub mod experiment;
 pub mod kinematics;

@@ -21,7 +21,11 @@ fn main() -> ExitCode {
         Err(e) => {
             // Each error prints its own message only; `{:#}` joins the causes once each.
             eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+            // A batch says by its exit code whether captures failed or it was interrupted.
+            match e.downcast_ref::<cli::Exit>() {
+                Some(exit) => ExitCode::from(exit.code),
+                None => ExitCode::FAILURE,
+            }
         }
     }
 }

@@ -30,7 +30,11 @@ use manipulens::simulate::{heatmap, planar};
 use manipulens::sink::layout;
 use manipulens::source;
 
+mod batch;
 mod synth;
+
+use batch as cli_batch;
+pub use batch::Exit;
 
 use synth as cli_synth;
 
@@ -199,8 +203,10 @@ struct ReportArgs {
     /// Also write the per-frame CSV (one row per frame and arm) and its column documentation.
     #[arg(long)]
     csv: bool,
-    /// Compare several session logs side by side (with SESSION, if given, as the first).
-    #[arg(long, num_args = 1.., value_name = "MCAP")]
+    /// Compare several session logs side by side (with SESSION, if given, as the first); or
+    /// merge batch indexes (`index.json`, the shards' `index-K-of-N.json`) into `index.json`
+    /// and `compare.html` in the output folder.
+    #[arg(long, num_args = 1.., value_name = "MCAP|INDEX")]
     compare: Vec<PathBuf>,
 }
 
@@ -346,11 +352,30 @@ struct LayoutArgs {
 
 #[derive(Args)]
 struct AssessArgs {
-    /// The capture (RealSense .bag).
-    capture: PathBuf,
-    /// Output MCAP file.
-    #[arg(short, long, default_value = "session.mcap")]
-    output: PathBuf,
+    /// The capture(s): RealSense .bag / .db3, realsense-ros .db3 / .mcap, image folders, or
+    /// folders of them. One capture file with `-o FILE.mcap` is a single run; several inputs,
+    /// a folder of captures or any batch option make a batch into the folder `-o DIR` (one
+    /// log per capture, `index.json`, `compare.html`).
+    #[arg(required = true, value_name = "CAPTURE")]
+    captures: Vec<PathBuf>,
+    /// Output MCAP file (default session.mcap); for a batch, the output folder.
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Batch: also look into the subfolders of the folders given.
+    #[arg(long)]
+    recursive: bool,
+    /// Batch: captures assessed side by side (the cores of --threads are shared between
+    /// them).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+    jobs: Option<u16>,
+    /// Batch: only the K-th of N deterministic shares of the captures (1 ≤ K ≤ N; capture i
+    /// of the sorted list goes to share i mod N + 1), for job arrays over several machines;
+    /// the index is then `index-K-of-N.json` (merge with `report --compare`).
+    #[arg(long, value_name = "K/N")]
+    shard: Option<manipulens::batch::Shard>,
+    /// Batch: redo captures whose finished log matches the input and the options.
+    #[arg(long)]
+    force: bool,
     #[command(flatten)]
     session: ArmsAndDirections,
     /// Arm model: `reduced` = q1, q2, q4 with q3 held at 0 (the paper), `full` = q1..q4.
@@ -758,6 +783,10 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
 fn report(args: ReportArgs) -> Result<()> {
     use manipulens::report;
     let options = report::ReportOptions { csv: args.csv };
+    let inputs: Vec<&PathBuf> = args.session.iter().chain(&args.compare).collect();
+    if inputs.iter().any(|p| cli_batch::is_index_file(p)) {
+        return cli_batch::report_indexes(&inputs, &args.output);
+    }
     let out = if args.compare.is_empty() {
         let log = args.session.context("a session log is required")?;
         report::write_report(&log, &args.output, options)?
@@ -847,8 +876,11 @@ fn assess_config(args: &AssessArgs, pose_backend: String) -> Result<AssessConfig
     };
     Ok(AssessConfig {
         subject,
-        input: args.capture.clone(),
-        output: args.output.clone(),
+        input: args.captures[0].clone(),
+        output: args
+            .output
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("session.mcap")),
         arms: args.session.arms(),
         assess: AssessOptions {
             model: args.model.into(),
@@ -896,6 +928,9 @@ fn progress_printer() -> impl FnMut(RunProgress) {
 }
 
 fn assess(args: AssessArgs) -> Result<()> {
+    if cli_batch::is_batch(&args) {
+        return cli_batch::run(args);
+    }
     // Options first: a mistake in them is reported before a model is loaded.
     assess_config(&args, String::new())?;
     let (mut pose, backend_name): (Box<dyn PoseModel>, String) = match &args.keypoints_json {

@@ -465,18 +465,8 @@ fn hash_or_why(hasher: JoinHandle<std::io::Result<String>>) -> String {
     }
 }
 
+/// The input's SHA-256 in a pass of its own: of the file, or of an image folder's manifest
+/// ([`crate::source::digest`]), so a batch can match a folder capture's log too.
 fn file_sha256(path: &std::path::Path) -> std::io::Result<String> {
-    use sha2::Digest;
-    use std::io::Read;
-    let mut f = std::fs::File::open(path)?;
-    let mut h = sha2::Sha256::new();
-    let mut buf = vec![0u8; 1 << 20];
-    loop {
-        let n = f.read(&mut buf)?;
-        if n == 0 {
-            break;
-        }
-        h.update(&buf[..n]);
-    }
-    Ok(crate::source::rosbag1::sha256_hex(h))
+    crate::source::digest::input_sha256(path)
 }

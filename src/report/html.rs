@@ -16,7 +16,8 @@ pub fn esc(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
-fn table(t: &Table, class: &str) -> String {
+/// A table as HTML, with `class` on the `<table>`.
+pub fn table(t: &Table, class: &str) -> String {
     let mut out = format!("<table class=\"{class}\"><thead><tr>");
     for h in &t.header {
         let _ = write!(out, "<th>{}</th>", esc(h));
@@ -248,8 +249,18 @@ pub fn session_page(r: &SessionReport, f: &Figures) -> String {
 
 /// The comparison page of several sessions.
 pub fn compare_page(reports: &[SessionReport], names: &[String]) -> Result<String, ReportError> {
+    compare_page_with(reports, names, "")
+}
+
+/// [`compare_page`] with `intro` (HTML, e.g. a batch's status table) below the title.
+pub fn compare_page_with(
+    reports: &[SessionReport],
+    names: &[String],
+    intro: &str,
+) -> Result<String, ReportError> {
     let mut out = head("Manipulability comparison");
     out.push_str("<h1>Manipulability comparison</h1>");
+    out.push_str(intro);
     for (r, n) in reports.iter().zip(names) {
         out.push_str(&banners(r, &format!("{}: ", esc(n))));
     }

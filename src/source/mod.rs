@@ -15,10 +15,12 @@
 //! [`cdr`] for ROS 2 message decoding and [`pngdec`] for their PNG images), [`ros2_driver`]
 //! (realsense-ros bags in sqlite or MCAP storage), [`lz4frame`] (LZ4 frames of bag chunks), [`pixels`] (encodings → RGB8 / raw depth), [`pairing`],
 //! [`image_folder`] (PNG/JPEG + depth PNG folders with a calibration TOML), [`fuzzing`]
-//! (byte-slice entry points for the fuzz target), [`frame`] (output types), [`inspect`] (capture summary for `manipulens inspect`).
+//! (byte-slice entry points for the fuzz target), [`frame`] (output types), [`inspect`] (capture summary for `manipulens inspect`), [`digest`]
+//! (the input's SHA-256, also of an image folder).
 
 pub(crate) mod assembly;
 pub mod cdr;
+pub mod digest;
 pub mod frame;
 pub mod fuzzing;
 pub mod image_folder;
