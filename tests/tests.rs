@@ -7,6 +7,7 @@ mod sourcecheck;
 
 mod assess_given_3d;
 mod assess_math;
+mod batch;
 mod cli_assess;
 mod experiment;
 mod kinematics;

@@ -389,7 +389,8 @@ pub fn write_atomic(path: &Path, data: &[u8]) -> Result<(), BatchError> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    // A fixed name: a write cut short by a kill is overwritten (and so cleaned up) by the next.
+    let tmp = path.with_file_name(format!(".{name}.tmp"));
     {
         let mut f = std::fs::File::create(&tmp).map_err(err)?;
         f.write_all(data).map_err(err)?;

@@ -226,7 +226,7 @@ pub type PoseFactory<'a> = dyn Fn(Threads) -> Result<Box<dyn PoseModel>, String>
 
 enum Msg {
     Started(usize),
-    Done(usize, Entry, CaptureRun),
+    Done(usize, Box<(Entry, CaptureRun)>),
 }
 
 /// Runs the batch: `template` gives every option but `input`/`output` (its `pose_backend`
@@ -325,7 +325,8 @@ pub fn run_batch(
                 Msg::Started(i) => on_event(BatchEvent::Started {
                     capture: &plan.captures[i],
                 }),
-                Msg::Done(i, entry, run) => {
+                Msg::Done(i, done_one) => {
+                    let (entry, run) = *done_one;
                     entries[i] = entry;
                     runs[i] = run;
                     done += 1;
@@ -406,7 +407,7 @@ impl Worker<'_> {
                 action,
                 seconds: t0.elapsed().as_secs_f64(),
             };
-            if tx.send(Msg::Done(i, entry, run)).is_err() {
+            if tx.send(Msg::Done(i, Box::new((entry, run)))).is_err() {
                 return;
             }
         }

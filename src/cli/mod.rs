@@ -784,7 +784,7 @@ fn report(args: ReportArgs) -> Result<()> {
     use manipulens::report;
     let options = report::ReportOptions { csv: args.csv };
     let inputs: Vec<&PathBuf> = args.session.iter().chain(&args.compare).collect();
-    if inputs.iter().any(|p| cli_batch::is_index_file(p)) {
+    if inputs.iter().any(cli_batch::is_index_file) {
         return cli_batch::report_indexes(&inputs, &args.output);
     }
     let out = if args.compare.is_empty() {
