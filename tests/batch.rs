@@ -190,6 +190,8 @@ fn a_mixed_batch_with_damaged_captures_logs_every_good_one() {
     assert_eq!(keys, KEYS, "every capture, sorted by key");
     assert_eq!(index["captures_total"], 7);
     assert_eq!(index["shard"], Value::Null);
+    let keys_sha = sha256sum(&format!("printf '{}\\n' | sha256sum", KEYS.join("\\n")));
+    assert_eq!(index["captures_sha256"], keys_sha.as_str());
     let caps = captures();
     for (key, log, kind) in [
         ("a.bag", "a.mcap", "bag"),
@@ -464,6 +466,17 @@ fn shards_partition_the_batch_and_merge_into_the_unsharded_index() {
     let o = merge(&out, &files[..2]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("3/3 missing"));
+    // A shard of another batch is refused.
+    let mut foreign = read_json(&files[0]);
+    foreign["captures_sha256"] = Value::String("0".repeat(64));
+    let foreign_file = root().join("foreign-index-1-of-3.json");
+    std::fs::write(&foreign_file, foreign.to_string()).unwrap();
+    let o = merge(
+        &root().join("merged-foreign"),
+        &[foreign_file, files[1].clone(), files[2].clone()],
+    );
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("another batch"));
     // All of them merge into the unsharded index, in any order.
     let mut reversed = files.clone();
     reversed.reverse();

@@ -288,6 +288,9 @@ pub struct Index {
     pub shard: Option<Shard>,
     /// Captures in the whole batch (all shards).
     pub captures_total: usize,
+    /// SHA-256 of the whole batch's capture keys, sorted, one per line (`key\n` each): the
+    /// same in every shard of a batch.
+    pub captures_sha256: String,
     /// Captures per status, over `sessions`.
     pub counts: BTreeMap<String, usize>,
     /// Every capture of this index, sorted by key.
@@ -302,6 +305,7 @@ impl Index {
         options: serde_json::Value,
         shard: Option<Shard>,
         captures_total: usize,
+        captures_sha256: String,
         mut sessions: Vec<Entry>,
         run: Vec<RunInfo>,
     ) -> Index {
@@ -317,6 +321,7 @@ impl Index {
             options,
             shard,
             captures_total,
+            captures_sha256,
             counts,
             sessions,
             run,
@@ -428,12 +433,11 @@ pub fn merge(indexes: &[(Index, PathBuf)], out_dir: &Path) -> Result<Index, Batc
                 indexes[0].1.display()
             )));
         }
-        if ix.captures_total != first.captures_total {
+        if ix.captures_total != first.captures_total || ix.captures_sha256 != first.captures_sha256
+        {
             return Err(bad(format!(
-                "{what} belongs to a batch of {} captures, {} to one of {}",
-                ix.captures_total,
-                indexes[0].1.display(),
-                first.captures_total
+                "{what} belongs to another batch (other captures) than {}",
+                indexes[0].1.display()
             )));
         }
         match (ix.shard, first.shard) {
@@ -494,6 +498,7 @@ pub fn merge(indexes: &[(Index, PathBuf)], out_dir: &Path) -> Result<Index, Batc
         first.options.clone(),
         None,
         first.captures_total,
+        first.captures_sha256.clone(),
         sessions,
         runs,
     ))

@@ -121,6 +121,9 @@ pub struct Plan {
     pub total: usize,
     /// This run's captures, sorted by key.
     pub captures: Vec<Capture>,
+    /// SHA-256 of the whole batch's keys (sorted, one per line): names the batch, so that
+    /// shards of different batches are not merged.
+    pub keys_sha256: String,
     /// The share.
     pub shard: Option<Shard>,
 }
@@ -162,6 +165,15 @@ impl Plan {
             }
         }
         let total = all.len();
+        let keys_sha256 = {
+            use sha2::Digest;
+            let mut h = sha2::Sha256::new();
+            for c in &all {
+                h.update(c.key.as_bytes());
+                h.update(b"\n");
+            }
+            crate::source::rosbag1::sha256_hex(h)
+        };
         let captures = match shard {
             Some(s) => s.select(&all),
             None => all,
@@ -171,6 +183,7 @@ impl Plan {
             out_dir: out_abs,
             total,
             captures,
+            keys_sha256,
             shard,
         })
     }
@@ -268,12 +281,13 @@ pub fn run_batch(
             wanted.clone(),
             plan.shard,
             plan.total,
+            plan.keys_sha256.clone(),
             entries.to_vec(),
             vec![RunInfo {
                 shard: plan.shard,
                 root: plan.root.display().to_string(),
                 output: plan.out_dir.display().to_string(),
-                host: std::env::var("HOSTNAME").ok(),
+                host: host_name(),
                 jobs,
                 threads_per_job,
                 started_unix_s,
@@ -568,4 +582,13 @@ fn has_footer(path: &Path) -> bool {
 /// wherever the batch ran).
 fn relativize(message: &str, c: &Capture) -> String {
     message.replace(&c.path.display().to_string(), &c.key)
+}
+
+/// The machine's name: `HOSTNAME`, else the kernel's (Linux), else none.
+fn host_name() -> Option<String> {
+    std::env::var("HOSTNAME")
+        .ok()
+        .or_else(|| std::fs::read_to_string("/proc/sys/kernel/hostname").ok())
+        .map(|h| h.trim().to_string())
+        .filter(|h| !h.is_empty())
 }
