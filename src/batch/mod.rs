@@ -23,9 +23,9 @@
 //!   to the batch root), shares are taken from that order ([`shard`]), each capture's pose
 //!   model state is reset before it runs, and the index's numbers are read back from the
 //!   logs, so the index does not depend on `--jobs`, on interruptions or on sharding.
-//! * **Cores.** `jobs` captures run side by side, each in its own worker thread with its own
-//!   pose model, on `threads / jobs` cores each (at least one); each capture's pipeline is
-//!   the usual one ([`crate::pipeline`]).
+//! * **Cores.** `jobs` captures run side by side (at most one per core of `threads`), each in
+//!   its own worker thread with its own pose model, on `threads / jobs` cores each; each
+//!   capture's pipeline is the usual one ([`crate::pipeline`]).
 //!
 //! The library prints nothing: progress goes to the caller through [`BatchEvent`]s and to
 //! `tracing`.
@@ -259,7 +259,14 @@ pub fn run_batch(
         .map_or(0.0, |d| d.as_secs_f64());
     let wanted = comparable_options(template)?;
     let n = plan.captures.len();
-    let jobs = options.jobs.clamp(1, n.max(1));
+    // Side by side only as far as the cores go, and never more than there are captures.
+    let jobs = options.jobs.min(options.threads).clamp(1, n.max(1));
+    if jobs < options.jobs.min(n) {
+        info!(
+            "--jobs {} on {} cores: {jobs} captures side by side",
+            options.jobs, options.threads
+        );
+    }
     let threads_per_job = (options.threads / jobs).max(1);
     let index_path = plan.out_dir.join(index::file_name(plan.shard));
     let mut entries: Vec<Entry> = plan

@@ -364,8 +364,8 @@ struct AssessArgs {
     /// Batch: also look into the subfolders of the folders given.
     #[arg(long)]
     recursive: bool,
-    /// Batch: captures assessed side by side (the cores of --threads are shared between
-    /// them).
+    /// Batch: captures assessed side by side (at most one per core of --threads, whose cores
+    /// are shared between them).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
     jobs: Option<u16>,
     /// Batch: only the K-th of N deterministic shares of the captures (1 ≤ K ≤ N; capture i
