@@ -667,3 +667,96 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn ctrl_c_stops_the_batch_keeps_finished_logs_and_exits_130() {
+    let out = root().join("out-int");
+    let mut child = assess_cmd(&out, &["--jobs", "1"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while log_ids(&out).is_empty() {
+        assert!(t0.elapsed() < Duration::from_secs(120), "no log appeared");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let status = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    assert_eq!(child.wait().unwrap().code(), Some(130));
+    let index = read_json(&out.join("index.json"));
+    assert!(
+        index["counts"]["pending"].as_u64().unwrap() >= 1,
+        "{}",
+        index["counts"]
+    );
+    for e in index["sessions"].as_array().unwrap() {
+        if e["status"] == "pending" {
+            assert_eq!(e["log"], Value::Null);
+        } else if let Some(log) = e["log"].as_str() {
+            assert!(log_complete(&out.join(log)), "{log}");
+        }
+    }
+    assert_eq!(
+        hidden_files(&out),
+        Vec::<PathBuf>::new(),
+        "an interrupted log is not kept"
+    );
+    let o = run(&mut assess_cmd(&out, &["--jobs", "2"]));
+    assert_eq!(o.status.code(), Some(3));
+    let base = read_json(&baseline().0.join("index.json"));
+    assert_eq!(
+        canonical(read_json(&out.join("index.json"))),
+        canonical(base)
+    );
+}
+
+#[test]
+fn folders_hold_captures_but_not_logs_hidden_files_or_other_files() {
+    let dir = root().join("scan");
+    std::fs::create_dir_all(dir.join("deeper")).unwrap();
+    std::fs::copy(captures().join("a.bag"), dir.join("a.bag")).unwrap();
+    std::fs::copy(captures().join("a.bag"), dir.join("deeper/b.bag")).unwrap();
+    std::fs::copy(captures().join("a.bag"), dir.join(".hidden.bag")).unwrap();
+    std::fs::copy(captures().join("a.bag"), dir.join("no_extension")).unwrap();
+    std::fs::write(dir.join("notes.txt"), "not a capture").unwrap();
+    // A session log manipulens wrote is MCAP too, but not a capture.
+    let log = root().join("scan-log.mcap");
+    let o = run(Command::new(BIN)
+        .arg("assess")
+        .arg(dir.join("a.bag"))
+        .args(["-o", log.to_str().unwrap()])
+        .args(OPTS));
+    assert!(o.status.success());
+    std::fs::copy(&log, dir.join("session.mcap")).unwrap();
+    let out = root().join("scan-out");
+    let keys = |recursive: bool| -> Vec<String> {
+        manipulens::batch::Plan::new(std::slice::from_ref(&dir), recursive, &out, None)
+            .unwrap()
+            .captures
+            .into_iter()
+            .map(|c| c.key)
+            .collect()
+    };
+    assert_eq!(keys(false), ["a.bag", "no_extension"]);
+    assert_eq!(keys(true), ["a.bag", "deeper/b.bag", "no_extension"]);
+    // Named on the command line, a file is a capture whatever it is.
+    let plan = manipulens::batch::Plan::new(
+        &[dir.join("notes.txt"), dir.join("a.bag")],
+        false,
+        &out,
+        None,
+    )
+    .unwrap();
+    let named: Vec<(String, String)> = plan.captures.into_iter().map(|c| (c.key, c.log)).collect();
+    assert_eq!(
+        named,
+        [
+            ("a.bag".to_string(), "a.mcap".to_string()),
+            ("notes.txt".to_string(), "notes.mcap".to_string())
+        ]
+    );
+}
