@@ -8,6 +8,7 @@ mod sourcecheck;
 mod assess_arm7;
 mod assess_given_3d;
 mod assess_math;
+mod batch;
 mod cli_assess;
 mod experiment;
 mod kinematics;
