@@ -96,6 +96,7 @@ pub(super) fn run(args: AssessArgs) -> Result<()> {
                 template.assess.directions.clone(),
                 template.images,
                 template.arm_fit,
+                template.assess.mobility.is_some(),
             )
         }),
     };
