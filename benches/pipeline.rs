@@ -150,6 +150,7 @@ fn main() {
             _ => manipulens::arm::ArmFit::Dense,
         },
         causal: false,
+        write_json: None,
     };
     let n = frames.len() as f64;
     for round in 1..=rounds {

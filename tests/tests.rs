@@ -11,6 +11,7 @@ mod assess_math;
 mod batch;
 mod cli_assess;
 mod experiment;
+mod keypoints_json_capture;
 mod kinematics;
 mod layout;
 mod manipulability;

@@ -334,6 +334,7 @@ mod tests {
             },
             aligned_depth: None,
             body: None,
+            hands: Default::default(),
             skeleton: None,
             arms: vec![ArmOutcome {
                 record: ArmRecord {

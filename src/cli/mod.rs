@@ -301,12 +301,17 @@ impl PoseSelection {
 
 #[derive(Args)]
 struct PoseArgs {
-    /// Images (PNG/JPEG) or folders of them.
+    /// Images (PNG/JPEG), folders of them, or captures (RealSense .bag, .db3, .mcap, or an
+    /// image folder with calibration.toml): every frame of a capture, or `--frames`.
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
-    /// Output folder for `<name>_keypoints.json` and `<name>_pose.png`.
+    /// Output folder for `<name>_keypoints.json` and `<name>_pose.png` (images), and
+    /// `<capture>_<frame:012>_keypoints.json` (captures).
     #[arg(short, long, default_value = "out/pose")]
     output: PathBuf,
+    /// Frame range START:END of the captures (indices, END exclusive).
+    #[arg(long, value_parser = parse_range)]
+    frames: Option<(u64, u64)>,
     #[command(flatten)]
     backend: PoseSelection,
 }
@@ -438,6 +443,15 @@ struct AssessArgs {
     /// frame order) instead of running a pose model.
     #[arg(long, conflicts_with = "pose")]
     keypoints_json: Option<PathBuf>,
+    /// With `--keypoints-json`: use only the files' 2-D keypoints and lift them from the
+    /// capture's depth, ignoring `pose_keypoints_3d` (replays what `--write-json` wrote).
+    #[arg(long, requires = "keypoints_json")]
+    ignore_3d: bool,
+    /// Also write the subject's keypoints of every frame as OpenPose `--write_json` files,
+    /// `<capture>_<frame:012>_keypoints.json` (2-D in pixels; `pose_keypoints_3d` in metres in
+    /// the colour camera frame where the arm stage placed the joint), into this folder.
+    #[arg(long, value_name = "DIR")]
+    write_json: Option<PathBuf>,
     /// Write a faster, seekable log instead of the crash-safe one.
     #[arg(long)]
     no_crash_safe: bool,
@@ -853,7 +867,35 @@ fn pose(args: PoseArgs) -> Result<()> {
     let (mut backend, name) = args
         .backend
         .build(manipulens::runtime::Threads::standalone())?;
-    let results = manipulens::pose::run_on_images(&args.inputs, backend.as_mut(), &args.output)?;
+    let (captures, images): (Vec<PathBuf>, Vec<PathBuf>) = args
+        .inputs
+        .iter()
+        .cloned()
+        .partition(|p| manipulens::pose::capture::is_capture(p));
+    for capture in &captures {
+        let r = manipulens::pose::capture::run_on_capture(
+            capture,
+            args.frames,
+            backend.as_mut(),
+            &args.output,
+        )
+        .with_context(|| format!("pose on {}", capture.display()))?;
+        println!(
+            "{}: {} frame(s), {} with people → {}",
+            r.capture.display(),
+            r.files,
+            r.frames_with_people,
+            args.output.display()
+        );
+    }
+    if images.is_empty() {
+        info!(backend = %name, captures = captures.len(), "pose done");
+        return Ok(());
+    }
+    if args.frames.is_some() && captures.is_empty() {
+        bail!("--frames is for captures; the inputs are images");
+    }
+    let results = manipulens::pose::run_on_images(&images, backend.as_mut(), &args.output)?;
     for r in &results {
         println!(
             "{}: {} person(s) → {}, {}",
@@ -939,6 +981,7 @@ fn assess_config(args: &AssessArgs, pose_backend: String) -> Result<AssessConfig
         smoothing,
         arm_fit: args.arm_fit.into(),
         causal: args.causal,
+        write_json: args.write_json.clone(),
     })
 }
 
@@ -976,8 +1019,12 @@ fn assess(args: AssessArgs) -> Result<()> {
     assess_config(&args, String::new())?;
     let (mut pose, backend_name): (Box<dyn PoseModel>, String) = match &args.keypoints_json {
         Some(dir) => (
-            Box::new(OpenPoseJsonSource::open(dir)?),
-            format!("openpose-json {}", dir.display()),
+            Box::new(OpenPoseJsonSource::open(dir)?.with_3d(!args.ignore_3d)),
+            format!(
+                "openpose-json {}{}",
+                dir.display(),
+                if args.ignore_3d { " (2-D only)" } else { "" }
+            ),
         ),
         None => {
             let cores = Threads::cores_or_all(args.threads.map(usize::from));

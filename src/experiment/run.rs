@@ -245,6 +245,7 @@ pub fn run_capture(
         subject: Default::default(),
         arm_fit: Default::default(),
         causal: false,
+        write_json: None,
     };
     let summary = pipeline::run_assess(&config, pose.as_mut(), &StopFlag::default(), &mut |_| {})
         .map_err(ExperimentError::Assess)?;

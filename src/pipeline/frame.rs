@@ -91,6 +91,7 @@ impl<'c> FrameStages<'c> {
             },
             aligned_depth: None,
             body: None,
+            hands: Hands::default(),
             skeleton: None,
             arms: Vec::new(),
         };
@@ -116,6 +117,7 @@ impl<'c> FrameStages<'c> {
             } => {
                 self.align_whole(frame, &mut record);
                 self.subject(frame, *body, given_3d, &hands, &up, &mut record);
+                record.hands = hands;
             }
         }
         self.counts.add(record.status.status);
@@ -412,6 +414,7 @@ mod tests {
             subject: Default::default(),
             arm_fit: Default::default(),
             causal: false,
+            write_json: None,
         }
     }
 

@@ -29,6 +29,7 @@ use crate::assess::AssessOptions;
 use crate::kinematics::Side;
 use crate::pose::{Detection, OneEuroParams, PoseModel, PoseStage};
 use crate::record::FrameRecord;
+use crate::sink::keypoints_json::{KeypointJsonSink, Sinks};
 use crate::sink::{
     ArmLengths, McapSink, McapSinkOptions, SessionEnd, SessionSink, SessionStart, SinkError,
 };
@@ -111,6 +112,10 @@ pub struct AssessConfig {
     /// Frame-by-frame results (a live source needs them); otherwise the joint angles are
     /// smoothed over the recording in two passes ([`crate::assess::smooth`]).
     pub causal: bool,
+    /// Also the subject's keypoints as OpenPose JSON files in this folder
+    /// ([`crate::sink::keypoints_json`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub write_json: Option<PathBuf>,
 }
 
 /// Set from a signal handler to stop reading and finish the log.
@@ -254,7 +259,7 @@ fn session_end(
 fn open_sink(
     config: &AssessConfig,
     calib: &source::Calibration,
-) -> Result<McapSink, PipelineError> {
+) -> Result<Sinks<McapSink>, PipelineError> {
     let start = SessionStart {
         input: config.input.clone(),
         options_json: serde_json::to_string(config).map_err(PipelineError::Metadata)?,
@@ -267,7 +272,12 @@ fn open_sink(
         directions: config.assess.directions.clone(),
         mobility: config.assess.mobility.is_some(),
     };
-    Ok(McapSink::create(&config.output, options, calib, &start)?)
+    let log = McapSink::create(&config.output, options, calib, &start)?;
+    let json = match &config.write_json {
+        Some(dir) => Some(KeypointJsonSink::create(dir, &config.input)?),
+        None => None,
+    };
+    Ok(Sinks::new(log, json))
 }
 
 /// The end-of-run summary from what the stages added up.
@@ -392,10 +402,10 @@ fn start_reader(
 }
 
 /// The writer thread: every frame to the sink, flushed every [`FLUSH_EVERY`] frames.
-fn write_all(
-    mut sink: McapSink,
+fn write_all<S: SessionSink>(
+    mut sink: S,
     frames: mpsc::Receiver<(RgbdFrame, FrameRecord)>,
-) -> Result<McapSink, SinkError> {
+) -> Result<S, SinkError> {
     for (n, (frame, record)) in frames.into_iter().enumerate() {
         sink.frame(&frame, &record)?;
         if (n as u64 + 1).is_multiple_of(FLUSH_EVERY) {

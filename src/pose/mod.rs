@@ -19,6 +19,7 @@
 mod batch;
 pub mod blazepose;
 pub mod body25;
+pub mod capture;
 mod error;
 mod image;
 pub mod one_euro;

@@ -437,6 +437,8 @@ pub struct OpenPoseJsonSource {
     next: usize,
     /// 3D keypoints of the persons of the last estimated frame (metres, colour camera frame).
     last_3d: Vec<Option<[Keypoint3d; BODY25_LEN]>>,
+    /// Whether the files' 3D keypoints are served (else only the 2D ones, to be lifted).
+    use_3d: bool,
 }
 
 impl OpenPoseJsonSource {
@@ -468,7 +470,14 @@ impl OpenPoseJsonSource {
             files,
             next: 0,
             last_3d: Vec::new(),
+            use_3d: true,
         })
+    }
+
+    /// Serve the files' `pose_keypoints_3d` (the default) or only their 2D keypoints.
+    pub fn with_3d(mut self, use_3d: bool) -> Self {
+        self.use_3d = use_3d;
+        self
     }
 
     /// The frame files, in replay order.
@@ -534,6 +543,9 @@ impl PoseModel for OpenPoseJsonSource {
 
     /// `pose_keypoints_3d` of the file, read as metres in the colour camera frame.
     fn keypoints_3d(&self, person: usize) -> Option<Vec<Option<[f64; 3]>>> {
+        if !self.use_3d {
+            return None;
+        }
         let k = self.last_3d.get(person)?.as_ref()?;
         Some(
             k.iter()

@@ -5,7 +5,7 @@ use nalgebra::{Rotation3, Vector3};
 
 use super::{ArmRecord, FrameStatusRecord, Status};
 use crate::arm::Skeleton3d;
-use crate::pose::Body25;
+use crate::pose::{Body25, Hands};
 
 /// An arm's pose in the camera, for the 3-D scene (present when the arm was assessed).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,6 +43,8 @@ pub struct FrameRecord {
     pub aligned_depth: Option<Vec<u16>>,
     /// The subject's 2-D keypoints, when a subject was found.
     pub body: Option<Body25>,
+    /// The subject's hand landmarks, where the pose model gave them.
+    pub hands: Hands,
     /// The subject's 3-D skeleton after the arm stage, when a subject was found.
     pub skeleton: Option<Skeleton3d>,
     /// One outcome per assessed arm, in the session's arm order (none for skipped frames).

@@ -17,6 +17,7 @@
 
 pub mod foxglove_msgs;
 pub mod images;
+pub mod keypoints_json;
 pub mod layout;
 pub mod mcap_log;
 pub mod session;
