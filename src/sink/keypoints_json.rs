@@ -79,7 +79,7 @@ pub fn frame_people(record: &FrameRecord) -> Vec<JsonPerson> {
         person_id: -1,
         body: body.clone(),
         keypoints_3d,
-        hands: record.hands.clone(),
+        hands: record.hands,
     }]
 }
 
