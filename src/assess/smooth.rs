@@ -320,7 +320,7 @@ mod tests {
 
     /// A frame whose right arm was assessed with q2 = `q2` (the rest fixed).
     fn record(i: u64, q2: f64) -> FrameRecord {
-        let mut numbers = ArmNumbers::template(&["h3".to_string()], false);
+        let mut numbers = ArmNumbers::template(&["h3".to_string()], false, false);
         numbers.q_rad = [0.2, q2, 0.0, 1.4];
         numbers.upper_arm_m = 0.3;
         numbers.forearm_m = 0.25;

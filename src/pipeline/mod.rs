@@ -271,6 +271,7 @@ fn open_sink(
         crash_safe: config.crash_safe,
         directions: config.assess.directions.clone(),
         mobility: config.assess.mobility.is_some(),
+        wrist: config.assess.model == crate::kinematics::ArmModelKind::Arm7,
     };
     let log = McapSink::create(&config.output, options, calib, &start)?;
     let json = match &config.write_json {

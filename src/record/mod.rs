@@ -314,7 +314,8 @@ impl ArmNumbers {
 impl ArmNumbers {
     /// A record with the session's direction labels and placeholder values: what
     /// [`schema::arm_assessment`] walks to name every field a session can write.
-    pub fn template(labels: &[String], mobility: bool) -> Self {
+    /// `mobility` and `wrist` add the fields of `--weighting mobility` and `--model arm7`.
+    pub fn template(labels: &[String], mobility: bool, wrist: bool) -> Self {
         let unknown = JointRecord {
             camera_m: None,
             depth: DepthSource::Missing,
@@ -362,7 +363,14 @@ impl ArmNumbers {
                     })
                     .collect(),
             }),
-            wrist: None,
+            wrist: wrist.then_some(WristRecord {
+                q_rad: [0.0; 3],
+                undefined: [false; 3],
+                hold: Some(WristHold::Singular),
+                hand_m: 0.0,
+                hand_source: HandSource::Default,
+                landmarks_c: [Some([0.0; 3]); 3],
+            }),
         }
     }
 
@@ -388,38 +396,36 @@ impl ArmNumbers {
             Kind::Boolean,
             Some(json!(self.q3_undefined)),
         );
-        let w = self.wrist.as_ref();
-        for i in 0..3 {
-            let q = w.map(|w| w.q_rad[i]);
-            out.put(&field::q_rad(i + 5), Kind::Number, q.map(|q| json!(q)));
+        // The 7-DoF arm's fields exist only in its sessions (their schema names them).
+        if let Some(w) = &self.wrist {
+            for i in 0..3 {
+                let q = w.q_rad[i];
+                out.put(&field::q_rad(i + 5), Kind::Number, Some(json!(q)));
+                out.put(
+                    &field::q_deg(i + 5),
+                    Kind::Number,
+                    Some(json!(q.to_degrees())),
+                );
+                out.put(
+                    &field::q_undefined(i + 5),
+                    Kind::Boolean,
+                    Some(json!(w.undefined[i])),
+                );
+            }
             out.put(
-                &field::q_deg(i + 5),
-                Kind::Number,
-                q.map(|q| json!(q.to_degrees())),
+                field::WRIST_HOLD,
+                Kind::String,
+                w.hold.map(|h| json!(h.name())),
             );
-            out.put(
-                &field::q_undefined(i + 5),
-                Kind::Boolean,
-                w.map(|w| json!(w.undefined[i])),
-            );
-        }
-        out.put(
-            field::WRIST_HOLD,
-            Kind::String,
-            w.and_then(|w| w.hold).map(|h| json!(h.name())),
-        );
-        out.put(field::HAND_M, Kind::Number, w.map(|w| json!(w.hand_m)));
-        out.put(
-            field::HAND_SOURCE,
-            Kind::String,
-            w.map(|w| json!(w.hand_source)),
-        );
-        for (i, name) in field::HAND_LANDMARKS.iter().enumerate() {
-            out.put(
-                &field::joint_camera_m(name),
-                Kind::NumberArray,
-                w.and_then(|w| w.landmarks_c[i]).map(|p| json!(p)),
-            );
+            out.put(field::HAND_M, Kind::Number, Some(json!(w.hand_m)));
+            out.put(field::HAND_SOURCE, Kind::String, Some(json!(w.hand_source)));
+            for (i, name) in field::HAND_LANDMARKS.iter().enumerate() {
+                out.put(
+                    &field::joint_camera_m(name),
+                    Kind::NumberArray,
+                    w.landmarks_c[i].map(|p| json!(p)),
+                );
+            }
         }
         out.put(field::MODEL, Kind::String, Some(json!(self.model)));
         out.put(

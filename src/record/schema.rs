@@ -81,14 +81,14 @@ pub fn frame_status() -> Value {
 
 /// The schema of `/arm/<side>/assessment` for a session assessing the directions `labels`:
 /// the status fields always, the numbers when assessed.
-pub fn arm_assessment(labels: &[String], mobility: bool) -> Value {
+pub fn arm_assessment(labels: &[String], mobility: bool, wrist: bool) -> Value {
     let mut s = SchemaFields::default();
     ArmRecord {
         frame: 0,
         side: Side::Right,
         status: Status::Assessed,
         reason: String::new(),
-        numbers: Some(ArmNumbers::template(labels, mobility)),
+        numbers: Some(ArmNumbers::template(labels, mobility, wrist)),
     }
     .emit(&mut s);
     s.into_schema(
@@ -191,7 +191,7 @@ mod tests {
 
     fn the_arm_schema_is_the_full_message_with(mobility: bool) {
         let labels = ["h3", "h4.5", "v0"];
-        let schema = arm_assessment(&labels.map(String::from), mobility);
+        let schema = arm_assessment(&labels.map(String::from), mobility, true);
         let props = schema["properties"].as_object().unwrap();
         assert_eq!(props.contains_key("r_mobility_h4.5"), mobility);
         let msg = full(&labels, mobility).to_json();
@@ -221,7 +221,13 @@ mod tests {
         let msg = r.to_json();
         let keys: Vec<_> = msg.as_object().unwrap().keys().cloned().collect();
         assert_eq!(keys, ["frame", "reason", "side", "status"]);
-        let schema = arm_assessment(&["h3".to_string()], false);
+        let schema = arm_assessment(&["h3".to_string()], false, false);
+        // The 7-DoF arm's and the mobility weighting's fields only in their own sessions.
+        let props = schema["properties"].as_object().unwrap();
+        assert!(!props.contains_key("q5_rad") && !props.contains_key("r_mobility_h3"));
+        let arm7 = arm_assessment(&["h3".to_string()], false, true);
+        assert!(arm7["properties"]["q5_rad"].is_object());
+        assert!(arm7["properties"]["wrist_hold"].is_object());
         assert_eq!(
             schema["required"],
             json!(["frame", "side", "status", "reason"])

@@ -60,6 +60,8 @@ pub struct McapSinkOptions {
     pub directions: Vec<Direction>,
     /// Whether arm messages carry the mobility ellipsoid's fields.
     pub mobility: bool,
+    /// Whether arm messages carry the 7-DoF arm's fields.
+    pub wrist: bool,
 }
 
 /// The session log in MCAP for Foxglove.
@@ -98,7 +100,7 @@ impl McapSink {
         let labels: Vec<String> = options.directions.iter().map(|d| d.label.clone()).collect();
         Ok(McapSink {
             session,
-            arm_schema: schema::arm_assessment(&labels, options.mobility),
+            arm_schema: schema::arm_assessment(&labels, options.mobility, options.wrist),
             status_schema: schema::frame_status(),
             options,
             calibration: calibration.clone(),
