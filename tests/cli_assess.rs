@@ -705,3 +705,22 @@ fn the_mobility_weighting_logs_its_own_fields_from_the_arm_inertia() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--weighting mobility"));
 }
+
+/// `-o` into folders that do not exist yet creates them.
+#[test]
+fn the_output_folder_is_created() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("new/nested/session.mcap");
+    let o = assess(&[
+        SAMPLE,
+        "-o",
+        out.to_str().unwrap(),
+        "--frames",
+        "0:3",
+        "--images",
+        "none",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (_, complete) = read_log(&out);
+    assert!(complete);
+}

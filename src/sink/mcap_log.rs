@@ -81,6 +81,13 @@ pub struct McapSession {
 impl McapSession {
     /// Creates the file and writes the header.
     pub fn create(path: &Path, options: SinkOptions) -> Result<Self, SinkError> {
+        // `-o out/session.mcap` in a fresh checkout: make the folder rather than fail.
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|source| SinkError::Create {
+                path: dir.to_path_buf(),
+                source,
+            })?;
+        }
         let file = File::create(path).map_err(|source| SinkError::Create {
             path: path.to_path_buf(),
             source,

@@ -31,8 +31,8 @@ pub const CAMERA_FRAME: &str = "camera_color";
 /// capture's depth → colour extrinsic).
 pub const DEPTH_FRAME: &str = "camera_depth";
 
-/// Per-arm topics: `/arm/<side>/angles` (JSON `manipulens.ArmAngles`),
-/// `/arm/<side>/assessment` (JSON `manipulens.ArmAssessment`), `/arm/<side>/ellipsoid`
+/// Per-arm topics: `/arm/<side>/assessment` (JSON `manipulens.ArmAssessment`, which carries
+/// the joint angles too), `/arm/<side>/ellipsoid`
 /// (`foxglove.SceneUpdate`) and `/arm/<side>/points` (`foxglove.PointCloud`: the depth points
 /// the dense fit used, coloured by segment).
 pub fn arm_topic(side: &str, leaf: &str) -> String {
