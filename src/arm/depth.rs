@@ -118,6 +118,30 @@ pub fn surface_offset_m(joint: Joint) -> f64 {
     }
 }
 
+/// The valid depths (m) in the (2r+1)² window around pixel `(cu, cv)`, sorted; `None` when
+/// there are none.
+pub fn window_samples(
+    depth: &AlignedDepth,
+    cu: i64,
+    cv: i64,
+    r: i64,
+    opts: &DepthWindow,
+) -> Option<Vec<f64>> {
+    let mut samples: Vec<f64> = Vec::with_capacity(((2 * r + 1) * (2 * r + 1)) as usize);
+    for y in cv - r..=cv + r {
+        for x in cu - r..=cu + r {
+            if let Some(m) = depth.meters(x, y, opts) {
+                samples.push(m);
+            }
+        }
+    }
+    if samples.is_empty() {
+        return None;
+    }
+    samples.sort_by(f64::total_cmp);
+    Some(samples)
+}
+
 /// The robust depth (m) seen at colour pixel `(u, v)`: `(depth, valid samples)`, or `None`.
 pub fn depth_at(depth: &AlignedDepth, u: f64, v: f64, opts: &DepthWindow) -> Option<(f64, u16)> {
     if !(u.is_finite() && v.is_finite()) {
@@ -130,19 +154,7 @@ pub fn depth_at(depth: &AlignedDepth, u: f64, v: f64, opts: &DepthWindow) -> Opt
         return None;
     }
     let at = |x: i64, y: i64| depth.meters(x, y, opts);
-    let r = opts.window_radius as i64;
-    let mut samples: Vec<f64> = Vec::with_capacity(((2 * r + 1) * (2 * r + 1)) as usize);
-    for y in cv - r..=cv + r {
-        for x in cu - r..=cu + r {
-            if let Some(m) = at(x, y) {
-                samples.push(m);
-            }
-        }
-    }
-    if samples.is_empty() {
-        return None;
-    }
-    samples.sort_by(f64::total_cmp);
+    let samples = window_samples(depth, cu, cv, opts.window_radius as i64, opts)?;
     // Split into surfaces at gaps.
     let mut clusters: Vec<&[f64]> = Vec::new();
     let mut start = 0;

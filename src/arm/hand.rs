@@ -62,21 +62,9 @@ pub fn median_depth(depth: &AlignedDepth, u: f64, v: f64, lift: &HandLift) -> Op
     if !(u.is_finite() && v.is_finite()) {
         return None;
     }
-    let window = super::DepthWindow::default();
     let (cu, cv) = (u.round() as i64, v.round() as i64);
     let r = lift.window_radius.max(0) as i64;
-    let mut samples: Vec<f64> = Vec::with_capacity(((2 * r + 1) * (2 * r + 1)) as usize);
-    for y in cv - r..=cv + r {
-        for x in cu - r..=cu + r {
-            if let Some(m) = depth.meters(x, y, &window) {
-                samples.push(m);
-            }
-        }
-    }
-    if samples.is_empty() {
-        return None;
-    }
-    samples.sort_by(f64::total_cmp);
+    let samples = super::depth::window_samples(depth, cu, cv, r, &super::DepthWindow::default())?;
     Some(samples[samples.len() / 2])
 }
 
@@ -124,24 +112,13 @@ pub fn lift_hand(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::arm::DepthWindow;
-    use crate::camera::{Intrinsics, PixelRect};
+    use crate::camera::Intrinsics;
 
     const W: u32 = 64;
     const H: u32 = 48;
 
     fn view(data: &[u16]) -> DepthView<'_> {
-        DepthView {
-            aligned: AlignedDepth {
-                width: W,
-                height: H,
-                data: data.into(),
-                scale: 0.001,
-                valid: PixelRect::whole(W, H),
-            },
-            intrinsics: Intrinsics::pinhole(W, H, 60.0),
-            window: DepthWindow::default(),
-        }
+        DepthView::whole(W, H, data, Intrinsics::pinhole(W, H, 60.0))
     }
 
     fn at(data: &mut [u16], x: i64, y: i64, mm: u16) {

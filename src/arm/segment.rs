@@ -322,8 +322,7 @@ fn pieces_on_the_core(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::arm::{AlignedDepth, DepthWindow};
-    use crate::camera::{Intrinsics, PixelRect};
+    use crate::camera::Intrinsics;
     use crate::pose::Keypoint;
 
     const W: u32 = 200;
@@ -393,17 +392,7 @@ mod tests {
     }
 
     fn view(data: &[u16]) -> DepthView<'_> {
-        DepthView {
-            aligned: AlignedDepth {
-                width: W,
-                height: H,
-                data: data.into(),
-                scale: 0.001,
-                valid: PixelRect::whole(W, H),
-            },
-            intrinsics: intrinsics(),
-            window: DepthWindow::default(),
-        }
+        DepthView::whole(W, H, data, intrinsics())
     }
 
     /// Only arm pixels, most of them; growing along the surface recovers the upper arm below

@@ -28,6 +28,25 @@ pub struct DepthView<'a> {
     pub window: DepthWindow,
 }
 
+impl<'a> DepthView<'a> {
+    /// A `width × height` depth image in mm, valid everywhere, with the default window: the
+    /// test scenes' view.
+    #[cfg(test)]
+    pub(crate) fn whole(width: u32, height: u32, data: &'a [u16], intrinsics: Intrinsics) -> Self {
+        DepthView {
+            aligned: AlignedDepth {
+                width,
+                height,
+                data: data.into(),
+                scale: 0.001,
+                valid: crate::camera::PixelRect::whole(width, height),
+            },
+            intrinsics,
+            window: DepthWindow::default(),
+        }
+    }
+}
+
 impl DepthView<'_> {
     /// The unit viewing ray through colour pixel `px` (librealsense's deprojection).
     pub fn ray(&self, px: [f64; 2]) -> Vector3<f64> {

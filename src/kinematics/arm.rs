@@ -89,13 +89,16 @@ pub struct ArmModel {
 /// shipped 7-DoF description's default.
 pub const DEFAULT_HAND_M: f64 = 0.0862;
 
-fn rx(a: f64) -> Rotation3<f64> {
+/// Rotation about the current frame's x axis (also used by [`super::wrist`]).
+pub(super) fn rx(a: f64) -> Rotation3<f64> {
     Rotation3::from_axis_angle(&Vector3::x_axis(), a)
 }
-fn ry(a: f64) -> Rotation3<f64> {
+/// About y.
+pub(super) fn ry(a: f64) -> Rotation3<f64> {
     Rotation3::from_axis_angle(&Vector3::y_axis(), a)
 }
-fn rz(a: f64) -> Rotation3<f64> {
+/// About z.
+pub(super) fn rz(a: f64) -> Rotation3<f64> {
     Rotation3::from_axis_angle(&Vector3::z_axis(), a)
 }
 

@@ -28,7 +28,7 @@
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use serde::Serialize;
 
-use super::arm::{ArmModel, Side};
+use super::arm::{rx, ry, rz, ArmModel, Side};
 
 /// Below this cosine of the wrist flexion, q5 and q7 turn about the same axis (≈ 0.06° from
 /// ±90°).
@@ -92,16 +92,6 @@ pub struct HandLandmarks {
     pub pinky: Option<Vector3<f64>>,
     /// Thumb.
     pub thumb: Option<Vector3<f64>>,
-}
-
-fn rx(a: f64) -> Rotation3<f64> {
-    Rotation3::from_axis_angle(&Vector3::x_axis(), a)
-}
-fn ry(a: f64) -> Rotation3<f64> {
-    Rotation3::from_axis_angle(&Vector3::y_axis(), a)
-}
-fn rz(a: f64) -> Rotation3<f64> {
-    Rotation3::from_axis_angle(&Vector3::z_axis(), a)
 }
 
 /// The forearm's frame `R1 R2 R3 R4` in B for q1…q4 (docs/CONVENTIONS.md, "Arm model").

@@ -7,8 +7,8 @@ use super::energy::*;
 use super::model::*;
 use super::shape::ArmShape;
 use super::solver::{solve, SolverOptions};
-use crate::arm::{AlignedDepth, DepthView, DepthWindow};
-use crate::camera::{deproject_pixel_to_point, Intrinsics, PixelRect};
+use crate::arm::DepthView;
+use crate::camera::{deproject_pixel_to_point, Intrinsics};
 use crate::kinematics::{BodyPoints, Side};
 
 const W: u32 = 200;
@@ -82,17 +82,7 @@ fn render(x: &Params) -> Vec<u16> {
 }
 
 fn view(data: &[u16]) -> DepthView<'_> {
-    DepthView {
-        aligned: AlignedDepth {
-            width: W,
-            height: H,
-            data: data.into(),
-            scale: 0.001,
-            valid: PixelRect::whole(W, H),
-        },
-        intrinsics: intrinsics(),
-        window: DepthWindow::default(),
-    }
+    DepthView::whole(W, H, data, intrinsics())
 }
 
 /// The arm's depth pixels (nearer than the wall) and their points.
