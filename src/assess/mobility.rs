@@ -17,7 +17,7 @@
 use nalgebra::{SMatrix, Vector3};
 use serde::Serialize;
 
-use super::AssessError;
+use super::{joint_motion, AssessError};
 use crate::kinematics::anthropometry::{Segment, Subject};
 use crate::kinematics::chain::builtin::{human_arm, ArmLengths, HumanArm};
 use crate::kinematics::chain::Chain;
@@ -160,8 +160,8 @@ fn along(
             label: label.clone(),
             r: rl.r,
             l: rl.l,
-            delta_r: (rl.r > 0.0).then(|| displacement / rl.r),
-            delta_l: (rl.l > 0.0).then(|| displacement / rl.l),
+            delta_r: joint_motion(displacement, rl.r),
+            delta_l: joint_motion(displacement, rl.l),
         });
     }
     let radii = ellipsoid.radii();

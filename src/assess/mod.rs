@@ -30,6 +30,13 @@ pub const DEFAULT_DISPLACEMENT_M: f64 = 0.1;
 /// The paper's protocol: clock hours 3 to 9.
 pub const DEFAULT_HOURS: [f64; 7] = [3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0];
 
+/// `d / radius`: the joint motion (rad for the velocity ellipsoid) a hand displacement `d`
+/// needs along a direction of that radius (paper: δr = d/r, δl = d/l); `None` when the radius
+/// is 0 (the estimate is infinite).
+pub fn joint_motion(d: f64, radius: f64) -> Option<f64> {
+    (radius > 0.0).then(|| d / radius)
+}
+
 /// Failures of the assessment math.
 #[derive(Debug, Error)]
 pub enum AssessError {
@@ -208,8 +215,8 @@ pub fn assess_arm(
             label: dir.label.clone(),
             r: rl.r,
             l: rl.l,
-            delta_r: (rl.r > 0.0).then(|| d / rl.r),
-            delta_l: (rl.l > 0.0).then(|| d / rl.l),
+            delta_r: joint_motion(d, rl.r),
+            delta_l: joint_motion(d, rl.l),
         });
     }
     let mut axes_a = [[0.0; 3]; 3];

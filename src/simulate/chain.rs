@@ -11,7 +11,7 @@
 use nalgebra::DMatrix;
 use serde::Serialize;
 
-use crate::assess::Direction;
+use crate::assess::{joint_motion, Direction};
 use crate::kinematics::chain::{Chain, ChainError};
 use crate::manipulability::{Ellipsoid, ManipulabilityError, Tolerance, Weighting};
 
@@ -153,24 +153,15 @@ pub fn assess_chain(
             vector: d.vector_a,
             r: rl.r,
             l: rl.l,
-            delta_r: (rl.r > 0.0).then(|| displacement / rl.r),
-            delta_l: (rl.l > 0.0).then(|| displacement / rl.l),
+            delta_r: joint_motion(displacement, rl.r),
+            delta_l: joint_motion(displacement, rl.l),
         });
     }
     let end = state.end();
     let rot = end.rotation.to_rotation_matrix();
-    let radii = ellipsoid.radii();
-    let axis = |i: usize| {
-        let a = ellipsoid.axis(i);
-        [a[0], a[1], a[2]]
-    };
-    let force = match (force, ellipsoid.dual()) {
-        (true, Ok(dual)) => {
-            let r = dual.radii();
-            let ax = |i: usize| {
-                let a = dual.axis(i);
-                [a[0], a[1], a[2]]
-            };
+    // The dual exists unless Λ is singular; it is only formed when asked for.
+    let force = match force.then(|| ellipsoid.dual()) {
+        Some(Ok(dual)) => {
             let mut dirs = Vec::with_capacity(directions.len());
             for d in directions {
                 let rl = dual.radii_along(&d.vector_a)?;
@@ -181,8 +172,8 @@ pub fn assess_chain(
                 });
             }
             Some(ForceEllipsoid {
-                radii: [r[0], r[1], r[2]],
-                axes: [ax(0), ax(1), ax(2)],
+                radii: radii3(&dual),
+                axes: axes3(&dual),
                 directions: dirs,
             })
         }
@@ -208,10 +199,24 @@ pub fn assess_chain(
         },
         mass_matrix,
         yoshikawa: ellipsoid.yoshikawa()?,
-        radii: [radii[0], radii[1], radii[2]],
-        axes: [axis(0), axis(1), axis(2)],
+        radii: radii3(&ellipsoid),
+        axes: axes3(&ellipsoid),
         directions: out_dirs,
         force,
+    })
+}
+
+/// The principal radii of a 3-D ellipsoid, descending.
+fn radii3(e: &Ellipsoid) -> [f64; 3] {
+    let r = e.radii();
+    [r[0], r[1], r[2]]
+}
+
+/// Its unit principal axes, in the radii's order.
+fn axes3(e: &Ellipsoid) -> [[f64; 3]; 3] {
+    std::array::from_fn(|i| {
+        let a = e.axis(i);
+        [a[0], a[1], a[2]]
     })
 }
 
