@@ -188,16 +188,8 @@ struct ExperimentArgs {
     /// Arm model: `reduced` (q1, q2, q4; the paper) or `full`.
     #[arg(long, value_enum, default_value_t = ModelArg::Reduced)]
     model: ModelArg,
-    /// `mobility`: also compare d/r and d/l of the mobility ellipsoid with the true
-    /// inertia-weighted joint motion ‖Δq‖_M = √(Δqᵀ M Δq) (experiment.md's extra tables).
-    #[arg(long, value_enum, default_value_t = WeightingArg::Velocity)]
-    weighting: WeightingArg,
-    /// Body mass (kg) for the mobility tensor (default: de Leva's mean subject).
-    #[arg(long, value_name = "KG")]
-    subject_mass: Option<f64>,
-    /// Which of de Leva's segment tables.
-    #[arg(long, value_enum, default_value_t = SexArg::Male)]
-    subject_sex: SexArg,
+    #[command(flatten)]
+    mobility: MobilityArgs,
     /// Pixel noise levels of the sweep (px, comma-separated).
     #[arg(long, value_delimiter = ',', default_value = "0,0.5,1,2,4")]
     noise_px: Vec<f64>,
@@ -492,9 +484,17 @@ struct AssessArgs {
     /// uses the half second after each frame).
     #[arg(long)]
     causal: bool,
+    #[command(flatten)]
+    mobility: MobilityArgs,
+}
+
+/// `--weighting` and the subject its mobility tensor is scaled to (`assess`, `experiment`).
+#[derive(Args)]
+struct MobilityArgs {
     /// `mobility`: also the mobility ellipsoid `Λ = J M⁻¹(q) Jᵀ` from the subject's segment
-    /// inertias (de Leva 1996), logged as `r_mobility_<dir>`, `l_mobility_<dir>`, … beside the
-    /// velocity ellipsoid's fields.
+    /// inertias (de Leva 1996): in `assess` logged as `r_mobility_<dir>`, `l_mobility_<dir>`,
+    /// … beside the velocity ellipsoid's fields; in `experiment` its d/r and d/l compared with
+    /// the true inertia-weighted joint motion ‖Δq‖_M = √(Δqᵀ M Δq).
     #[arg(long, value_enum, default_value_t = WeightingArg::Velocity)]
     weighting: WeightingArg,
     /// The subject's body mass (kg) for the mobility tensor (default: de Leva's mean subject,
@@ -504,6 +504,20 @@ struct AssessArgs {
     /// Which of de Leva's segment tables the mobility tensor uses.
     #[arg(long, value_enum, default_value_t = SexArg::Male)]
     subject_sex: SexArg,
+}
+
+impl MobilityArgs {
+    /// The subject of the mobility weighting, `None` for the velocity weighting.
+    fn subject(&self, height_m: Option<f64>) -> Result<Option<Subject>> {
+        match self.weighting {
+            WeightingArg::Velocity => Ok(None),
+            WeightingArg::Mobility => {
+                Subject::new(self.subject_mass, height_m, self.subject_sex.into())
+                    .map(Some)
+                    .map_err(anyhow::Error::msg)
+            }
+        }
+    }
 }
 
 fn parse_triple(s: &str) -> Result<[f64; 3], String> {
@@ -808,13 +822,7 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
             })
             .collect()
     };
-    let mobility = match args.weighting {
-        WeightingArg::Velocity => None,
-        WeightingArg::Mobility => Some(
-            Subject::new(args.subject_mass, None, args.subject_sex.into())
-                .map_err(anyhow::Error::msg)?,
-        ),
-    };
+    let mobility = args.mobility.subject(None)?;
     let plan = ExperimentPlan {
         captures,
         model: args.model.into(),
@@ -941,22 +949,10 @@ fn assess_config(args: &AssessArgs, pose_backend: String) -> Result<AssessConfig
         height_m: args.subject_height,
     };
     subject.validate()?;
-    let mobility = match args.weighting {
-        WeightingArg::Velocity => {
-            if args.subject_mass.is_some() {
-                bail!("--subject-mass is for --weighting mobility");
-            }
-            None
-        }
-        WeightingArg::Mobility => Some(
-            Subject::new(
-                args.subject_mass,
-                args.subject_height,
-                args.subject_sex.into(),
-            )
-            .map_err(anyhow::Error::msg)?,
-        ),
-    };
+    if args.mobility.weighting == WeightingArg::Velocity && args.mobility.subject_mass.is_some() {
+        bail!("--subject-mass is for --weighting mobility");
+    }
+    let mobility = args.mobility.subject(args.subject_height)?;
     Ok(AssessConfig {
         subject,
         input: args.captures[0].clone(),
