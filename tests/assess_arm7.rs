@@ -4,11 +4,12 @@
 //! chain's at the logged angles; the other models' messages carry none of it.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use manipulens::kinematics::chain::builtin::{human_arm, ArmLengths, HumanArm};
 use manipulens::kinematics::{ArmAngles, BodyPoints, HandLandmarks, Side, TorsoFrame, WristAngles};
 use manipulens::record::field;
+
+use crate::common::manipulens_ok as run;
 use nalgebra::Vector3;
 use serde_json::Value;
 
@@ -17,18 +18,6 @@ fn tmp(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
-}
-
-fn run(args: &[&str]) {
-    let out = Command::new(env!("CARGO_BIN_EXE_manipulens"))
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
 }
 
 fn v3(v: &Value) -> Vector3<f64> {

@@ -6,22 +6,7 @@
 use std::path::Path;
 use std::process::Command;
 
-const SAMPLE: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/fixtures/sample/dev_D1_c2_h369.bag"
-);
-
-fn run(args: &[&str]) {
-    let o = Command::new(env!("CARGO_BIN_EXE_manipulens"))
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-}
+use crate::common::{manipulens_ok as run, SAMPLE};
 
 /// `/arm/right/assessment` messages by log time.
 fn arm_messages(path: &Path) -> Vec<(u64, serde_json::Value)> {

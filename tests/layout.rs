@@ -11,14 +11,10 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
-use std::process::Command;
 
 use serde_json::Value;
 
-const SAMPLE: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/fixtures/sample/dev_D1_c2_h369.bag"
-);
+use crate::common::{manipulens_ok as manipulens, SAMPLE};
 
 /// One topic of a log: its schema name and its JSON messages decoded (none for protobuf).
 #[derive(Default)]
@@ -28,19 +24,6 @@ struct TopicLog {
 }
 
 type Log = BTreeMap<String, TopicLog>;
-
-fn manipulens(args: &[&str]) -> std::process::Output {
-    let o = Command::new(env!("CARGO_BIN_EXE_manipulens"))
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "manipulens {args:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    o
-}
 
 fn read_log(path: &Path) -> Log {
     let bytes = std::fs::read(path).unwrap();

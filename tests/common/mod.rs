@@ -1,4 +1,5 @@
-//! Shared helpers of the pose integration tests: photo loading and the hand annotations.
+//! Shared helpers of the integration tests: the sample capture and running the binary, photo
+//! loading and the hand annotations.
 #![allow(dead_code)]
 
 use std::collections::BTreeMap;
@@ -19,6 +20,27 @@ pub const ARM_JOINTS: [Joint; 6] = [
     Joint::LElbow,
     Joint::LWrist,
 ];
+
+/// The bundled sample capture.
+pub const SAMPLE: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/fixtures/sample/dev_D1_c2_h369.bag"
+);
+
+/// Runs the `manipulens` binary with `args` and asserts that it succeeded (its stderr in the
+/// failure message).
+pub fn manipulens_ok(args: &[&str]) -> std::process::Output {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_manipulens"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "manipulens {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
 
 pub fn fixture(path: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
