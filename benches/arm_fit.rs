@@ -1,10 +1,12 @@
 //! Cost of placing one arm per frame at 640×480 (issue "the arm from the depth itself": the
 //! dense fit ≤ 3 ms per arm per frame on one core): the dense estimator tracking (previous
-//! frame available, the normal case), from scratch (first frame: several starts), and the rays
-//! estimator for comparison. The input is a rendered configuration-2 frame with RealSense
-//! noise, its depth aligned to colour, and the true 2-D keypoints.
+//! frame available, the normal case), from scratch (first frame: several starts), the torso
+//! surface every dense fit starts with, and the rays estimator for comparison. The input is a
+//! rendered configuration-2 frame with RealSense noise, its depth aligned to colour, and the
+//! true 2-D keypoints.
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use manipulens::arm::dense::torso::TorsoSurface;
 use manipulens::arm::dense::DenseEstimator;
 use manipulens::arm::rays::RaysEstimator;
 use manipulens::arm::{
@@ -87,6 +89,10 @@ fn arm_fit(c: &mut Criterion) {
                 .estimate(&input)
                 .expect("dense fit")
         })
+    });
+    // The torso's surface, part of each dense fit above.
+    g.bench_function("torso_surface", |b| {
+        b.iter(|| TorsoSurface::fit(&depth, &body).expect("torso"))
     });
     let mut rays = RaysEstimator::default();
     g.bench_function("rays", |b| b.iter(|| rays.estimate(&input).expect("rays")));

@@ -314,10 +314,26 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
     let c = |k: &str| intr[k].as_f64().unwrap();
     let (fx, fy, ppx, ppy, height) = (c("fx"), c("fy"), c("ppx"), c("ppy"), c("height"));
     let mut px_err: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
+    // EVAL_DUMP=file.jsonl: per frame, the placed and the true joints and angles, for analysis.
+    let mut dump = std::env::var_os("EVAL_DUMP")
+        .map(|p| std::io::BufWriter::new(std::fs::File::create(p).expect("EVAL_DUMP file")));
     for (i, f) in frames.iter().enumerate() {
         let Some(v) = per_frame.get(&(i as u64)) else {
             continue;
         };
+        if let Some(out) = dump.as_mut() {
+            use std::io::Write;
+            let k = &f["keypoints_3d_color_m"];
+            let row = serde_json::json!({
+                "frame": i,
+                "got": [&v["shoulder_camera_m"], &v["elbow_camera_m"], &v["wrist_camera_m"]],
+                "truth": [&k["RShoulder"], &k["RElbow"], &k["RWrist"]],
+                "truth_2d": [&f["keypoints_2d_color_px"]["RShoulder"], &f["keypoints_2d_color_px"]["RElbow"], &f["keypoints_2d_color_px"]["RWrist"]],
+                "q_got": (1..=4).map(|k| v[field::q_deg(k)].clone()).collect::<Vec<_>>(),
+                "q_true": (0..4).map(|k| f["q_right_rad"][k].as_f64().map(f64::to_degrees)).collect::<Vec<_>>(),
+            });
+            writeln!(out, "{row}").unwrap();
+        }
         for (name, gt_name) in [
             ("shoulder", "RShoulder"),
             ("elbow", "RElbow"),

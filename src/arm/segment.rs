@@ -132,7 +132,23 @@ fn inside(q: &[[f64; 2]; 4], p: [f64; 2]) -> bool {
 
 /// The torso's shrunk 2-D quadrilateral (shoulders, hips) and its median depth, when the
 /// hips and enough depth inside are visible.
-fn torso(depth: &DepthView, body: &Body25, opts: &SegmentOptions) -> Option<([[f64; 2]; 4], f64)> {
+fn torso(depth: &DepthView, body: &Body25, opts: &SegmentOptions) -> Option<(Quad, f64)> {
+    let (full, core) = torso_core(depth, body, opts.torso_shrink)?;
+    let mut zs: Vec<f64> = core.iter().map(|c| c[2]).collect();
+    if zs.len() < 8 {
+        return None;
+    }
+    zs.sort_by(f64::total_cmp);
+    Some((full, zs[zs.len() / 2]))
+}
+
+/// A quadrilateral in the image (pixels).
+pub type Quad = [[f64; 2]; 4];
+
+/// The torso's 2-D quadrilateral (shoulders, hips) and its core's depth pixels `[column, row,
+/// depth m]`: the quadrilateral shrunk towards its centre by `shrink` (its edges are where the
+/// arms hang), every other pixel in both directions.
+pub fn torso_core(depth: &DepthView, body: &Body25, shrink: f64) -> Option<(Quad, Vec<[f64; 3]>)> {
     let full = [
         px(body, Joint::RShoulder)?,
         px(body, Joint::LShoulder)?,
@@ -144,10 +160,7 @@ fn torso(depth: &DepthView, body: &Body25, opts: &SegmentOptions) -> Option<([[f
         .iter()
         .fold([0.0, 0.0], |s, p| [s[0] + p[0] / 4.0, s[1] + p[1] / 4.0]);
     for p in q.iter_mut() {
-        *p = [
-            p[0] + (c[0] - p[0]) * opts.torso_shrink,
-            p[1] + (c[1] - p[1]) * opts.torso_shrink,
-        ];
+        *p = [p[0] + (c[0] - p[0]) * shrink, p[1] + (c[1] - p[1]) * shrink];
     }
     let (x0, x1) = q
         .iter()
@@ -155,21 +168,17 @@ fn torso(depth: &DepthView, body: &Body25, opts: &SegmentOptions) -> Option<([[f
     let (y0, y1) = q
         .iter()
         .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p[1]), b.max(p[1])));
-    let mut zs = Vec::new();
+    let mut core = Vec::new();
     for y in (y0.ceil() as i64..=y1.floor() as i64).step_by(2) {
         for x in (x0.ceil() as i64..=x1.floor() as i64).step_by(2) {
             if inside(&q, [x as f64, y as f64]) {
                 if let Some(z) = depth.aligned.meters(x, y, &depth.window) {
-                    zs.push(z);
+                    core.push([x as f64, y as f64, z]);
                 }
             }
         }
     }
-    if zs.len() < 8 {
-        return None;
-    }
-    zs.sort_by(f64::total_cmp);
-    Some((full, zs[zs.len() / 2]))
+    Some((full, core))
 }
 
 /// The depth pixels of the `side` arm.

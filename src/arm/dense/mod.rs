@@ -7,7 +7,9 @@
 //! of those depth pixels, and lets the 2-D keypoints only guide it:
 //!
 //! 1. [`crate::arm::segment`] grows the arm's depth pixels from the 2-D skeleton, and
-//!    [`points`] drops the torso beside the shoulder and thins them;
+//!    [`points`] drops the torso beside the shoulder and thins them; [`torso`] fits the
+//!    torso's own surface, which takes the points of its flank that the arm's band also took
+//!    (the surface term lets each point go to whichever of the two explains it);
 //! 2. [`shape`] sizes the capsules from the subject's segment lengths, and [`calibrate`] from
 //!    the width of the arm's silhouette once the session has measured it;
 //! 3. [`model`] maps the parameters (shoulder centre, q1…q4, lengths, hand) to the joints;
@@ -32,6 +34,7 @@ pub mod model;
 pub mod points;
 pub mod shape;
 pub mod solver;
+pub mod torso;
 
 #[cfg(test)]
 mod tests;
@@ -47,6 +50,7 @@ use self::energy::{
 use self::model::{ArmPose, Params, TorsoAnchor, ELBOW, FORE, Q, SHOULDER, UPPER, WRIST};
 use self::shape::ArmShape;
 use self::solver::{solve, Solution, SolverOptions};
+use self::torso::TorsoSurface;
 use super::depth::surface_offset_m;
 use super::rays::RaysEstimator;
 use super::segment::{arm_points, ArmPoints, SegmentOptions};
@@ -67,6 +71,9 @@ pub struct DenseOptions {
     pub surface_sigma_m: f64,
     /// Surface and free-space terms: Cauchy scale (standard deviations).
     pub kernel: f64,
+    /// Surface term: how much better (squared standard deviations) the torso's surface must
+    /// explain a point to take it from the arm.
+    pub torso_prior: f64,
     /// Free space: samples per capsule.
     pub free_space_samples: usize,
     /// Free space: the margin (m) behind the model before a surface counts as seen past it.
@@ -103,6 +110,7 @@ impl Default for DenseOptions {
             min_points: 30,
             surface_sigma_m: 0.015,
             kernel: 2.0,
+            torso_prior: 1.0,
             free_space_samples: 6,
             free_space_margin_m: 0.03,
             free_space_sigma_m: 0.02,
@@ -119,6 +127,11 @@ impl Default for DenseOptions {
         }
     }
 }
+
+/// Within this many upper-arm radii of the shoulder's keypoint the points stay the arm's, even
+/// where the torso's surface would explain them: the shoulder's sphere and the deltoid beside
+/// it, which continue the chest without a depth edge.
+const SHOULDER_OWN_RADII: f64 = 2.0;
 
 /// The fitted joints of the previous frame.
 #[derive(Debug, Clone, Copy)]
@@ -169,14 +182,15 @@ impl DenseEstimator {
     }
 
     /// The fit of this frame's arm of `shape` to `points` (thinned arm points), from `starts`
-    /// (shoulder, elbow, wrist) and the previous frame's solution; `None` when no start could
-    /// be solved.
+    /// (shoulder, elbow, wrist) and the previous frame's solution, with the points the `torso`'s
+    /// surface explains better left to it; `None` when no start could be solved.
     pub fn fit(
         &self,
         input: &ArmInput,
         shape: &ArmShape,
         arm: &ArmPoints,
         points: &[Vector3<f64>],
+        torso: Option<&TorsoSurface>,
         starts: &[[Vector3<f64>; 3]],
     ) -> Option<Solution> {
         let o = &self.options;
@@ -187,11 +201,26 @@ impl DenseEstimator {
             side: input.side,
             up: input.up,
         };
-        let surface = Surface {
-            points: points.to_vec(),
-            sigma_m: o.surface_sigma_m,
-            kernel: o.kernel,
+        // Around the shoulder the deltoid continues the chest's surface: those points are the
+        // arm's depth there (the chest beside and above was dropped in `points`), not the torso's.
+        let own = SHOULDER_OWN_RADII * shape.upper_radius.0;
+        let gaps: Vec<f64> = match torso {
+            Some(t) => points
+                .iter()
+                .map(|p| match (p - lifted_shoulder).norm() < own {
+                    true => f64::INFINITY,
+                    false => t.gap(p),
+                })
+                .collect(),
+            None => Vec::new(),
         };
+        let surface = Surface::new(
+            points.to_vec(),
+            o.surface_sigma_m,
+            o.kernel,
+            &gaps,
+            o.torso_prior,
+        );
         let margin = (input.depth.intrinsics.fx as f64 * 0.15 / lifted_shoulder.z).ceil() as u32;
         let free = FreeSpace {
             depth: input.depth,
@@ -366,7 +395,9 @@ impl ArmEstimator for DenseEstimator {
             );
             return self.fallback(input, rays);
         }
-        let Some(solution) = self.fit(input, &shape, &arm, &points, &starts) else {
+        // The torso's own surface takes the flank beside the arm.
+        let torso = TorsoSurface::fit(input.depth, input.body);
+        let Some(solution) = self.fit(input, &shape, &arm, &points, torso.as_ref(), &starts) else {
             return self.fallback(input, rays);
         };
         let prior = ArmShape::of_lengths(input.upper_arm.m, input.forearm.m);

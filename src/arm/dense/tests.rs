@@ -171,11 +171,7 @@ fn check_jacobian(term: &dyn Term, x: &Params) {
 
 fn surface_of(data: &[u16]) -> Surface {
     let (_, points) = arm_pixels(data);
-    Surface {
-        points: points.into_iter().step_by(3).collect(),
-        sigma_m: 0.01,
-        kernel: 2.0,
-    }
+    Surface::new(points.into_iter().step_by(3).collect(), 0.01, 2.0, &[], 0.0)
 }
 
 #[test]
@@ -205,6 +201,79 @@ fn surface_term_recovers_the_pose_from_its_own_depth() {
             k + 1
         );
     }
+}
+
+/// The truth's depth with a flat torso (the front of a chest at 1.56 m, from `x = −0.13` m to
+/// the other side) where it is nearer than the arm and the wall.
+fn render_with_torso(x: &Params) -> Vec<u16> {
+    let intr = intrinsics();
+    let mut data = render(x);
+    for v in 0..H {
+        for u in 0..W {
+            let d = deproject_pixel_to_point(&intr, [u as f32, v as f32], 1.56);
+            let (tx, ty) = (d[0] as f64, d[1] as f64);
+            let z = &mut data[(v * W + u) as usize];
+            if (-0.13..0.15).contains(&tx) && (-0.25..0.30).contains(&ty) && *z > 1560 {
+                *z = 1560;
+            }
+        }
+    }
+    data
+}
+
+#[test]
+fn surface_term_leaves_the_torso_beside_the_arm_to_the_torso() {
+    let data = render_with_torso(&truth());
+    // What a segmentation band takes: the arm and a strip of the chest beside it (4 cm).
+    let (_, all) = arm_pixels(&data);
+    let chest = |p: &Vector3<f64>| (p.z - 1.56).abs() < 1e-3;
+    let points: Vec<Vector3<f64>> = all
+        .iter()
+        .copied()
+        .filter(|p| !chest(p) || p.x < -0.09)
+        .step_by(2)
+        .collect();
+    let strip = points.iter().filter(|p| chest(p)).count();
+    assert!(strip > 30, "{strip} chest points beside the arm");
+    // The torso's surface from its core (away from the arm).
+    let core: Vec<Vector3<f64>> = all
+        .iter()
+        .copied()
+        .filter(|p| chest(p) && p.x > -0.05)
+        .collect();
+    let torso = crate::arm::dense::torso::TorsoSurface::fit_points(&core, nalgebra::Vector2::x())
+        .expect("torso surface");
+    let gaps: Vec<f64> = points.iter().map(|p| torso.gap(p)).collect();
+    assert!(gaps.iter().filter(|g| g.abs() < 1e-3).count() >= strip);
+    let lengths = true_lengths(0.005);
+    let hold = ShoulderAnchor {
+        centre: Vector3::new(-0.18, -0.23, 1.6),
+        across_sigma_m: 0.01,
+        along_sigma_m: 0.05,
+    };
+    let fit = |gaps: &[f64]| {
+        let surface = Surface::new(points.clone(), 0.01, 2.0, gaps, 1.0);
+        solve_from(&[&surface, &lengths, &hold], &perturbed())
+    };
+    let with = fit(&gaps);
+    let without = fit(&[]);
+    let (e_with, e_without) = (
+        joint_error(&with.x, &truth()),
+        joint_error(&without.x, &truth()),
+    );
+    // The chest strip costs the true arm nothing once the torso can take it...
+    assert!(e_with < 0.01, "with the torso: joints {e_with:.3} m off");
+    // ... and without the torso it pulls the arm onto the chest.
+    assert!(
+        e_without > 2.0 * e_with.max(0.005),
+        "without the torso: {e_without:.3} m off"
+    );
+    // The capped points give the arm no pull: the Jacobian still matches finite differences
+    // away from the switch.
+    check_jacobian(
+        &Surface::new(points.clone(), 0.01, 2.0, &gaps, 1.0),
+        &truth(),
+    );
 }
 
 #[test]

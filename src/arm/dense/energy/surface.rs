@@ -6,6 +6,11 @@
 //! nearest axis point `c = (1 − t)·a + t·b`, so
 //! `∂d/∂x = −nᵀ((1 − t)·∂a/∂x + t·∂b/∂x) − (r_b − r_a)·∂t/∂x` with `n` the unit vector from `c`
 //! to the point (`t` minimises `|p − c|`, so it enters only through the taper).
+//!
+//! A point the torso's own surface ([`crate::arm::dense::torso`]) explains better goes to the
+//! torso: its cost is capped at the torso's (plus [`Surface::torso_prior`]), with no pull on
+//! the arm. So a strip of the flank beside the arm costs the true arm nothing, while an arm
+//! hanging against the torso keeps its points (it explains them as well as the torso does).
 
 use nalgebra::Vector3;
 
@@ -23,6 +28,33 @@ pub struct Surface {
     pub sigma_m: f64,
     /// The Cauchy kernel's scale (in standard deviations).
     pub kernel: f64,
+    /// Per point, the squared residual at which the torso explains it better (`∞`: no torso
+    /// surface, or none near the point); empty when there is no torso.
+    pub torso_caps: Vec<f64>,
+}
+
+impl Surface {
+    /// `points` of which `torso_gaps` (m, each point's depth behind the torso's surface; empty:
+    /// no torso) say how well the torso explains them; `torso_prior` (squared standard
+    /// deviations) is how much better the torso must explain a point to take it.
+    pub fn new(
+        points: Vec<Vector3<f64>>,
+        sigma_m: f64,
+        kernel: f64,
+        torso_gaps: &[f64],
+        torso_prior: f64,
+    ) -> Self {
+        let torso_caps = torso_gaps
+            .iter()
+            .map(|g| cauchy(g / sigma_m, kernel).0.powi(2) + torso_prior)
+            .collect();
+        Surface {
+            points,
+            sigma_m,
+            kernel,
+            torso_caps,
+        }
+    }
 }
 
 impl Term for Surface {
@@ -36,9 +68,15 @@ impl Term for Surface {
 
     fn evaluate(&self, pose: &ArmPose, shape: &ArmShape, out: &mut Residuals) {
         let capsules = shape.capsules();
-        for p in &self.points {
+        for (i, p) in self.points.iter().enumerate() {
             let near = shape.nearest(pose, p);
             let (v, dv) = cauchy(near.distance / self.sigma_m, self.kernel);
+            if let Some(&cap) = self.torso_caps.get(i) {
+                if v * v > cap {
+                    out.push(cap.sqrt(), || [0.0; NP]);
+                    continue;
+                }
+            }
             out.push(v, || {
                 let off = p - near.axis_point;
                 let len = off.norm();
