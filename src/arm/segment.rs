@@ -133,7 +133,7 @@ fn inside(q: &[[f64; 2]; 4], p: [f64; 2]) -> bool {
 /// The torso's shrunk 2-D quadrilateral (shoulders, hips) and its median depth, when the
 /// hips and enough depth inside are visible.
 fn torso(depth: &DepthView, body: &Body25, opts: &SegmentOptions) -> Option<(Quad, f64)> {
-    let (full, core) = torso_core(depth, body, opts.torso_shrink)?;
+    let (full, core) = torso_core(depth, body, opts.torso_shrink, 2)?;
     let mut zs: Vec<f64> = core.iter().map(|c| c[2]).collect();
     if zs.len() < 8 {
         return None;
@@ -147,8 +147,13 @@ pub type Quad = [[f64; 2]; 4];
 
 /// The torso's 2-D quadrilateral (shoulders, hips) and its core's depth pixels `[column, row,
 /// depth m]`: the quadrilateral shrunk towards its centre by `shrink` (its edges are where the
-/// arms hang), every other pixel in both directions.
-pub fn torso_core(depth: &DepthView, body: &Body25, shrink: f64) -> Option<(Quad, Vec<[f64; 3]>)> {
+/// arms hang), every `stride`-th pixel in both directions.
+pub fn torso_core(
+    depth: &DepthView,
+    body: &Body25,
+    shrink: f64,
+    stride: usize,
+) -> Option<(Quad, Vec<[f64; 3]>)> {
     let full = [
         px(body, Joint::RShoulder)?,
         px(body, Joint::LShoulder)?,
@@ -169,8 +174,8 @@ pub fn torso_core(depth: &DepthView, body: &Body25, shrink: f64) -> Option<(Quad
         .iter()
         .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p[1]), b.max(p[1])));
     let mut core = Vec::new();
-    for y in (y0.ceil() as i64..=y1.floor() as i64).step_by(2) {
-        for x in (x0.ceil() as i64..=x1.floor() as i64).step_by(2) {
+    for y in (y0.ceil() as i64..=y1.floor() as i64).step_by(stride.max(1)) {
+        for x in (x0.ceil() as i64..=x1.floor() as i64).step_by(stride.max(1)) {
             if inside(&q, [x as f64, y as f64]) {
                 if let Some(z) = depth.aligned.meters(x, y, &depth.window) {
                     core.push([x as f64, y as f64, z]);

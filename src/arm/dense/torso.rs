@@ -49,7 +49,10 @@ impl TorsoSurface {
     /// The surface of the torso in this frame, when the shoulders, the hips and enough depth
     /// between them are visible.
     pub fn fit(depth: &DepthView, body: &Body25) -> Option<Self> {
-        let (quad, core) = torso_core(depth, body, SHRINK)?;
+        // A few hundred points fix four coefficients: a pixel in four in each direction at
+        // 640×480 (a quarter of the segmentation's reads).
+        let stride = (depth.aligned.width as usize / 160).max(1);
+        let (quad, core) = torso_core(depth, body, SHRINK, stride)?;
         let points: Vec<Vector3<f64>> = core
             .iter()
             .map(|&[u, v, z]| Vector3::from(depth.deproject([u, v], z)))
