@@ -246,12 +246,20 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         input: bag.to_path_buf(),
         output: out.clone(),
         arms: vec![Side::Right],
-        // The paper's hours plus 12, the direction of the return strokes from hour 6.
+        // The paper's hours plus every stroke's own direction (12 for the return from hour 6,
+        // 10 and 2 for the returns from 4 and 8).
         assess: AssessOptions {
-            directions: [3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 12.0]
-                .iter()
-                .map(|&h| Direction::hour(h))
-                .collect(),
+            directions: {
+                let mut hours = vec![3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 12.0];
+                for s in gt["segments"].as_array().into_iter().flatten() {
+                    if let Some(h) = s["direction_hour"].as_f64() {
+                        if !hours.contains(&h) {
+                            hours.push(h);
+                        }
+                    }
+                }
+                hours.iter().map(|&h| Direction::hour(h)).collect()
+            },
             ..Default::default()
         },
         frames: None,
