@@ -6,9 +6,9 @@
 //! true 2-D keypoints.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use manipulens::arm::dense::torso::TorsoSurface;
 use manipulens::arm::dense::DenseEstimator;
 use manipulens::arm::rays::RaysEstimator;
+use manipulens::arm::torso::TorsoSurface;
 use manipulens::arm::{
     AlignedDepth, ArmEstimator, ArmInput, ArmJoints, DepthView, DepthWindow, Length, LengthSource,
 };

@@ -7,7 +7,9 @@
 //! (`EVAL_GT_ONLY=1`: only the ground-truth-2-D run, for quick iterations on the lifting;
 //! `EVAL_POSE_MODEL=model.onnx`: another BlazePose landmark model instead of the bundled one;
 //! `EVAL_ELBOW_SHIFT_PX=15`: the pose model's elbows moved 15 px towards their shoulders;
-//! `EVAL_ARM_FIT=rays`: the first arm estimator; `EVAL_SUBJECT_HEIGHT=1.70`: the height prior)
+//! `EVAL_ARM_FIT=rays`: the first arm estimator; `EVAL_SUBJECT_HEIGHT=1.70`: the height prior;
+//! `EVAL_UPPER_ARM=0.30`, `EVAL_FOREARM=0.26`: measured lengths). Each run's log stays at
+//! `$TMPDIR/eval-<capture>-<pose model>.mcap` for review (e.g. its `/tf` torso frames).
 
 use manipulens::record::field;
 use std::collections::BTreeMap;
@@ -241,7 +243,13 @@ fn error_budget(per_frame: &BTreeMap<u64, serde_json::Value>, gt: &serde_json::V
 }
 
 fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_json::Value) {
-    let out = std::env::temp_dir().join(format!("eval-{label}.mcap"));
+    // One log per capture and pose model (kept for review): several evaluations may run side
+    // by side.
+    let stem = bag
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("capture");
+    let out = std::env::temp_dir().join(format!("eval-{stem}-{label}.mcap"));
     let config = AssessConfig {
         input: bag.to_path_buf(),
         output: out.clone(),
@@ -275,7 +283,13 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
             height_m: std::env::var("EVAL_SUBJECT_HEIGHT")
                 .ok()
                 .and_then(|v| v.parse().ok()),
-            ..Default::default()
+            // EVAL_UPPER_ARM=0.30, EVAL_FOREARM=0.26: measured lengths (m).
+            upper_arm_m: std::env::var("EVAL_UPPER_ARM")
+                .ok()
+                .and_then(|v| v.parse().ok()),
+            forearm_m: std::env::var("EVAL_FOREARM")
+                .ok()
+                .and_then(|v| v.parse().ok()),
         },
         // EVAL_ARM_FIT=rays: the first method, for comparison.
         arm_fit: match std::env::var("EVAL_ARM_FIT").as_deref() {

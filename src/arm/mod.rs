@@ -1,7 +1,9 @@
 //! The arm stage: 2-D keypoints + depth → the 3-D shoulder, elbow and wrist of each arm.
 //!
-//! Every keypoint is first lifted from the depth around its pixel ([`depth`]). That is enough
-//! for the torso, but not for an arm whose forearm points at the camera: then the elbow's and
+//! Every keypoint is first lifted from the depth around its pixel ([`depth`]); the neck and the
+//! mid-hip, whose line tilts the torso frame, are then read from the torso's fitted surface
+//! ([`torso`]). That is enough for the torso, but not for an arm whose forearm points at the
+//! camera: then the elbow's and
 //! the wrist's pixels show the hand in front of them. An [`ArmEstimator`] places the arm's
 //! joints from what the camera saw, and says how it placed each one ([`DepthSource`]):
 //!
@@ -30,6 +32,7 @@ pub mod rays;
 pub mod segment;
 pub mod stage;
 pub mod subject;
+pub mod torso;
 
 pub use depth::{
     depth_at, lift_keypoint, surface_offset_m, AlignedDepth, DepthPixels, DepthWindow,

@@ -8,6 +8,7 @@ use super::depth::{lift_keypoint, AlignedDepth, DepthWindow};
 use super::given::GivenEstimator;
 use super::rays::RaysEstimator;
 use super::subject::SubjectPriors;
+use super::torso::TorsoSurface;
 use super::{
     ArmEstimate, ArmEstimator, ArmFailure, ArmInput, ArmJoints, ArmSubject, DepthSource,
     Keypoint3d, Length, Skeleton3d,
@@ -60,14 +61,20 @@ impl DepthView<'_> {
         [p[0] as f64, p[1] as f64, p[2] as f64]
     }
 
-    /// Every keypoint of `body` lifted from the depth around its pixel.
+    /// Every keypoint of `body` lifted from the depth around its pixel; the neck and the
+    /// mid-hip then put on the torso's line behind its fitted surface, where the torso's core
+    /// shows enough depth ([`TorsoSurface::place_torso_line`]).
     pub fn lift(&self, body: &Body25) -> Skeleton3d {
         let deproject = |px: [f64; 2], d: f64| self.deproject(px, d);
-        Skeleton3d::from_fn(|j| {
+        let mut skeleton = Skeleton3d::from_fn(|j| {
             let kp = &body[j];
             let px = kp.is_present().then_some([kp.x as f64, kp.y as f64]);
             lift_keypoint(j, px, &self.aligned, &deproject, &self.window)
-        })
+        });
+        if let Some(torso) = TorsoSurface::fit(self, body) {
+            torso.place_torso_line(&mut skeleton, self, body);
+        }
+        skeleton
     }
 }
 

@@ -7,7 +7,7 @@
 //! of those depth pixels, and lets the 2-D keypoints only guide it:
 //!
 //! 1. [`crate::arm::segment`] grows the arm's depth pixels from the 2-D skeleton, and
-//!    [`points`] drops the torso beside the shoulder and thins them; [`torso`] fits the
+//!    [`points`] drops the torso beside the shoulder and thins them; [`crate::arm::torso`] fits the
 //!    torso's own surface, which takes the points of its flank that the arm's band also took
 //!    (the surface term lets each point go to whichever of the two explains it);
 //! 2. [`shape`] sizes the capsules from the subject's segment lengths, and [`calibrate`] from
@@ -34,7 +34,6 @@ pub mod model;
 pub mod points;
 pub mod shape;
 pub mod solver;
-pub mod torso;
 
 #[cfg(test)]
 mod tests;
@@ -50,11 +49,11 @@ use self::energy::{
 use self::model::{ArmPose, Params, TorsoAnchor, ELBOW, FORE, Q, SHOULDER, UPPER, WRIST};
 use self::shape::ArmShape;
 use self::solver::{solve, Solution, SolverOptions};
-use self::torso::TorsoSurface;
 use super::depth::surface_offset_m;
 use super::rays::RaysEstimator;
 use super::segment::{arm_points, ArmPoints, SegmentOptions};
 use super::subject::LengthSource;
+use super::torso::TorsoSurface;
 use super::{ArmEstimate, ArmEstimator, ArmFailure, ArmInput, DepthSource, Keypoint3d, Length};
 
 /// The dense fit's noise model and settings.

@@ -241,7 +241,7 @@ fn surface_term_leaves_the_torso_beside_the_arm_to_the_torso() {
         .copied()
         .filter(|p| chest(p) && p.x > -0.05)
         .collect();
-    let torso = crate::arm::dense::torso::TorsoSurface::fit_points(&core, nalgebra::Vector2::x())
+    let torso = crate::arm::torso::TorsoSurface::fit_points(&core, nalgebra::Vector2::x())
         .expect("torso surface");
     let gaps: Vec<f64> = points.iter().map(|p| torso.gap(p)).collect();
     assert!(gaps.iter().filter(|g| g.abs() < 1e-3).count() >= strip);

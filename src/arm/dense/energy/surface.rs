@@ -7,7 +7,7 @@
 //! `∂d/∂x = −nᵀ((1 − t)·∂a/∂x + t·∂b/∂x) − (r_b − r_a)·∂t/∂x` with `n` the unit vector from `c`
 //! to the point (`t` minimises `|p − c|`, so it enters only through the taper).
 //!
-//! A point the torso's own surface ([`crate::arm::dense::torso`]) explains better goes to the
+//! A point the torso's own surface ([`crate::arm::torso`]) explains better goes to the
 //! torso: its cost is capped at the torso's (plus [`Surface::torso_prior`]), with no pull on
 //! the arm. So a strip of the flank beside the arm costs the true arm nothing, while an arm
 //! hanging against the torso keeps its points (it explains them as well as the torso does).

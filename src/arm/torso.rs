@@ -13,13 +13,26 @@
 //! — `z = a + b·x + c·y + d·l²`, `l` the offset across the body from the core's centre. Two
 //! least-squares rounds, the second without the first's outliers (a forearm in front of the
 //! chest, depth noise); the curvature is kept convex towards the camera and no sharper than a
-//! torso 20 cm across.
+//! torso 20 cm across. Before the first round, the core's pixels far in front of its median
+//! depth are set aside: an arm raised in front of the chest is nearer than the torso by more
+//! than the chest's relief, and covering a share of the core it would tilt a least-squares
+//! plane past what the second round's outlier test can undo.
+//!
+//! The same surface places the torso's own line ([`TorsoSurface::place_torso_line`]): the
+//! torso frame's z axis runs from the mid-hip to the neck (docs/CONVENTIONS.md), so its tilt
+//! towards the camera is the difference of those two points' depths over about 47 cm. Read at
+//! single pixels, those depths follow the pose model's 2-D errors — a neck keypoint 3 px
+//! high at 240 px reads the recessed throat instead of the chest, and the flexion q2 of every
+//! arm moves by the torso's tilt error (2.6° on the developer mannequin's human-mesh subject).
+//! The fitted surface varies smoothly under the keypoints instead, and the two joint centres
+//! are put the same distance behind it: the torso as a slab whose joint line (the shoulders'
+//! and the hips' centres) runs parallel to its front.
 
 use nalgebra::{Matrix4, Vector2, Vector3, Vector4};
 
 use crate::arm::segment::torso_core;
-use crate::arm::DepthView;
-use crate::pose::Body25;
+use crate::arm::{DepthSource, DepthView, Skeleton3d};
+use crate::pose::{Body25, Joint};
 
 /// Core pixels needed for a fit.
 const MIN_POINTS: usize = 30;
@@ -31,6 +44,13 @@ const MAX_CURVATURE: f64 = 5.0;
 const OUTLIER_SIGMAS: f64 = 3.0;
 /// ... but never below this (m): the core is smooth and the depth quantised.
 const MIN_OUTLIER_M: f64 = 0.01;
+/// Core pixels nearer than the core's median depth by more than this (m) are not the torso's
+/// front (the chest's relief over the core is a few centimetres): an arm in front of it.
+const IN_FRONT_M: f64 = 0.08;
+/// The joint centres of the torso's line (neck, mid-hip) behind its front surface (m): the
+/// neck's typical offset ([`crate::arm::depth::surface_offset_m`]), used for both ends so that
+/// the line runs parallel to the surface.
+pub const LINE_DEPTH_M: f64 = 0.05;
 
 /// The fitted torso surface, in the colour camera frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -78,7 +98,13 @@ impl TorsoSurface {
             across,
             inliers: points.len(),
         };
-        let mut keep = vec![true; points.len()];
+        let mut depths: Vec<f64> = points.iter().map(|p| p.z).collect();
+        depths.sort_by(f64::total_cmp);
+        let front = depths[depths.len() / 2] - IN_FRONT_M;
+        let mut keep: Vec<bool> = points.iter().map(|p| p.z >= front).collect();
+        if keep.iter().filter(|k| **k).count() < MIN_POINTS {
+            return None;
+        }
         for round in 0..2 {
             surface.coefficients = surface.least_squares(points, &keep)?;
             if round == 0 {
@@ -147,6 +173,43 @@ impl TorsoSurface {
     /// How far `p` lies behind the surface (m; negative in front of it).
     pub fn gap(&self, p: &Vector3<f64>) -> f64 {
         p.z - self.depth_at(p)
+    }
+
+    /// Where the viewing ray along unit `ray` (camera frame) meets the surface; `None` when it
+    /// does not (a ray nearly parallel to it).
+    pub fn intersect(&self, ray: &Vector3<f64>) -> Option<Vector3<f64>> {
+        if ray.z <= 1e-6 {
+            return None;
+        }
+        // z = f(x, y) with gentle slopes: fixed-point steps along the ray converge in a few.
+        let mut p = ray * (self.coefficients[0] / ray.z);
+        for _ in 0..20 {
+            let next = ray * (self.depth_at(&p) / ray.z);
+            let moved = (next - p).norm();
+            p = next;
+            if moved < 1e-9 {
+                break;
+            }
+        }
+        (p.z > 0.0 && p.iter().all(|v| v.is_finite())).then_some(p)
+    }
+
+    /// Moves the skeleton's measured neck and mid-hip onto the torso's line: along their own
+    /// viewing rays to [`LINE_DEPTH_M`] behind the surface. The 2-D keypoints keep their pixels;
+    /// only how deep the two points lie changes. Points without depth, or whose rays miss the
+    /// surface, keep what the lifting gave them.
+    pub fn place_torso_line(&self, skeleton: &mut Skeleton3d, view: &DepthView, body: &Body25) {
+        for joint in [Joint::Neck, Joint::MidHip] {
+            let k = &body[joint];
+            if !k.is_present() || skeleton[joint].source != DepthSource::Measured {
+                continue;
+            }
+            let ray = view.ray([k.x as f64, k.y as f64]);
+            if let Some(front) = self.intersect(&ray) {
+                let p = front + ray * LINE_DEPTH_M;
+                skeleton[joint].position = Some([p.x, p.y, p.z]);
+            }
+        }
     }
 }
 
@@ -238,5 +301,115 @@ mod tests {
         assert_eq!(s.coefficients[3], 0.0);
         // Too few points: no surface.
         assert!(TorsoSurface::fit_points(&pts[..10], Vector2::x()).is_none());
+    }
+
+    /// A torso keypoint set on a 200×160 image: shoulders, hips, neck and mid-hip.
+    fn torso_body() -> Body25 {
+        use crate::pose::Keypoint;
+        let mut body = Body25::default();
+        for (j, x, y) in [
+            (Joint::RShoulder, 70.0, 30.0),
+            (Joint::LShoulder, 130.0, 30.0),
+            (Joint::LHip, 120.0, 135.0),
+            (Joint::RHip, 80.0, 135.0),
+            (Joint::Neck, 100.0, 30.0),
+            (Joint::MidHip, 100.0, 135.0),
+        ] {
+            body.keypoints[j as usize] = Keypoint::new(x, y, 0.9);
+        }
+        body
+    }
+
+    /// Depth (mm) of the plane `z = a + c·y` seen through `intr`, per pixel.
+    fn tilted_plane(intr: &crate::camera::Intrinsics, a: f64, c: f64) -> Vec<u16> {
+        let (w, h) = (intr.width as usize, intr.height as usize);
+        let mut d = vec![0u16; w * h];
+        for v in 0..h {
+            for u in 0..w {
+                // The ray through (u, v) at unit depth is (xn, yn, 1): z = a + c·yn·z.
+                let yn = (v as f64 - intr.ppy as f64) / intr.fy as f64;
+                d[v * w + u] = (1000.0 * a / (1.0 - c * yn)).round() as u16;
+            }
+        }
+        d
+    }
+
+    #[test]
+    fn an_arm_in_front_of_a_third_of_the_core_does_not_tilt_the_surface() {
+        // A chest tilted 10° (top nearer), the upper right third of the core covered by an arm
+        // 30 cm in front: the surface is the chest's.
+        let truth = [1.8, 0.0, 0.176, 0.0];
+        let mut pts = grid(truth);
+        let (covered, total) = (
+            pts.iter().filter(|p| p.x < 0.0 && p.y < 0.05).count(),
+            pts.len(),
+        );
+        assert!(covered * 4 > total, "{covered} of {total}");
+        for p in pts.iter_mut().filter(|p| p.x < 0.0 && p.y < 0.05) {
+            p.z -= 0.30;
+        }
+        let s = TorsoSurface::fit_points(&pts, Vector2::x()).unwrap();
+        for p in grid(truth) {
+            assert!((s.depth_at(&p) - p.z).abs() < 1e-6, "{s:?}");
+        }
+        assert_eq!(s.inliers, total - covered, "{s:?}");
+    }
+
+    #[test]
+    fn a_ray_meets_the_surface_where_the_closed_form_says() {
+        let s = TorsoSurface {
+            coefficients: [1.6, 0.1, 0.2, 3.0],
+            centre: Vector2::new(0.02, -0.05),
+            across: Vector2::x(),
+            inliers: 100,
+        };
+        for ray in [
+            Vector3::new(0.0, 0.0, 1.0),
+            Vector3::new(0.1, -0.2, 1.0).normalize(),
+            Vector3::new(-0.15, 0.25, 1.0).normalize(),
+        ] {
+            let p = s.intersect(&ray).unwrap();
+            assert!((p.normalize() - ray).norm() < 1e-9, "{p} not on {ray}");
+            assert!(
+                s.gap(&p).abs() < 1e-7,
+                "{p} off the surface by {}",
+                s.gap(&p)
+            );
+        }
+        // A ray that never reaches the camera's front.
+        assert!(s.intersect(&Vector3::new(1.0, 0.0, 0.0)).is_none());
+    }
+
+    #[test]
+    fn the_torso_line_follows_the_surface_not_a_recess_under_the_neck_keypoint() {
+        use crate::camera::Intrinsics;
+        let intr = Intrinsics::pinhole(200, 160, 190.0);
+        let (a, c) = (1.7, 0.2);
+        let mut depth = tilted_plane(&intr, a, c);
+        // A 4 cm recess (the throat) in a 9×9 window around the neck keypoint.
+        for v in 26..=34 {
+            for u in 96..=104 {
+                depth[v * 200 + u] += 40;
+            }
+        }
+        let view = DepthView::whole(200, 160, &depth, intr);
+        let body = torso_body();
+        let skeleton = view.lift(&body);
+        for joint in [Joint::Neck, Joint::MidHip] {
+            let k = &body[joint];
+            let ray = view.ray([k.x as f64, k.y as f64]);
+            // z = a + c·y on the ray t·u: t = a / (u_z − c·u_y); then LINE_DEPTH_M further.
+            let t = a / (ray.z - c * ray.y);
+            let want = ray * (t + LINE_DEPTH_M);
+            let got = skeleton[joint].vector().unwrap();
+            assert!((got - want).norm() < 0.004, "{joint:?}: {got} vs {want}");
+        }
+        // The neck–mid-hip line runs parallel to the plane: its tilt is the plane's, where the
+        // neck's own pixels would have tilted it by the recess.
+        let z_b = (skeleton[Joint::Neck].vector().unwrap()
+            - skeleton[Joint::MidHip].vector().unwrap())
+        .normalize();
+        let along_plane = Vector3::new(0.0, -1.0, -c).normalize();
+        assert!(z_b.angle(&along_plane).to_degrees() < 0.5, "{z_b}");
     }
 }
