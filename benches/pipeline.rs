@@ -151,6 +151,7 @@ fn main() {
         },
         causal: false,
         write_json: None,
+        live: None,
     };
     let n = frames.len() as f64;
     for round in 1..=rounds {

@@ -299,6 +299,7 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         // EVAL_CAUSAL=1: frame-by-frame results, no smoothing over the recording.
         causal: std::env::var_os("EVAL_CAUSAL").is_some(),
         write_json: None,
+        live: None,
     };
     let summary =
         pipeline::run_assess(&config, pose, &StopFlag::default(), &mut |_| {}).expect("assess");

@@ -51,6 +51,14 @@ impl Progress {
     }
 }
 
+impl Progress {
+    /// The terminal line of a live run: frames so far, the recent rate and the latency from
+    /// a frame's arrival to the end of its pose inference (fixed width, no newline).
+    pub fn live_line(frames: u64, fps: f64, latency_ms: f64) -> String {
+        format!("  live  frame {frames}  {fps:.1} frames/s  latency {latency_ms:.0} ms   ")
+    }
+}
+
 fn clock(seconds: f64) -> String {
     let s = seconds.round() as u64;
     if s >= 3600 {

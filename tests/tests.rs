@@ -25,6 +25,7 @@ mod report;
 mod smoke;
 mod source_faults;
 mod source_image_folder;
+mod source_librealsense;
 mod source_mutation;
 mod source_realsense;
 mod source_ros2_driver;

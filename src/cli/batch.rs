@@ -32,6 +32,9 @@ pub const EXIT_INTERRUPTED: u8 = 130;
 
 /// Whether these `assess` arguments make a batch rather than a single run.
 pub(super) fn is_batch(args: &AssessArgs) -> bool {
+    if args.live.is_some() {
+        return false;
+    }
     args.captures.len() > 1
         || args.recursive
         || args.jobs.is_some()

@@ -29,6 +29,7 @@ use manipulens::simulate::chain::{assess_chain, CoreWeighting};
 use manipulens::simulate::{heatmap, planar};
 use manipulens::sink::layout;
 use manipulens::source;
+use manipulens::source::librealsense::{self, LiveSpec};
 
 mod batch;
 mod synth;
@@ -52,7 +53,7 @@ pub struct Cli {
 enum Command {
     /// Assess a recorded capture: pose → 3-D keypoints → joint angles → r, l, δr, δl per
     /// direction, logged to MCAP for Foxglove.
-    Assess(AssessArgs),
+    Assess(Box<AssessArgs>),
     /// Show what a capture holds: format, device, streams, calibration, frame counts, drops.
     Inspect(InspectArgs),
     /// Run a pose backend on images (files or folders): OpenPose-format keypoint JSON and an
@@ -75,6 +76,16 @@ enum Command {
     /// image with keypoints, 3-D scene, plots of r and l per direction and of q1…q4, frame
     /// status.
     Layout(LayoutArgs),
+    /// List the connected RealSense cameras (name, serial, firmware, USB type), through
+    /// librealsense (see the README for installing it).
+    Devices(DevicesArgs),
+}
+
+#[derive(Args)]
+struct DevicesArgs {
+    /// Print the list as JSON.
+    #[arg(long)]
+    json: bool,
 }
 
 /// CLI mirrors of the library's option enums (the library does not depend on clap); each
@@ -379,8 +390,34 @@ struct AssessArgs {
     /// folders of them. One capture file with `-o FILE.mcap` is a single run; several inputs,
     /// a folder of captures or any batch option make a batch into the folder `-o DIR` (one
     /// log per capture, `index.json`, `compare.html`).
-    #[arg(required = true, value_name = "CAPTURE")]
+    #[arg(required_unless_present = "live", value_name = "CAPTURE")]
     captures: Vec<PathBuf>,
+    /// Assess a connected RealSense camera live, through librealsense: the first camera, or
+    /// the one with this serial number (`manipulens devices` lists them). The run is causal;
+    /// frames the pipeline cannot keep up with are dropped at the camera, counted and logged.
+    /// For tests only, `software:CAPTURE` plays a recording into a librealsense software
+    /// device standing in for a camera (at its recorded rate; in lock step with the pipeline
+    /// when MANIPULENS_SOFTWARE_LOCKSTEP=1).
+    #[arg(long, value_name = "SERIAL", num_args = 0..=1, default_missing_value = "",
+        conflicts_with_all = ["captures", "via_sdk"])]
+    live: Option<String>,
+    /// Read the capture by librealsense's own playback instead of this crate's readers
+    /// (not in real time: every frame; the run is causal).
+    #[arg(long)]
+    via_sdk: bool,
+    /// `--live`: colour and depth width.
+    #[arg(long, default_value_t = 640, requires = "live")]
+    width: u32,
+    /// `--live`: colour and depth height.
+    #[arg(long, default_value_t = 480, requires = "live")]
+    height: u32,
+    /// `--live`: frames per second.
+    #[arg(long, default_value_t = 30, requires = "live")]
+    fps: u32,
+    /// `--live`: also record the session with librealsense's own recorder (a `.bag` as the
+    /// SDK writes it); Ctrl-C ends the recording and the log cleanly.
+    #[arg(long, value_name = "FILE.bag", requires = "live")]
+    record: Option<PathBuf>,
     /// Output MCAP file (default session.mcap); for a batch, the output folder.
     #[arg(short, long)]
     output: Option<PathBuf>,
@@ -720,12 +757,13 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Simulate(Simulate::Planar(args)) => simulate_planar(args),
         Command::Simulate(Simulate::Chain(args)) => simulate_chain(args),
         Command::Inspect(args) => inspect(args),
-        Command::Assess(args) => assess(args),
+        Command::Assess(args) => assess(*args),
         Command::Pose(args) => pose(args),
         Command::Experiment(args) => experiment(args),
         Command::Report(args) => report(args),
         Command::Synth(args) => cli_synth::run(args),
         Command::Layout(args) => layout(args),
+        Command::Devices(args) => devices(args),
     }
 }
 
@@ -953,9 +991,13 @@ fn assess_config(args: &AssessArgs, pose_backend: String) -> Result<AssessConfig
         bail!("--subject-mass is for --weighting mobility");
     }
     let mobility = args.mobility.subject(args.subject_height)?;
+    let live = live_spec(args)?;
     Ok(AssessConfig {
         subject,
-        input: args.captures[0].clone(),
+        input: match &live {
+            Some(spec) => spec.display_path(),
+            None => args.captures[0].clone(),
+        },
         output: args
             .output
             .clone()
@@ -976,9 +1018,68 @@ fn assess_config(args: &AssessArgs, pose_backend: String) -> Result<AssessConfig
         pose_backend,
         smoothing,
         arm_fit: args.arm_fit.into(),
-        causal: args.causal,
+        // A live source has no future frames to smooth with.
+        causal: args.causal || live.is_some(),
         write_json: args.write_json.clone(),
+        live,
     })
+}
+
+/// What `--live` / `--via-sdk` ask for.
+fn live_spec(args: &AssessArgs) -> Result<Option<LiveSpec>> {
+    if args.via_sdk {
+        return Ok(Some(LiveSpec::Playback(args.captures[0].clone())));
+    }
+    let Some(live) = &args.live else {
+        return Ok(None);
+    };
+    if let Some(path) = live.strip_prefix(librealsense::SOFTWARE_PREFIX) {
+        if args.record.is_some() {
+            bail!("--record needs a camera (the SDK records a device, not the test device)");
+        }
+        return Ok(Some(LiveSpec::Software {
+            path: PathBuf::from(path),
+            lockstep: std::env::var(librealsense::LOCKSTEP_ENV).is_ok_and(|v| v == "1"),
+        }));
+    }
+    if args.width == 0 || args.height == 0 || args.fps == 0 {
+        bail!("--width, --height and --fps must be positive");
+    }
+    Ok(Some(LiveSpec::Device {
+        serial: (!live.is_empty()).then(|| live.clone()),
+        width: args.width,
+        height: args.height,
+        fps: args.fps,
+        record: args.record.clone(),
+    }))
+}
+
+/// `manipulens devices`.
+fn devices(args: DevicesArgs) -> Result<()> {
+    let list = librealsense::list_devices()?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&list)?);
+        return Ok(());
+    }
+    if list.is_empty() {
+        println!("no RealSense camera connected (librealsense found none)");
+        return Ok(());
+    }
+    for d in &list {
+        println!(
+            "{}  serial {}  firmware {}  USB {}{}",
+            d.name,
+            d.serial,
+            d.firmware,
+            if d.usb_type.is_empty() {
+                "?"
+            } else {
+                &d.usb_type
+            },
+            if d.imu { "  IMU" } else { "" }
+        );
+    }
+    Ok(())
 }
 
 /// The progress line: redrawn on a terminal twice a second, else logged every 10 s.
@@ -986,8 +1087,27 @@ fn progress_printer() -> impl FnMut(RunProgress) {
     let is_tty = std::io::stderr().is_terminal();
     let every_s = if is_tty { 0.5 } else { 10.0 };
     let mut last = Instant::now();
+    let mut last_frames = 0;
     move |p: RunProgress| {
-        if last.elapsed().as_secs_f64() <= every_s {
+        let since = last.elapsed().as_secs_f64();
+        if since <= every_s {
+            return;
+        }
+        if let Some(latency) = p.latency_ms {
+            // Live: the rate since the last line, and how far behind the camera the pose is.
+            let fps = (p.frames - last_frames) as f64 / since;
+            last_frames = p.frames;
+            if is_tty {
+                eprint!("\r{}", Progress::live_line(p.frames, fps, latency));
+            } else {
+                info!(
+                    frames = p.frames,
+                    fps = format!("{fps:.1}"),
+                    latency_ms = format!("{latency:.0}"),
+                    "live"
+                );
+            }
+            last = Instant::now();
             return;
         }
         let fps = p.frames as f64 / p.elapsed_s;
@@ -1009,6 +1129,9 @@ fn progress_printer() -> impl FnMut(RunProgress) {
 
 fn assess(args: AssessArgs) -> Result<()> {
     if cli_batch::is_batch(&args) {
+        if args.via_sdk {
+            bail!("--via-sdk reads one capture file");
+        }
         return cli_batch::run(args);
     }
     // Options first: a mistake in them is reported before a model is loaded.
@@ -1073,7 +1196,19 @@ fn assess(args: AssessArgs) -> Result<()> {
             println!("{line}");
         }
     }
-    if summary.interrupted {
+    let camera = matches!(config.live, Some(LiveSpec::Device { .. }));
+    if summary.interrupted && camera {
+        // Ctrl-C is how a live session ends: the log (and any recording) is finished.
+        eprintln!(
+            "stopped after {} frames; the log {} is finished{}",
+            summary.frames_in,
+            config.output.display(),
+            args.record
+                .as_ref()
+                .map(|r| format!(", and the recording {}", r.display()))
+                .unwrap_or_default()
+        );
+    } else if summary.interrupted {
         bail!(
             "interrupted after {} frames; the log {} is finished and holds all of them",
             summary.frames_in,

@@ -246,6 +246,7 @@ pub fn run_capture(
         arm_fit: Default::default(),
         causal: false,
         write_json: None,
+        live: None,
     };
     let summary = pipeline::run_assess(&config, pose.as_mut(), &StopFlag::default(), &mut |_| {})
         .map_err(ExperimentError::Assess)?;

@@ -415,6 +415,7 @@ mod tests {
             arm_fit: Default::default(),
             causal: false,
             write_json: None,
+            live: None,
         }
     }
 
@@ -441,6 +442,7 @@ mod tests {
             accel: Vec::new(),
             gyro: Vec::new(),
             pixels: true,
+            arrived: None,
         }
     }
 

@@ -33,6 +33,7 @@ use crate::sink::keypoints_json::{KeypointJsonSink, Sinks};
 use crate::sink::{
     ArmLengths, McapSink, McapSinkOptions, SessionEnd, SessionSink, SessionStart, SinkError,
 };
+use crate::source::librealsense::LiveSpec;
 use crate::source::{self, PairingStats, RgbdFrame, SourceError};
 use crate::world_up::NoAccelerometer;
 
@@ -116,6 +117,10 @@ pub struct AssessConfig {
     /// ([`crate::sink::keypoints_json`]).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub write_json: Option<PathBuf>,
+    /// Read from librealsense instead of the file readers (a camera, an SDK playback of
+    /// `input`, or the test device); the run is then causal.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub live: Option<LiveSpec>,
 }
 
 /// Set from a signal handler to stop reading and finish the log.
@@ -142,6 +147,8 @@ pub struct RunProgress {
     pub elapsed_s: f64,
     /// Share of the input read (NaN when the format cannot tell).
     pub share: f64,
+    /// Live sources: from the frame's arrival to the end of its pose inference (ms).
+    pub latency_ms: Option<f64>,
 }
 
 /// Frames between two flushes of the log (a killed run loses at most these).
@@ -177,7 +184,10 @@ pub fn run_assess(
         .validate()
         .map_err(|e| PipelineError::Config(e.to_string()))?;
     let started = Instant::now();
-    let mut src = source::open(&config.input)?;
+    let mut src: Box<dyn source::Source> = match &config.live {
+        Some(spec) => Box::new(spec.open()?),
+        None => source::open(&config.input)?,
+    };
     let calib = src.calibration().clone();
     if let Some((start, end)) = config.frames {
         // Frames outside the range are only accounted for: read, not decoded.
@@ -185,13 +195,17 @@ pub fn run_assess(
     }
     // The input's SHA-256 for the log: hashed by the reader as it reads where the source can,
     // else by a thread of its own in a second pass over the file.
-    let hasher = if src.hash_input() {
+    let camera = matches!(config.live, Some(LiveSpec::Device { .. }));
+    let hasher = if camera || src.hash_input() {
         None
     } else {
         let hash_input = config.input.clone();
         Some(spawn("hash", move || file_sha256(&hash_input))?)
     };
-    let (frames, share, reader) = start_reader(src, stop.clone())?;
+    // A live source keeps only its newest frames: the reader hands each on as the pose model
+    // takes it instead of reading ahead, so frames wait (and are dropped) at the source.
+    let read_ahead = if config.live.is_some() { 0 } else { 4 };
+    let (frames, share, reader) = start_reader(src, stop.clone(), read_ahead)?;
     let sink = open_sink(config, &calib)?;
     let (out_tx, out_rx) = mpsc::sync_channel::<(RgbdFrame, FrameRecord)>(8);
     let writer = spawn("writer", move || write_all(sink, out_rx))?;
@@ -227,6 +241,7 @@ pub fn run_assess(
         (Some(Ok(h)), _) => h,
         (Some(Err(e)), _) => format!("unavailable: {e}"),
         (None, Some(thread)) => hash_or_why(thread),
+        (None, None) if camera => "unavailable: a live camera".into(),
         (None, None) => "unavailable: the source stopped hashing".into(),
     };
     let end = session_end(config, &stages, fed, stop, input_sha256);
@@ -348,6 +363,7 @@ impl Feed<'_> {
             };
             fed.frames_in += 1;
             let detection = pose.detect(&frame)?;
+            let latency_ms = frame.arrived.map(|t| t.elapsed().as_secs_f64() * 1e3);
             if detections.send((frame, detection)).is_err() {
                 break;
             }
@@ -355,6 +371,7 @@ impl Feed<'_> {
                 frames: fed.frames_in,
                 elapsed_s: self.started.elapsed().as_secs_f64(),
                 share: f64::from_bits(self.share.load(Ordering::Relaxed)),
+                latency_ms,
             });
             if self.stop.is_set() {
                 break;
@@ -375,8 +392,9 @@ type ReaderEnd = (PairingStats, Option<std::io::Result<String>>);
 fn start_reader(
     mut src: Box<dyn source::Source>,
     stop: StopFlag,
+    read_ahead: usize,
 ) -> Result<(FrameReceiver, Arc<AtomicU64>, JoinHandle<ReaderEnd>), PipelineError> {
-    let (tx, rx) = mpsc::sync_channel(4);
+    let (tx, rx) = mpsc::sync_channel(read_ahead);
     let share = Arc::new(AtomicU64::new(f64::NAN.to_bits()));
     let reader_share = share.clone();
     let handle = spawn("reader", move || {

@@ -85,6 +85,9 @@ pub struct Faults {
     pub range: FaultRange,
     /// Map crop landmarks back as if the crop were the whole image (ignoring the ROI).
     pub ignore_roi_in_back_mapping: bool,
+    /// A pose model slower than the camera: each frame takes this much longer (ms), for the
+    /// live source's back-pressure tests.
+    pub delay_ms: u64,
 }
 
 /// Input value range used under fault injection.
@@ -342,7 +345,7 @@ impl BlazePose {
         #[cfg(feature = "fault-injection")]
         {
             let f = self.config.faults;
-            if f != Faults::default() {
+            if (Faults { delay_ms: 0, ..f }) != Faults::default() {
                 for (px, out) in bytes.chunks_exact(3).zip(self.input.chunks_exact_mut(3)) {
                     let (r, g, b) = if f.swap_rb {
                         (px[2], px[1], px[0])
@@ -461,6 +464,12 @@ impl PoseModel for BlazePose {
     }
 
     fn estimate(&mut self, frame: RgbImage<'_>) -> Result<Vec<Person>, PoseError> {
+        #[cfg(feature = "fault-injection")]
+        if self.config.faults.delay_ms > 0 {
+            std::thread::sleep(std::time::Duration::from_millis(
+                self.config.faults.delay_ms,
+            ));
+        }
         let size = (frame.width(), frame.height());
         let mat =
             Mat::new_rows_cols_with_bytes::<Vec3b>(size.1 as i32, size.0 as i32, frame.data())?;

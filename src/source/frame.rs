@@ -123,6 +123,8 @@ pub struct RgbdFrame {
     /// False for a frame the source only accounts for (see [`super::Source::decode_only`]):
     /// its images keep their size and depth scale but hold no pixels.
     pub pixels: bool,
+    /// When a live source received it (for the latency); `None` for recordings.
+    pub arrived: Option<std::time::Instant>,
 }
 
 impl RgbdFrame {
@@ -152,6 +154,7 @@ impl RgbdFrame {
             color: color.item,
             depth: depth.item,
             calibration: Arc::clone(calibration),
+            arrived: None,
         }
     }
 }

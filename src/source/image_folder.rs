@@ -601,6 +601,7 @@ impl Source for ImageFolder {
                 accel: Vec::new(),
                 gyro: Vec::new(),
                 pixels,
+                arrived: None,
             };
             self.next_index += 1;
             return Ok(Some(frame));

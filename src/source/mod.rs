@@ -14,6 +14,7 @@
 //! (RealSense topic layout → frames), [`rosbag2`] (SDK ≥ 2.58.1 `.db3` recordings, with
 //! [`cdr`] for ROS 2 message decoding and [`pngdec`] for their PNG images), [`ros2_driver`]
 //! (realsense-ros bags in sqlite or MCAP storage), [`lz4frame`] (LZ4 frames of bag chunks), [`pixels`] (encodings → RGB8 / raw depth), [`pairing`],
+//! [`librealsense`] (live cameras and SDK playback through librealsense, loaded at run time),
 //! [`image_folder`] (PNG/JPEG + depth PNG folders with a calibration TOML), [`fuzzing`]
 //! (byte-slice entry points for the fuzz target), [`frame`] (output types), [`inspect`] (capture summary for `manipulens inspect`), [`digest`]
 //! (the input's SHA-256, also of an image folder).
@@ -25,6 +26,7 @@ pub mod frame;
 pub mod fuzzing;
 pub mod image_folder;
 pub mod inspect;
+pub mod librealsense;
 pub mod lz4frame;
 pub mod pairing;
 pub mod pixels;
@@ -115,6 +117,14 @@ pub enum SourceError {
         topic: String,
         /// What is wrong.
         reason: String,
+    },
+    /// librealsense is missing or failed (live cameras, SDK playback).
+    #[error("{path}")]
+    RealSense {
+        /// The camera or file.
+        path: PathBuf,
+        /// Cause.
+        source: librealsense::RealSenseError,
     },
     /// Calibration is missing or inconsistent.
     #[error("{path}: calibration: {what}")]

@@ -35,6 +35,13 @@ pub struct PairingStats {
     pub depth: StreamCounts,
     /// Pairing tolerance in ms (half the slower stream's frame period).
     pub tolerance_ms: f64,
+    /// Live sources: pairs dropped at the source because the pipeline was behind.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub backpressure_dropped: u64,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 /// A frame waiting to be paired.

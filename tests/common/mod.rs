@@ -30,8 +30,14 @@ pub const SAMPLE: &str = concat!(
 /// Runs the `manipulens` binary with `args` and asserts that it succeeded (its stderr in the
 /// failure message).
 pub fn manipulens_ok(args: &[&str]) -> std::process::Output {
+    manipulens_ok_with(args, &[])
+}
+
+/// [`manipulens_ok`] with these environment variables set.
+pub fn manipulens_ok_with(args: &[&str], envs: &[(&str, &str)]) -> std::process::Output {
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_manipulens"))
         .args(args)
+        .envs(envs.iter().copied())
         .output()
         .unwrap();
     assert!(
