@@ -84,6 +84,12 @@ mod tests {
     }
 
     #[test]
+    fn the_live_line_shows_rate_and_latency() {
+        let line = Progress::live_line(42, 29.96, 187.4);
+        assert_eq!(line.trim(), "live  frame 42  30.0 frames/s  latency 187 ms");
+    }
+
+    #[test]
     fn unknown_share_says_so() {
         for share in [f64::NAN, -0.1, 1.5] {
             let p = Progress::new(share, 5.0);

@@ -94,9 +94,15 @@ fn sdk_playback_gives_the_readers_frames_bit_for_bit() {
                 })
                 .collect()
         };
-        // The SDK's pipeline may leave out the first frameset (its syncer), nothing else.
+        // The SDK's pipeline leaves out the first frameset (its syncer starting; on a loaded
+        // machine seen to be the first two of the IMU capture), nothing after its first.
+        let first = sdk.first().map_or(u64::MAX, |f| f.color_frame_number);
+        let skipped = ours
+            .iter()
+            .take_while(|f| f.color_frame_number < first)
+            .count();
         assert!(
-            sdk.len() + 1 >= ours.len() && sdk.len() <= ours.len(),
+            skipped <= 2 && sdk.len() == ours.len() - skipped,
             "{name}: {} SDK frames, {} read\nSDK {:?}\nours {:?}",
             sdk.len(),
             ours.len(),
@@ -408,4 +414,42 @@ fn devices_lists_what_the_sdk_finds() {
             assert!(line.contains(&format!("serial {serial}")), "{line}");
         }
     }
+}
+
+#[test]
+fn ctrl_c_ends_a_live_session_cleanly() {
+    if !sdk_or_skip("ctrl_c_ends_a_live_session_cleanly") {
+        return;
+    }
+    let out = tmp("interrupted.mcap");
+    let live = format!("software:{SAMPLE}");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_manipulens"))
+        .args(["assess", "--live", &live, "--images", "none", "-o"])
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The device plays the 9 s capture in real time: interrupt it in the middle.
+    std::thread::sleep(std::time::Duration::from_secs(4));
+    let kill = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.success(),
+        "Ctrl-C is how a live session ends: {err}"
+    );
+    assert!(err.contains("stopped after"), "{err}");
+    let log = read_session(&out).unwrap();
+    // Finished (summary, footer); the report notes only that it was stopped.
+    assert_eq!(log.problems, ["the run was interrupted (Ctrl-C)"]);
+    let n = log.frames.len();
+    assert!(
+        n > 0 && n < 200,
+        "{n} frames: the run was stopped in the middle"
+    );
 }

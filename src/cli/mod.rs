@@ -1196,7 +1196,11 @@ fn assess(args: AssessArgs) -> Result<()> {
             println!("{line}");
         }
     }
-    let camera = matches!(config.live, Some(LiveSpec::Device { .. }));
+    // A camera (or the software device standing in for one) runs until Ctrl-C.
+    let camera = matches!(
+        config.live,
+        Some(LiveSpec::Device { .. } | LiveSpec::Software { .. })
+    );
     if summary.interrupted && camera {
         // Ctrl-C is how a live session ends: the log (and any recording) is finished.
         eprintln!(
