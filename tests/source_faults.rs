@@ -91,7 +91,8 @@ fn truncated_bag_yields_every_frame_before_the_damage() {
 #[test]
 fn chunk_claiming_four_gigabytes_is_refused() {
     let bytes = std::fs::read(fixture("d435i_imu_424x240_5f_lz4.bag")).expect("fixture");
-    // Uncompressed size claim of the first chunk.
+    // Uncompressed size claim of the first chunk: nothing is allocated for it, and the
+    // chunk's LZ4 frame, which carries its own checksum, is read by itself.
     let mut b = bytes.clone();
     let at = b
         .windows(5)
@@ -101,11 +102,13 @@ fn chunk_claiming_four_gigabytes_is_refused() {
     b[at..at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
     let p = temp_copy("size4g", &b);
     let (frames, err) = read(&p);
-    assert!(frames.is_empty());
-    let msg = err.expect("error").to_string();
+    assert!(err.is_none(), "{err:?}");
+    assert_eq!(frames, read(&fixture("d435i_imu_424x240_5f_lz4.bag")).0);
+    let s = source::open(&p).expect("opens");
+    let damage = drain_damage(s);
     assert!(
-        msg.contains("4294967295") && msg.contains("corrupt"),
-        "{msg}"
+        damage.len() == 1 && damage[0].what.contains("4294967295"),
+        "{damage:?}"
     );
     // Stored data length claim of the same chunk (the u32 after its header).
     let mut b = bytes.clone();
@@ -129,6 +132,12 @@ fn chunk_claiming_four_gigabytes_is_refused() {
     let (_, err) = read(&p);
     let msg = err.expect("error").to_string();
     assert!(msg.contains("4294967295"), "{msg}");
+}
+
+/// Reads a capture to the end and returns the damage its reader read past.
+fn drain_damage(mut s: Box<dyn source::Source>) -> Vec<source::damage::DamagedRange> {
+    while let Ok(Some(_)) = s.next_frame() {}
+    s.damage()
 }
 
 #[test]

@@ -11,21 +11,7 @@ use std::path::Path;
 
 use manipulens::source::fuzzing::parse_bag_bytes;
 
-struct XorShift(u64);
-
-impl XorShift {
-    fn next(&mut self) -> u64 {
-        let mut x = self.0;
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        self.0 = x;
-        x
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-}
+use crate::common::XorShift;
 
 fn mutate(base: &[u8], rng: &mut XorShift) -> Vec<u8> {
     let mut m = base.to_vec();

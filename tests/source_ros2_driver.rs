@@ -13,56 +13,56 @@ use manipulens::camera::{AlignContext, AlignMethod, DistortionModel};
 use manipulens::source::{self, inspect, CaptureFormat, RgbdFrame, SourceError};
 
 /// Minimal CDR writer.
-struct Cdr(Vec<u8>);
+pub(crate) struct Cdr(Vec<u8>);
 
 impl Cdr {
-    fn new() -> Self {
+    pub(crate) fn new() -> Self {
         Cdr(vec![0, 1, 0, 0])
     }
-    fn align(&mut self, n: usize) {
+    pub(crate) fn align(&mut self, n: usize) {
         while !(self.0.len() - 4).is_multiple_of(n) {
             self.0.push(0);
         }
     }
-    fn u8(&mut self, v: u8) -> &mut Self {
+    pub(crate) fn u8(&mut self, v: u8) -> &mut Self {
         self.0.push(v);
         self
     }
-    fn u32(&mut self, v: u32) -> &mut Self {
+    pub(crate) fn u32(&mut self, v: u32) -> &mut Self {
         self.align(4);
         self.0.extend(v.to_le_bytes());
         self
     }
-    fn i32(&mut self, v: i32) -> &mut Self {
+    pub(crate) fn i32(&mut self, v: i32) -> &mut Self {
         self.align(4);
         self.0.extend(v.to_le_bytes());
         self
     }
-    fn f64(&mut self, v: f64) -> &mut Self {
+    pub(crate) fn f64(&mut self, v: f64) -> &mut Self {
         self.align(8);
         self.0.extend(v.to_le_bytes());
         self
     }
-    fn string(&mut self, s: &str) -> &mut Self {
+    pub(crate) fn string(&mut self, s: &str) -> &mut Self {
         self.u32(s.len() as u32 + 1);
         self.0.extend(s.as_bytes());
         self.0.push(0);
         self
     }
-    fn bytes(&mut self, b: &[u8]) -> &mut Self {
+    pub(crate) fn bytes(&mut self, b: &[u8]) -> &mut Self {
         self.u32(b.len() as u32);
         self.0.extend(b);
         self
     }
-    fn header(&mut self, sec: i32, nanosec: u32, frame: &str) -> &mut Self {
+    pub(crate) fn header(&mut self, sec: i32, nanosec: u32, frame: &str) -> &mut Self {
         self.i32(sec).u32(nanosec).string(frame)
     }
-    fn done(&mut self) -> Vec<u8> {
+    pub(crate) fn done(&mut self) -> Vec<u8> {
         std::mem::take(&mut self.0)
     }
 }
 
-fn image(
+pub(crate) fn image(
     stamp: (i32, u32),
     frame: &str,
     w: u32,
@@ -82,18 +82,18 @@ fn image(
         .done()
 }
 
-struct Cam {
-    w: u32,
-    h: u32,
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    d: Vec<f64>,
-    model: &'static str,
+pub(crate) struct Cam {
+    pub(crate) w: u32,
+    pub(crate) h: u32,
+    pub(crate) fx: f64,
+    pub(crate) fy: f64,
+    pub(crate) cx: f64,
+    pub(crate) cy: f64,
+    pub(crate) d: Vec<f64>,
+    pub(crate) model: &'static str,
 }
 
-fn camera_info(stamp: (i32, u32), frame: &str, c: &Cam) -> Vec<u8> {
+pub(crate) fn camera_info(stamp: (i32, u32), frame: &str, c: &Cam) -> Vec<u8> {
     let mut m = Cdr::new();
     m.header(stamp.0, stamp.1, frame)
         .u32(c.h)
@@ -134,7 +134,7 @@ fn tf_message(tfs: &[Tf]) -> Vec<u8> {
     m.done()
 }
 
-fn imu(stamp: (i32, u32), frame: &str, accel: [f64; 3]) -> Vec<u8> {
+pub(crate) fn imu(stamp: (i32, u32), frame: &str, accel: [f64; 3]) -> Vec<u8> {
     let mut m = Cdr::new();
     m.header(stamp.0, stamp.1, frame);
     for v in [0.0, 0.0, 0.0, 1.0] {
@@ -158,15 +158,15 @@ fn imu(stamp: (i32, u32), frame: &str, accel: [f64; 3]) -> Vec<u8> {
     m.done()
 }
 
-const NS: &str = "/camera/camera";
+pub(crate) const NS: &str = "/camera/camera";
 const W: u32 = 8;
 const H: u32 = 6;
-const SEC: i32 = 1_700_000_000;
+pub(crate) const SEC: i32 = 1_700_000_000;
 /// Optical frame rotation of the driver's tf tree (x right, y down, z forward from x forward,
 /// y left, z up).
-const OPTICAL: [f64; 4] = [-0.5, 0.5, -0.5, 0.5];
+pub(crate) const OPTICAL: [f64; 4] = [-0.5, 0.5, -0.5, 0.5];
 
-fn color_cam() -> Cam {
+pub(crate) fn color_cam() -> Cam {
     Cam {
         w: W,
         h: H,
@@ -192,11 +192,11 @@ fn depth_cam() -> Cam {
     }
 }
 
-fn stamp(i: u32) -> (i32, u32) {
+pub(crate) fn stamp(i: u32) -> (i32, u32) {
     (SEC, 5_000_000 + i * 33_333_333)
 }
 
-fn stamp_ms(s: (i32, u32)) -> f64 {
+pub(crate) fn stamp_ms(s: (i32, u32)) -> f64 {
     f64::from(s.0) * 1000.0 + f64::from(s.1) / 1e6
 }
 
@@ -823,7 +823,8 @@ fn unknown_depth_encoding_is_named_even_when_pixels_are_skipped() {
     let dir = tmp();
     let p = dir.path().join("badenc.mcap");
     // The last depth image changes to an unknown encoding (opening surveys the first one);
-    // same length as "16UC1", so the CDR strings stay aligned.
+    // same length as "16UC1", so the CDR strings stay aligned. Such a message is damage: it
+    // costs its frame, which is lost, and the damage names the encoding.
     let mut msgs = messages(Depth::Aligned, "rgb8");
     let last = msgs
         .iter()
@@ -841,19 +842,29 @@ fn unknown_depth_encoding_is_named_even_when_pixels_are_skipped() {
         if let Some(k) = skip {
             s.decode_only(k..k);
         }
-        let err = loop {
+        let mut lost = Vec::new();
+        let mut n = 0;
+        loop {
             match s.next_frame() {
-                Ok(Some(_)) => {}
-                Ok(None) => panic!("skip {skip:?}: no error for an unknown depth encoding"),
-                Err(e) => break e,
+                Ok(Some(f)) => {
+                    if f.lost.is_some() {
+                        lost.push(f.index);
+                    }
+                    n += 1;
+                }
+                Ok(None) => break,
+                Err(e) => panic!("skip {skip:?}: {e}"),
             }
-        };
-        match err {
-            SourceError::UnknownEncoding {
-                stream, encoding, ..
-            } => assert_eq!((stream.as_str(), encoding.as_str()), ("depth", "16XC1")),
-            other => panic!("skip {skip:?}: {other:?}"),
         }
+        assert_eq!(n, FRAMES as u64, "skip {skip:?}: every frame has its place");
+        assert_eq!(lost, vec![u64::from(FRAMES) - 1], "skip {skip:?}");
+        let damage = s.damage();
+        assert_eq!(damage.len(), 1, "skip {skip:?}: {damage:?}");
+        assert!(
+            damage[0].what.contains("16XC1") && damage[0].what.contains("depth"),
+            "skip {skip:?}: {damage:?}"
+        );
+        assert_eq!(damage[0].frames_lost.ranges(), &[[3, 3]]);
     }
 }
 

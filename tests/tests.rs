@@ -10,6 +10,7 @@ mod assess_given_3d;
 mod assess_math;
 mod batch;
 mod cli_assess;
+mod damage;
 mod experiment;
 mod keypoints_json_capture;
 mod kinematics;

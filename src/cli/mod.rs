@@ -1255,6 +1255,9 @@ fn print_summary(s: &pipeline::SessionSummary, config: &AssessConfig) {
         .map(|(k, v)| format!("{k} {v}"))
         .collect();
     println!("frame status: {}", counts.join(", "));
+    for d in &s.damage {
+        println!("damaged input, read past: {d}");
+    }
     for arm in &s.arms {
         println!();
         println!(

@@ -25,6 +25,20 @@ use crate::world_up::WorldUpEstimator;
 /// stage may read depth.
 const SUBJECT_MARGIN: f64 = 0.3;
 
+/// Why a frame is lost: where the damage was and which of its images were in it.
+fn lost_reason(frame: &RgbdFrame) -> String {
+    let Some(lost) = &frame.lost else {
+        return String::new();
+    };
+    let (c, d) = (frame.color_frame_number, frame.depth_frame_number);
+    let which = match (lost.color, lost.depth) {
+        (true, true) => format!("colour frame {c} and depth frame {d} were"),
+        (true, false) => format!("colour frame {c} was (depth frame {d} is unpaired)"),
+        _ => format!("depth frame {d} was (colour frame {c} is unpaired)"),
+    };
+    format!("{which} in damaged data of the capture ({})", lost.location)
+}
+
 /// The stages' state across the frames of a session, and what they add up to.
 pub struct FrameStages<'c> {
     config: &'c AssessConfig,
@@ -97,6 +111,7 @@ impl<'c> FrameStages<'c> {
         };
         match detection {
             Detection::Skipped => self.set_status(&mut record, Status::Skipped, "outside --frames"),
+            Detection::Lost => self.set_status(&mut record, Status::Lost, &lost_reason(frame)),
             Detection::NoPerson => {
                 self.align_whole(frame, &mut record);
                 let reason = "the pose model found nobody";
@@ -443,6 +458,7 @@ mod tests {
             gyro: Vec::new(),
             pixels: true,
             arrived: None,
+            lost: None,
         }
     }
 

@@ -33,6 +33,7 @@ use crate::sink::keypoints_json::{KeypointJsonSink, Sinks};
 use crate::sink::{
     ArmLengths, McapSink, McapSinkOptions, SessionEnd, SessionSink, SessionStart, SinkError,
 };
+use crate::source::damage::DamagedRange;
 use crate::source::librealsense::LiveSpec;
 use crate::source::{self, PairingStats, RgbdFrame, SourceError};
 use crate::world_up::NoAccelerometer;
@@ -235,7 +236,7 @@ pub fn run_assess(
         Ok::<_, PipelineError>((stages, fed?))
     })?;
     drop(feed);
-    let (stats, read_hash) = join("reader", reader)?;
+    let (stats, read_hash, damage) = join("reader", reader)?;
     let mut sink = join("writer", writer)??;
     let input_sha256 = match (read_hash, hasher) {
         (Some(Ok(h)), _) => h,
@@ -244,7 +245,7 @@ pub fn run_assess(
         (None, None) if camera => "unavailable: a live camera".into(),
         (None, None) => "unavailable: the source stopped hashing".into(),
     };
-    let end = session_end(config, &stages, fed, stop, input_sha256);
+    let end = session_end(config, &stages, fed, stop, input_sha256, damage);
     sink.finish(&end)?;
     summarize(config, stages, end, stats, started)
 }
@@ -256,6 +257,7 @@ fn session_end(
     fed: Fed,
     stop: &StopFlag,
     input_sha256: String,
+    damage: Vec<DamagedRange>,
 ) -> SessionEnd {
     SessionEnd {
         arm_lengths: (0..config.arms.len())
@@ -267,6 +269,7 @@ fn session_end(
         interrupted: stop.is_set(),
         input_error: fed.input_error,
         input_sha256,
+        damage,
     }
 }
 
@@ -321,6 +324,7 @@ fn summarize(
         input_error: end.input_error,
         interrupted: end.interrupted,
         source_stats: serde_json::to_value(stats).map_err(PipelineError::Metadata)?,
+        damage: end.damage,
     })
 }
 
@@ -385,9 +389,13 @@ type FrameReceiver = mpsc::Receiver<Result<RgbdFrame, SourceError>>;
 
 /// The reader thread: frames ahead of the pose model, and the share of the input read (f64
 /// bits; NaN when the format cannot tell) for the ETA.
-/// What the reader thread leaves: the pairing counters and, where the source hashed its input
-/// as it read, the input's SHA-256.
-type ReaderEnd = (PairingStats, Option<std::io::Result<String>>);
+/// What the reader thread leaves: the pairing counters, where the source hashed its input as
+/// it read the input's SHA-256, and the damage the source read past.
+type ReaderEnd = (
+    PairingStats,
+    Option<std::io::Result<String>>,
+    Vec<DamagedRange>,
+);
 
 fn start_reader(
     mut src: Box<dyn source::Source>,
@@ -415,7 +423,8 @@ fn start_reader(
         // Hashing reads the rest of the file: only once the stages have every frame.
         drop(tx);
         let stats = src.stats();
-        (stats, src.input_sha256())
+        let damage = src.damage();
+        (stats, src.input_sha256(), damage)
     })?;
     Ok((rx, share, handle))
 }

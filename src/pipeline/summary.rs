@@ -69,6 +69,10 @@ pub struct SessionSummary {
     pub interrupted: bool,
     /// Unpaired / dropped frames reported by the source.
     pub source_stats: serde_json::Value,
+    /// The damage the reader read past, with the frames each part cost (absent for an intact
+    /// capture).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub damage: Vec<crate::source::damage::DamagedRange>,
 }
 
 /// Per-direction values of the session, for the medians.

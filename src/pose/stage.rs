@@ -12,6 +12,8 @@ use crate::source::RgbdFrame;
 pub enum Detection {
     /// Outside `--frames`: not looked at.
     Skipped,
+    /// The frame was lost to damage of the capture: there is nothing to look at.
+    Lost,
     /// The model found nobody (or nobody selectable).
     NoPerson,
     /// The subject's (possibly smoothed) 2-D keypoints, and its 3-D keypoints when the backend
@@ -52,6 +54,9 @@ impl<'m> PoseStage<'m> {
 
     /// The subject in `frame`.
     pub fn detect(&mut self, frame: &RgbdFrame) -> Result<Detection, PoseError> {
+        if frame.lost.is_some() {
+            return Ok(Detection::Lost);
+        }
         if let Some((a, b)) = self.frames {
             if frame.index < a || frame.index >= b {
                 return Ok(Detection::Skipped);

@@ -12,6 +12,10 @@ pub const SIDE: &str = "side";
 pub const STATUS: &str = "status";
 /// Why not assessed.
 pub const REASON: &str = "reason";
+/// Colour frame number of a frame lost to damage (`/frame/status`, lost frames only).
+pub const COLOR_FRAME_NUMBER: &str = "color_frame_number";
+/// Depth frame number of a frame lost to damage (`/frame/status`, lost frames only).
+pub const DEPTH_FRAME_NUMBER: &str = "depth_frame_number";
 /// q1 undefined flag.
 pub const Q1_UNDEFINED: &str = "q1_undefined";
 /// q3 undefined flag.

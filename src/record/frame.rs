@@ -56,4 +56,9 @@ impl FrameRecord {
     pub fn is_skipped(&self) -> bool {
         self.status.status == Status::Skipped
     }
+
+    /// A frame lost to damage of the capture (it has no images).
+    pub fn is_lost(&self) -> bool {
+        self.status.status == Status::Lost
+    }
 }

@@ -41,11 +41,14 @@ pub enum Status {
     NoDepth,
     /// Keypoints coincide or are collinear, so no frame or angle exists.
     Degenerate,
+    /// The frame was in damaged data of the capture, which the reader read past: its
+    /// images are gone (its frame numbers say which they were).
+    Lost,
 }
 
 impl Status {
     /// Every status, in the order of the enum.
-    pub const ALL: [Status; 7] = [
+    pub const ALL: [Status; 8] = [
         Status::Assessed,
         Status::Partial,
         Status::Skipped,
@@ -53,6 +56,7 @@ impl Status {
         Status::MissingKeypoint,
         Status::NoDepth,
         Status::Degenerate,
+        Status::Lost,
     ];
 
     /// Snake-case name as in the log.
@@ -65,6 +69,7 @@ impl Status {
             Status::MissingKeypoint => "missing_keypoint",
             Status::NoDepth => "no_depth",
             Status::Degenerate => "degenerate",
+            Status::Lost => "lost",
         }
     }
 }
@@ -120,6 +125,15 @@ pub struct FrameStatusRecord {
     pub status: Status,
     /// Why the frame was not (fully) assessed; empty when it was.
     pub reason: String,
+}
+
+/// The frame numbers of a lost frame: the colour and depth images it would have paired.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LostNumbers {
+    /// Colour frame number.
+    pub color_frame_number: u64,
+    /// Depth frame number.
+    pub depth_frame_number: u64,
 }
 
 /// One `/arm/<side>/assessment` message (JSON `manipulens.ArmAssessment`): the arm's status
@@ -548,16 +562,38 @@ impl ArmRecord {
 impl FrameStatusRecord {
     /// Every field of the message.
     pub fn emit(&self, out: &mut dyn FieldSink) {
+        self.emit_with(None, out);
+    }
+
+    /// Every field of the message of a frame lost to damage, `lost` being its frame numbers
+    /// (only lost frames carry them; the frame's own record does not hold them).
+    pub fn emit_with(&self, lost: Option<LostNumbers>, out: &mut dyn FieldSink) {
         use schema::Kind;
         out.put(field::FRAME, Kind::Integer, Some(json!(self.frame)));
         out.put(field::STATUS, Kind::String, Some(json!(self.status)));
         out.put(field::REASON, Kind::String, Some(json!(self.reason)));
+        // Only lost frames carry their frame numbers (their schema names them).
+        out.put(
+            field::COLOR_FRAME_NUMBER,
+            Kind::Integer,
+            lost.map(|l| json!(l.color_frame_number)),
+        );
+        out.put(
+            field::DEPTH_FRAME_NUMBER,
+            Kind::Integer,
+            lost.map(|l| json!(l.depth_frame_number)),
+        );
     }
 
     /// The message as JSON.
     pub fn to_json(&self) -> Value {
+        self.to_json_with(None)
+    }
+
+    /// The message as JSON, with a lost frame's frame numbers.
+    pub fn to_json_with(&self, lost: Option<LostNumbers>) -> Value {
         let mut m = JsonFields::default();
-        self.emit(&mut m);
+        self.emit_with(lost, &mut m);
         Value::Object(m.0)
     }
 }

@@ -70,12 +70,16 @@ pub const ARM_ASSESSMENT: &str = "manipulens.ArmAssessment";
 /// The schema of `/frame/status`.
 pub fn frame_status() -> Value {
     let mut s = SchemaFields::default();
+    let lost = super::LostNumbers {
+        color_frame_number: 0,
+        depth_frame_number: 0,
+    };
     FrameStatusRecord {
         frame: 0,
-        status: Status::Assessed,
+        status: Status::Lost,
         reason: String::new(),
     }
-    .emit(&mut s);
+    .emit_with(Some(lost), &mut s);
     s.into_schema(FRAME_STATUS, &[field::FRAME, field::STATUS, field::REASON])
 }
 
@@ -251,7 +255,25 @@ mod tests {
             json!({"frame": 9, "status": "partial", "reason": "left arm: LWrist not detected"})
         );
         let props = schema["properties"].as_object().unwrap();
-        assert_eq!(props.len(), 3);
         assert_eq!(props["frame"]["type"], "integer");
+        // A lost frame also carries its frame numbers: exactly the schema's other properties.
+        let lost = FrameStatusRecord {
+            frame: 10,
+            status: Status::Lost,
+            reason: "colour frame 12 and depth frame 12 were in damaged data".into(),
+        }
+        .to_json_with(Some(super::super::LostNumbers {
+            color_frame_number: 12,
+            depth_frame_number: 12,
+        }));
+        let keys: Vec<&String> = lost.as_object().unwrap().keys().collect();
+        let mut want: Vec<&String> = props.keys().collect();
+        want.sort();
+        assert_eq!(keys, want);
+        assert_eq!(lost["color_frame_number"], 12);
+        assert_eq!(props.len(), 5);
+        assert_eq!(schema["required"], json!(["frame", "status", "reason"]));
+        let statuses = schema["properties"]["status"]["enum"].as_array().unwrap();
+        assert!(statuses.contains(&json!("lost")));
     }
 }

@@ -85,7 +85,7 @@ pub fn frame_people(record: &FrameRecord) -> Vec<JsonPerson> {
 
 impl SessionSink for KeypointJsonSink {
     fn frame(&mut self, frame: &RgbdFrame, record: &FrameRecord) -> Result<(), SinkError> {
-        if record.is_skipped() {
+        if record.is_skipped() || record.is_lost() {
             return Ok(());
         }
         let path = self.path_of(frame.index);

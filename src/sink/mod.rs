@@ -95,6 +95,8 @@ pub struct SessionEnd {
     pub input_error: Option<String>,
     /// SHA-256 of the input file, or why it is unavailable.
     pub input_sha256: String,
+    /// The damage the reader read past, with the frames it cost (empty for an intact input).
+    pub damage: Vec<crate::source::damage::DamagedRange>,
 }
 
 /// Receives a session's records in frame order.

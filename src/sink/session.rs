@@ -19,7 +19,7 @@ use super::{topics, McapSession, SessionEnd, SessionSink, SessionStart, SinkErro
 use crate::assess::Direction;
 use crate::camera::Intrinsics;
 use crate::manipulability::{Ellipsoid, Tolerance};
-use crate::record::{schema, ArmOutcome, FrameRecord, Status};
+use crate::record::{schema, ArmOutcome, FrameRecord, LostNumbers, Status};
 use crate::source::{Calibration, RgbdFrame};
 
 /// Latitude bands of the logged pseudo-ellipsoid mesh (264 vertices, 528 triangles): smooth
@@ -274,7 +274,8 @@ impl McapSink {
 impl SessionSink for McapSink {
     fn frame(&mut self, frame: &RgbdFrame, record: &FrameRecord) -> Result<(), SinkError> {
         let ns = record.time_ns;
-        let images = self.options.images != ImageLogging::None && !record.is_skipped();
+        let images =
+            self.options.images != ImageLogging::None && !record.is_skipped() && !record.is_lost();
         if images {
             self.color_image(ns, frame)?;
         }
@@ -337,12 +338,16 @@ impl SessionSink for McapSink {
             )?;
         }
         let s = &record.status;
+        let lost = record.is_lost().then_some(LostNumbers {
+            color_frame_number: frame.color_frame_number,
+            depth_frame_number: frame.depth_frame_number,
+        });
         self.session.write_json(
             topics::FRAME_STATUS,
             schema::FRAME_STATUS,
             &self.status_schema,
             ns,
-            &s.to_json(),
+            &s.to_json_with(lost),
         )?;
         if s.status != Status::Assessed && s.status != Status::Skipped {
             let level = if s.status == Status::Partial {
@@ -376,6 +381,13 @@ impl SessionSink for McapSink {
         m.insert("interrupted".into(), end.interrupted.to_string());
         if let Some(e) = &end.input_error {
             m.insert("input_error".into(), e.clone());
+        }
+        if !end.damage.is_empty() {
+            let damage = serde_json::to_string(&end.damage).map_err(|e| SinkError::Encode {
+                topic: "manipulens.end".into(),
+                message: e.to_string(),
+            })?;
+            m.insert("damage".into(), damage);
         }
         m.insert("input_sha256".into(), end.input_sha256.clone());
         let lengths = serde_json::to_string(&end.arm_lengths).map_err(|e| SinkError::Encode {

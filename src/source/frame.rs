@@ -125,6 +125,10 @@ pub struct RgbdFrame {
     pub pixels: bool,
     /// When a live source received it (for the latency); `None` for recordings.
     pub arrived: Option<std::time::Instant>,
+    /// Set for a frame that was in damaged data: it holds no pixels, its timestamp is
+    /// estimated from the frames around the damage, and its frame numbers are those the
+    /// damage cost (see [`super::damage`]).
+    pub lost: Option<super::damage::LostFrame>,
 }
 
 impl RgbdFrame {
@@ -155,6 +159,7 @@ impl RgbdFrame {
             depth: depth.item,
             calibration: Arc::clone(calibration),
             arrived: None,
+            lost: None,
         }
     }
 }

@@ -602,6 +602,7 @@ impl Source for ImageFolder {
                 gyro: Vec::new(),
                 pixels,
                 arrived: None,
+                lost: None,
             };
             self.next_index += 1;
             return Ok(Some(frame));

@@ -12,8 +12,9 @@ use std::path::Path;
 
 use serde::Serialize;
 
+use super::damage::{DamageLocation, DamagedRange, LossTracker, Stream};
 use super::pairing::{Pairer, PairingStats, Pending};
-use super::realsense_bag::{classify, read_metadata, Topic};
+use super::realsense_bag::{classify, read_metadata_past_damage, Topic};
 use super::rosbag1::BagReader;
 use super::rosmsg;
 use super::{sniff, CaptureFormat, SourceError};
@@ -77,8 +78,108 @@ pub struct CaptureInfo {
     pub duration_s: f64,
     /// Colour/depth pairing result.
     pub pairing: Option<PairingStats>,
-    /// Damage found while reading (the summary covers what precedes it).
+    /// The error that ended the reading (truncation): the summary covers what precedes it.
     pub error: Option<String>,
+    /// Damaged parts read past, with the frames each cost (absent when there were none).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub damage: Vec<DamagedRange>,
+}
+
+/// The damage met while summarising a capture and the frames it cost, found as `assess`
+/// finds them: frame numbers around the damage, and frames paired with placeholders for the
+/// lost ones.
+pub(crate) struct DamageBook {
+    damage: Vec<DamagedRange>,
+    losses: LossTracker,
+    pairer: Pairer<(), ()>,
+    next_index: u64,
+}
+
+impl DamageBook {
+    /// A book for streams of the given rates.
+    pub fn new(color_fps: u32, depth_fps: u32) -> Self {
+        DamageBook {
+            damage: Vec::new(),
+            losses: LossTracker::new(color_fps, depth_fps),
+            pairer: Pairer::new(Pairer::<(), ()>::tolerance_for_fps(color_fps, depth_fps)),
+            next_index: 0,
+        }
+    }
+
+    /// Damaged data at `location`; `counts`: the colour and depth frames it held, where the
+    /// container says.
+    pub fn damaged(&mut self, location: DamageLocation, what: String, counts: [Option<u64>; 2]) {
+        self.losses.damaged(self.damage.len(), counts);
+        self.damage.push(DamagedRange::new(location, what));
+    }
+
+    /// Whether damage was met since the last frame of `stream`, and how many frames of it a
+    /// gap to `t` holds by the nominal rate (for streams whose frames are counted).
+    pub fn lost_by_time(&self, stream: Stream, t: f64) -> u64 {
+        self.losses.lost_by_time(stream, t)
+    }
+
+    /// A colour or depth frame.
+    pub fn frame(&mut self, stream: Stream, t: f64, n: u64) {
+        for ph in self.losses.frame(stream, t, n) {
+            self.lost(stream, ph);
+        }
+        let p = Pending {
+            t,
+            frame_number: n,
+            item: (),
+        };
+        match stream {
+            Stream::Color => self.pairer.push_color(p),
+            Stream::Depth => self.pairer.push_depth(p),
+        }
+        self.pop();
+    }
+
+    fn lost(&mut self, stream: Stream, ph: super::damage::Placeholder) {
+        let p = Pending {
+            t: ph.t,
+            frame_number: ph.frame_number,
+            item: (),
+        };
+        let d = &mut self.damage[ph.damage];
+        match stream {
+            Stream::Color => {
+                d.color_frames_lost.add(ph.frame_number);
+                self.pairer.push_color_lost(p, ph.damage as u32);
+            }
+            Stream::Depth => {
+                d.depth_frames_lost.add(ph.frame_number);
+                self.pairer.push_depth_lost(p, ph.damage as u32);
+            }
+        }
+    }
+
+    fn pop(&mut self) {
+        while let Some(p) = self.pairer.pop_tagged() {
+            for tag in [p.color_lost, p.depth_lost].into_iter().flatten() {
+                self.damage[tag as usize].frames_lost.add(self.next_index);
+            }
+            self.next_index += 1;
+        }
+    }
+
+    /// The end of the capture: the damage, with every frame it cost, and the pairing.
+    pub fn finish(mut self) -> (Vec<DamagedRange>, PairingStats) {
+        let (tc, td) = (
+            self.losses.last_time(Stream::Color),
+            self.losses.last_time(Stream::Depth),
+        );
+        for ph in self.losses.finish(Stream::Color, td) {
+            self.lost(Stream::Color, ph);
+        }
+        for ph in self.losses.finish(Stream::Depth, tc) {
+            self.lost(Stream::Depth, ph);
+        }
+        self.pairer.finish();
+        self.pop();
+        (self.damage, *self.pairer.stats())
+    }
 }
 
 #[derive(Default)]
@@ -111,7 +212,7 @@ pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
             what: format!("inspect does not read {format:?} captures yet"),
         });
     }
-    let meta = read_metadata(path)?;
+    let (meta, static_damage) = read_metadata_past_damage(path)?;
     let mut reader = BagReader::open(path)?;
     let mut roles: HashMap<u32, Topic> = HashMap::new();
     let mut acc: BTreeMap<String, Acc> = BTreeMap::new();
@@ -123,18 +224,56 @@ pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
     };
     let color_fps = meta.stream("Color").map_or(0, |(_, s)| s.fps);
     let depth_fps = meta.stream("Depth").map_or(0, |(_, s)| s.fps);
-    let mut pairer: Pairer<(), ()> =
-        Pairer::new(Pairer::<(), ()>::tolerance_for_fps(color_fps, depth_fps));
+    let mut book = DamageBook::new(color_fps, depth_fps);
+    // Damage of the static description that the frame pass does not meet again (a static
+    // message that does not decode).
+    for d in static_damage.messages {
+        let location = DamageLocation::Bytes {
+            start: d.start,
+            end: d.end,
+        };
+        book.damaged(location, d.what, [None, None]);
+    }
     let mut error = None;
     loop {
-        let m = match reader.next_message() {
-            Ok(Some(m)) => m,
-            Ok(None) => break,
+        let next = reader.next_message().map(|m| m.is_some());
+        for d in reader.take_damage() {
+            let stream_of = |conn: u32| {
+                reader
+                    .connection(conn)
+                    .map(|c| classify(&c.topic))
+                    .and_then(|t| match t {
+                        Topic::ImageData(id) if id.kind == "Color" => Some(0),
+                        Topic::ImageData(id) if id.kind == "Depth" => Some(1),
+                        _ => None,
+                    })
+            };
+            let counts = if d.messages.is_empty() {
+                [None, None]
+            } else {
+                let mut c = [0u64; 2];
+                for (&conn, &n) in &d.messages {
+                    if let Some(k) = stream_of(conn) {
+                        c[k] += n;
+                    }
+                }
+                [Some(c[0]), Some(c[1])]
+            };
+            let location = DamageLocation::Bytes {
+                start: d.start,
+                end: d.end,
+            };
+            book.damaged(location, d.what, counts);
+        }
+        match next {
+            Ok(true) => {}
+            Ok(false) => break,
             Err(e) => {
                 error = Some(crate::error_chain(&e));
                 break;
             }
-        };
+        }
+        let Some(m) = reader.current() else { break };
         let topic = roles
             .entry(m.conn)
             .or_insert_with(|| m.connection.map_or(Topic::Other, |c| classify(&c.topic)));
@@ -144,7 +283,9 @@ pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
                 match rosmsg::Header::read(&mut c) {
                     Ok(h) => (id.clone(), h),
                     Err(e) => {
-                        error = Some(format!("{}: {e}", path.display()));
+                        let (start, end) = reader.message_range();
+                        let location = DamageLocation::Bytes { start, end };
+                        book.damaged(location, format!("{}: {e}", path.display()), [None, None]);
                         continue;
                     }
                 }
@@ -157,23 +298,15 @@ pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
         let a = acc.entry(name).or_default();
         a.record(t, n, fps_of(&id.kind, id.index));
         if matches!(topic, Topic::ImageData(_)) {
-            let p = Pending {
-                t,
-                frame_number: n,
-                item: (),
-            };
             match id.kind.as_str() {
-                "Color" => pairer.push_color(p),
-                "Depth" => pairer.push_depth(p),
+                "Color" => book.frame(Stream::Color, t, n),
+                "Depth" => book.frame(Stream::Depth, t, n),
                 _ => {}
             }
-            while pairer.pop().is_some() {}
         }
     }
-    pairer.finish();
-    while pairer.pop().is_some() {}
-
-    Ok(summarise(
+    let (damage, pairing) = book.finish();
+    let mut info = summarise(
         path,
         format,
         format!(
@@ -182,11 +315,13 @@ pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
         ),
         &meta,
         acc,
-        &pairer,
+        pairing,
         reader.compressions().to_vec(),
         reader.file_len(),
         error,
-    ))
+    );
+    info.damage = damage;
+    Ok(info)
 }
 
 impl Acc {
@@ -219,7 +354,7 @@ fn summarise(
     sdk_hint: String,
     meta: &super::realsense_bag::BagMetadata,
     mut acc: BTreeMap<String, Acc>,
-    pairer: &Pairer<(), ()>,
+    pairing: PairingStats,
     compression: Vec<String>,
     size_bytes: u64,
     error: Option<String>,
@@ -278,8 +413,9 @@ fn summarise(
         } else {
             0.0
         },
-        pairing: (has("Color") && has("Depth")).then(|| *pairer.stats()),
+        pairing: (has("Color") && has("Depth")).then_some(pairing),
         error,
+        damage: Vec::new(),
     }
 }
 
@@ -288,41 +424,42 @@ fn summarise(
 fn inspect_db3(path: &Path) -> Result<CaptureInfo, SourceError> {
     use super::rosbag2;
     let (conn, topics) = rosbag2::open_db(path)?;
-    let meta = rosbag2::read_metadata(path, &conn, &topics)?;
+    let (meta, _, static_damage) = rosbag2::read_metadata_past_damage(path, &conn, &topics)?;
     let fps_of = |id: &super::realsense_bag::StreamId| meta.streams.get(id).map_or(0, |s| s.fps);
     let color_fps = meta.stream("Color").map_or(0, |(_, s)| s.fps);
     let depth_fps = meta.stream("Depth").map_or(0, |(_, s)| s.fps);
-    let mut pairer: Pairer<(), ()> =
-        Pairer::new(Pairer::<(), ()>::tolerance_for_fps(color_fps, depth_fps));
+    let book = std::cell::RefCell::new(DamageBook::new(color_fps, depth_fps));
+    for d in static_damage {
+        book.borrow_mut().damaged(d.location, d.what, [None, None]);
+    }
     let mut acc: BTreeMap<String, Acc> = BTreeMap::new();
-    let scan = rosbag2::scan_frame_metadata(path, &conn, &topics, |id, is_image, n, t| {
-        acc.entry(format!("{}_{}", id.kind, id.index))
-            .or_default()
-            .record(t, n, fps_of(id));
-        if is_image {
-            let p = Pending {
-                t,
-                frame_number: n,
-                item: (),
-            };
-            match id.kind.as_str() {
-                "Color" => pairer.push_color(p),
-                "Depth" => pairer.push_depth(p),
-                _ => {}
+    let scan = rosbag2::scan_frame_metadata(
+        path,
+        &conn,
+        &topics,
+        |id, is_image, n, t| {
+            acc.entry(format!("{}_{}", id.kind, id.index))
+                .or_default()
+                .record(t, n, fps_of(id));
+            if is_image {
+                match id.kind.as_str() {
+                    "Color" => book.borrow_mut().frame(Stream::Color, t, n),
+                    "Depth" => book.borrow_mut().frame(Stream::Depth, t, n),
+                    _ => {}
+                }
             }
-            while pairer.pop().is_some() {}
-        }
-    });
+        },
+        |d| book.borrow_mut().damaged(d.location, d.what, [None, None]),
+    );
     let error = scan.err().map(|e| crate::error_chain(&e));
-    pairer.finish();
-    while pairer.pop().is_some() {}
+    let (damage, pairing) = book.into_inner().finish();
     let size = std::fs::metadata(path).map_or(0, |m| m.len());
     let formats: Vec<String> = topics
         .iter()
         .filter(|t| t.kind.ends_with("CompressedImage"))
         .map(|t| t.name.rsplit('/').next().unwrap_or("").to_string())
         .collect();
-    Ok(summarise(
+    let mut info = summarise(
         path,
         CaptureFormat::Sqlite,
         format!(
@@ -331,11 +468,13 @@ fn inspect_db3(path: &Path) -> Result<CaptureInfo, SourceError> {
         ),
         &meta,
         acc,
-        &pairer,
+        pairing,
         formats,
         size,
         error,
-    ))
+    );
+    info.damage = damage;
+    Ok(info)
 }
 
 /// Summary of an image folder from its calibration and file list (no image is decoded; the
@@ -393,6 +532,7 @@ fn inspect_folder(path: &Path) -> Result<CaptureInfo, SourceError> {
         duration_s: span.map_or(0.0, |s| (s.1 - s.0) / 1000.0),
         pairing: Some(stats),
         error: None,
+        damage: Vec::new(),
     })
 }
 
@@ -454,6 +594,9 @@ impl fmt::Display for CaptureInfo {
                 p.color.dropped,
                 p.depth.dropped
             )?;
+        }
+        for d in &self.damage {
+            writeln!(f, "  damaged:     {d}")?;
         }
         if let Some(e) = &self.error {
             writeln!(f, "  DAMAGE:      {e}")?;

@@ -28,8 +28,120 @@ fn rd32(b: &[u8], at: usize) -> Option<u32> {
 /// `limit` bytes); returns the decoded length. `out` beyond the returned length holds stale
 /// bytes from earlier calls.
 pub fn decode_into(input: &[u8], out: &mut Vec<u8>, limit: usize) -> Result<usize, String> {
+    let mut done = 0;
+    decode_tracked(input, out, limit, &mut done).map(|()| done)
+}
+
+/// Decodes as much of a damaged LZ4 frame as decodes, into `out[..n]` with `n` returned:
+/// every block up to the one that fails, and of that one the bytes before its first
+/// malformed sequence. Checksums are not checked. For salvage only: the bytes are not
+/// vouched for (a damaged literal decodes as well as a whole one).
+pub fn decode_partial(input: &[u8], out: &mut Vec<u8>, limit: usize) -> usize {
+    out.clear();
+    if rd32(input, 0) != Some(MAGIC) {
+        return 0;
+    }
+    let (Some(&flg), Some(&bd)) = (input.get(4), input.get(5)) else {
+        return 0;
+    };
+    let max_block = match (bd >> 4) & 0b111 {
+        4 => 64 << 10,
+        5 => 256 << 10,
+        6 => 1 << 20,
+        _ => 4 << 20,
+    };
+    let mut p = 6 + if flg & 0b1000 != 0 { 8 } else { 0 } + usize::from(flg & 1 != 0) * 4 + 1;
+    let block_checksum = flg & 0b1_0000 != 0;
+    while let Some(word) = rd32(input, p) {
+        p += 4;
+        let n = (word & 0x7FFF_FFFF) as usize;
+        if word == 0 || n > max_block {
+            break;
+        }
+        let Some(block) = input.get(p..p + n) else {
+            break;
+        };
+        p += n + if block_checksum { 4 } else { 0 };
+        let before = out.len();
+        let complete = if word & 0x8000_0000 != 0 {
+            out.extend_from_slice(block);
+            true
+        } else {
+            decode_block_prefix(block, out, limit)
+        };
+        if !complete || out.len() > limit || out.len() - before > max_block {
+            out.truncate(limit.min(out.len()));
+            break;
+        }
+    }
+    out.len()
+}
+
+/// Decodes an LZ4 block onto the end of `out` as far as it is well formed; whether all of it
+/// was. Matches may reach back into earlier blocks (linked blocks).
+fn decode_block_prefix(block: &[u8], out: &mut Vec<u8>, limit: usize) -> bool {
+    let mut i = 0;
+    let length = |i: &mut usize, mut n: usize| -> Option<usize> {
+        if n == 15 {
+            loop {
+                let b = *block.get(*i)?;
+                *i += 1;
+                n = n.checked_add(usize::from(b))?;
+                if b != 255 {
+                    break;
+                }
+            }
+        }
+        Some(n)
+    };
+    while i < block.len() {
+        let token = block[i];
+        i += 1;
+        let Some(lit) = length(&mut i, usize::from(token >> 4)) else {
+            return false;
+        };
+        let Some(literals) = block.get(i..i.saturating_add(lit)) else {
+            return false;
+        };
+        if out.len() + lit > limit {
+            return false;
+        }
+        out.extend_from_slice(literals);
+        i += lit;
+        if i == block.len() {
+            return true; // the last sequence has literals only
+        }
+        let Some(off) = block
+            .get(i..i + 2)
+            .map(|b| usize::from(u16::from_le_bytes([b[0], b[1]])))
+        else {
+            return false;
+        };
+        i += 2;
+        let Some(m) = length(&mut i, usize::from(token & 15)).map(|m| m + 4) else {
+            return false;
+        };
+        if off == 0 || off > out.len() || out.len() + m > limit {
+            return false;
+        }
+        let from = out.len() - off;
+        for k in 0..m {
+            let b = out[from + k];
+            out.push(b);
+        }
+    }
+    true
+}
+
+/// Decodes into `out[*done..]`, keeping `*done` at the bytes decoded so far.
+fn decode_tracked(
+    input: &[u8],
+    out: &mut Vec<u8>,
+    limit: usize,
+    done: &mut usize,
+) -> Result<(), String> {
     let mut pos = 0usize;
-    let mut len = 0usize;
+    *done = 0;
     while pos < input.len() {
         let magic = rd32(input, pos).ok_or("frame magic cut short")?;
         if magic & 0xFFFF_FFF0 == 0x184D_2A50 {
@@ -81,7 +193,7 @@ pub fn decode_into(input: &[u8], out: &mut Vec<u8>, limit: usize) -> Result<usiz
             return Err("LZ4 frame header checksum mismatch".into());
         }
         p += 1;
-        let frame_start = len;
+        let frame_start = *done;
         loop {
             let word = rd32(input, p).ok_or("block size cut short")?;
             p += 4;
@@ -106,25 +218,25 @@ pub fn decode_into(input: &[u8], out: &mut Vec<u8>, limit: usize) -> Result<usiz
             }
             // Room for a whole block (the block API decodes into a slice), never past `limit`:
             // a block that would need more is reported by the block decoder.
-            let room = (len + max_block).min(limit).max(len);
+            let room = (*done + max_block).min(limit).max(*done);
             if out.len() < room {
                 out.resize(room, 0);
             }
             let written = if stored {
-                if len + n > limit {
+                if *done + n > limit {
                     return Err(format!("decoded data exceeds {limit} bytes"));
                 }
-                out[len..len + n].copy_from_slice(block);
+                out[*done..*done + n].copy_from_slice(block);
                 n
             } else {
-                let (prev, rest) = out.split_at_mut(len);
+                let (prev, rest) = out.split_at_mut(*done);
                 let dict_from = if linked {
-                    frame_start.max(len.saturating_sub(WINDOW))
+                    frame_start.max((*done).saturating_sub(WINDOW))
                 } else {
-                    len
+                    *done
                 };
                 let dict = &prev[dict_from..];
-                let dst = &mut rest[..room - len];
+                let dst = &mut rest[..room - *done];
                 if dict.is_empty() {
                     let cap = i32::try_from(dst.len()).map_err(|_| "block room too large")?;
                     lz4::block::decompress_to_buffer(block, Some(cap), dst)
@@ -134,26 +246,32 @@ pub fn decode_into(input: &[u8], out: &mut Vec<u8>, limit: usize) -> Result<usiz
                         .map_err(|e| format!("LZ4 block does not decode: {e}"))?
                 }
             };
-            len += written;
+            *done += written;
         }
         if content_checksum {
             let want = rd32(input, p).ok_or("content checksum cut short")?;
             p += 4;
-            if xxh32(&out[frame_start..len], 0) != want {
+            if xxh32(&out[frame_start..*done], 0) != want {
                 return Err("LZ4 content checksum mismatch".into());
             }
         }
         if let Some(cs) = content_size {
-            if cs != (len - frame_start) as u64 {
+            if cs != (*done - frame_start) as u64 {
                 return Err(format!(
                     "LZ4 frame declares {cs} bytes, decodes to {}",
-                    len - frame_start
+                    *done - frame_start
                 ));
             }
         }
         pos = p;
     }
-    Ok(len)
+    Ok(())
+}
+
+/// Whether `input` starts with an LZ4 frame that carries a checksum of its whole content
+/// (so that a successful [`decode_into`] vouches for every byte).
+pub fn has_content_checksum(input: &[u8]) -> bool {
+    rd32(input, 0) == Some(MAGIC) && input.get(4).is_some_and(|flg| flg & 0b100 != 0)
 }
 
 const P1: u32 = 0x9E37_79B1;

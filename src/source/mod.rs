@@ -20,6 +20,7 @@
 //! (the input's SHA-256, also of an image folder).
 
 pub(crate) mod assembly;
+pub mod damage;
 pub mod cdr;
 pub mod digest;
 pub mod frame;
@@ -28,6 +29,7 @@ pub mod image_folder;
 pub mod inspect;
 pub mod librealsense;
 pub mod lz4frame;
+pub mod mcap_walk;
 pub mod pairing;
 pub mod pixels;
 pub mod pngdec;
@@ -38,6 +40,7 @@ pub mod rosbag1;
 pub mod rosbag1_writer;
 pub mod rosbag2;
 pub mod rosmsg;
+pub mod rows;
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -174,6 +177,11 @@ pub trait Source: Send + std::fmt::Debug {
     /// hashing is off.
     fn input_sha256(&mut self) -> Option<std::io::Result<String>> {
         None
+    }
+    /// The damage the source read past so far, with the frames it cost (final once
+    /// `next_frame` returned `None`); empty for an undamaged capture.
+    fn damage(&self) -> Vec<damage::DamagedRange> {
+        Vec::new()
     }
 }
 

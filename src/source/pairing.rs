@@ -24,6 +24,9 @@ pub struct StreamCounts {
     pub dropped: u64,
     /// Frames discarded because their timestamp did not increase.
     pub out_of_order: u64,
+    /// Frames that were in damaged data (see [`super::damage`]); not counted as received.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub lost: u64,
 }
 
 /// Pairing statistics for a capture.
@@ -59,35 +62,80 @@ pub struct Pending<T> {
 /// must not make the other one accumulate).
 pub(crate) const MAX_PENDING: usize = 16;
 
+/// A frame in the pairer's queue: `lost` is the tag of a frame that was in damaged data (a
+/// placeholder with no image, see [`Pairer::push_color_lost`]).
+#[derive(Debug)]
+struct Queued<T> {
+    p: Pending<T>,
+    lost: Option<u32>,
+}
+
+/// A decided pair with the tags of its frames that were lost (see [`Pairer::pop_tagged`]).
+#[derive(Debug)]
+pub struct TaggedPair<C, D> {
+    /// The colour frame.
+    pub color: Pending<C>,
+    /// Its tag, when it was lost.
+    pub color_lost: Option<u32>,
+    /// The depth frame.
+    pub depth: Pending<D>,
+    /// Its tag, when it was lost.
+    pub depth_lost: Option<u32>,
+}
+
 /// Incremental colour/depth pairer (see the module docs).
 #[derive(Debug)]
 pub struct Pairer<C, D> {
-    color: VecDeque<Pending<C>>,
-    depth: VecDeque<Pending<D>>,
+    color: VecDeque<Queued<C>>,
+    depth: VecDeque<Queued<D>>,
+    /// Lost frames in each queue (they do not count towards [`MAX_PENDING`]).
+    lost_queued: [usize; 2],
     last_color: Option<(f64, u64)>,
     last_depth: Option<(f64, u64)>,
     finished: bool,
     stats: PairingStats,
 }
 
+/// Queues a frame (`lost`: a lost frame's tag); returns whether it was queued.
 fn push_checked<T>(
-    q: &mut VecDeque<Pending<T>>,
+    q: &mut VecDeque<Queued<T>>,
     last: &mut Option<(f64, u64)>,
     counts: &mut StreamCounts,
     p: Pending<T>,
-) {
-    counts.received += 1;
-    if let Some((t, n)) = *last {
-        if p.t <= t {
-            counts.out_of_order += 1;
-            return;
+    lost: Option<u32>,
+) -> bool {
+    if lost.is_some() {
+        // A lost frame lies between the frames around the damage: out of order only when
+        // the timestamps around it were.
+        if last.is_some_and(|(t, _)| p.t <= t) {
+            return false;
         }
-        if p.frame_number > n + 1 {
-            counts.dropped += p.frame_number - n - 1;
+        counts.lost += 1;
+    } else {
+        counts.received += 1;
+        if let Some((t, n)) = *last {
+            if p.t <= t {
+                counts.out_of_order += 1;
+                return false;
+            }
+            if p.frame_number > n + 1 {
+                counts.dropped += p.frame_number - n - 1;
+            }
         }
     }
     *last = Some((p.t, p.frame_number));
-    q.push_back(p);
+    q.push_back(Queued { p, lost });
+    true
+}
+
+/// Takes the oldest frame of a queue, counting it unpaired unless it was lost.
+fn drop_front<T>(q: &mut VecDeque<Queued<T>>, lost_queued: &mut usize, counts: &mut StreamCounts) {
+    if let Some(f) = q.pop_front() {
+        match f.lost {
+            Some(_) => *lost_queued -= 1,
+            None => counts.unpaired += 1,
+        }
+    }
 }
 
 impl<C, D> Pairer<C, D> {
@@ -96,6 +144,7 @@ impl<C, D> Pairer<C, D> {
         Self {
             color: VecDeque::new(),
             depth: VecDeque::new(),
+            lost_queued: [0, 0],
             last_color: None,
             last_depth: None,
             finished: false,
@@ -125,6 +174,7 @@ impl<C, D> Pairer<C, D> {
             &mut self.last_color,
             &mut self.stats.color,
             p,
+            None,
         );
     }
 
@@ -135,12 +185,47 @@ impl<C, D> Pairer<C, D> {
             &mut self.last_depth,
             &mut self.stats.depth,
             p,
+            None,
         );
+    }
+
+    /// Adds a colour frame that was in damaged data (its number and estimated time, an
+    /// empty image), tagged `tag`: it pairs like any frame, so that the frame it belonged to
+    /// keeps its place, and [`Pairer::pop_tagged`] says it was lost. Counted as lost, not as
+    /// received, paired or unpaired.
+    pub fn push_color_lost(&mut self, p: Pending<C>, tag: u32) {
+        if push_checked(
+            &mut self.color,
+            &mut self.last_color,
+            &mut self.stats.color,
+            p,
+            Some(tag),
+        ) {
+            self.lost_queued[0] += 1;
+        }
+    }
+
+    /// Adds a depth frame that was in damaged data (see [`Pairer::push_color_lost`]).
+    pub fn push_depth_lost(&mut self, p: Pending<D>, tag: u32) {
+        if push_checked(
+            &mut self.depth,
+            &mut self.last_depth,
+            &mut self.stats.depth,
+            p,
+            Some(tag),
+        ) {
+            self.lost_queued[1] += 1;
+        }
     }
 
     /// Declares that no more frames will come; pending frames are then decided.
     pub fn finish(&mut self) {
         self.finished = true;
+    }
+
+    /// Lost frames waiting in the longer of the two queues.
+    pub fn lost_queued(&self) -> usize {
+        self.lost_queued[0].max(self.lost_queued[1])
     }
 
     /// Statistics so far.
@@ -150,59 +235,73 @@ impl<C, D> Pairer<C, D> {
 
     /// The next decided pair, if any.
     pub fn pop(&mut self) -> Option<(Pending<C>, Pending<D>)> {
+        self.pop_tagged().map(|p| (p.color, p.depth))
+    }
+
+    /// The next decided pair with the tags of its lost frames, if any.
+    pub fn pop_tagged(&mut self) -> Option<TaggedPair<C, D>> {
         let tol = self.stats.tolerance_ms;
+        let [lost_c, lost_d] = &mut self.lost_queued;
         loop {
-            while self.color.len() > MAX_PENDING {
-                self.color.pop_front();
-                self.stats.color.unpaired += 1;
+            while self.color.len() - *lost_c > MAX_PENDING {
+                drop_front(&mut self.color, lost_c, &mut self.stats.color);
             }
-            while self.depth.len() > MAX_PENDING {
-                self.depth.pop_front();
-                self.stats.depth.unpaired += 1;
+            while self.depth.len() - *lost_d > MAX_PENDING {
+                drop_front(&mut self.depth, lost_d, &mut self.stats.depth);
             }
             let (Some(c), Some(d)) = (self.color.front(), self.depth.front()) else {
                 if self.finished {
-                    self.stats.color.unpaired += self.color.len() as u64;
-                    self.stats.depth.unpaired += self.depth.len() as u64;
-                    self.color.clear();
-                    self.depth.clear();
+                    while !self.color.is_empty() {
+                        drop_front(&mut self.color, lost_c, &mut self.stats.color);
+                    }
+                    while !self.depth.is_empty() {
+                        drop_front(&mut self.depth, lost_d, &mut self.stats.depth);
+                    }
                 }
                 return None;
             };
-            if c.t < d.t - tol {
-                self.color.pop_front();
-                self.stats.color.unpaired += 1;
+            let (ct, dt) = (c.p.t, d.p.t);
+            if ct < dt - tol {
+                drop_front(&mut self.color, lost_c, &mut self.stats.color);
                 continue;
             }
-            if d.t < c.t - tol {
-                self.depth.pop_front();
-                self.stats.depth.unpaired += 1;
+            if dt < ct - tol {
+                drop_front(&mut self.depth, lost_d, &mut self.stats.depth);
                 continue;
             }
-            let gap = (c.t - d.t).abs();
+            let gap = (ct - dt).abs();
             // Would the next colour frame suit this depth frame better?
             match self.color.get(1) {
-                Some(c2) if (c2.t - d.t).abs() < gap => {
-                    self.color.pop_front();
-                    self.stats.color.unpaired += 1;
+                Some(c2) if (c2.p.t - dt).abs() < gap => {
+                    drop_front(&mut self.color, lost_c, &mut self.stats.color);
                     continue;
                 }
                 None if !self.finished => return None,
                 _ => {}
             }
             match self.depth.get(1) {
-                Some(d2) if (d2.t - c.t).abs() < gap => {
-                    self.depth.pop_front();
-                    self.stats.depth.unpaired += 1;
+                Some(d2) if (d2.p.t - ct).abs() < gap => {
+                    drop_front(&mut self.depth, lost_d, &mut self.stats.depth);
                     continue;
                 }
                 None if !self.finished => return None,
                 _ => {}
             }
             let (c, d) = (self.color.pop_front()?, self.depth.pop_front()?);
-            self.stats.color.paired += 1;
-            self.stats.depth.paired += 1;
-            return Some((c, d));
+            match c.lost {
+                Some(_) => *lost_c -= 1,
+                None => self.stats.color.paired += 1,
+            }
+            match d.lost {
+                Some(_) => *lost_d -= 1,
+                None => self.stats.depth.paired += 1,
+            }
+            return Some(TaggedPair {
+                color: c.p,
+                color_lost: c.lost,
+                depth: d.p,
+                depth_lost: d.lost,
+            });
         }
     }
 }

@@ -24,10 +24,11 @@ use std::sync::Arc;
 use serde::Serialize;
 
 use super::assembly::{self, FrameAssembly, MessagePump};
+use super::damage::{DamageLocation, DamagedRange};
 use super::frame::{Calibration, DepthImage, ImuSample, RgbImage, RgbdFrame};
 use super::pairing::{Pairer, PairingStats, Pending};
 use super::pixels::{self, ColorEncoding};
-use super::rosbag1::{BagReader, MessageRef};
+use super::rosbag1::{BagDamage, BagError, BagReader, MessageRef};
 use super::rosmsg::{self, CameraInfo, StreamInfo};
 use super::{Source, SourceError};
 use crate::camera::{DistortionModel, Extrinsics, Intrinsics};
@@ -231,21 +232,89 @@ fn msg_err(path: &Path, m: &MessageRef<'_>, e: impl std::fmt::Display) -> Source
 
 /// Reads the static topics up to the first image of every video stream.
 pub fn read_metadata(path: &Path) -> Result<BagMetadata, SourceError> {
+    read_metadata_past_damage(path).map(|(meta, _)| meta)
+}
+
+/// The damage [`read_metadata_past_damage`] read past.
+#[derive(Debug, Clone, Default)]
+pub struct StaticDamage {
+    /// Damaged records (the frame pass meets them again).
+    pub records: Vec<BagDamage>,
+    /// Static messages that do not decode, left out of the description, and notes of the
+    /// ones taken from a damaged chunk.
+    pub messages: Vec<BagDamage>,
+}
+
+/// Whether a static message read from a damaged chunk holds values a recording can have: it
+/// decodes, and its rates, sizes, focal lengths, principal point, distortion, translation and
+/// rotation (a unit quaternion) are in range. A message that fails is left out.
+fn plausible_static(topic: &Topic, data: &[u8]) -> bool {
+    let finite_in = |v: f64, lo: f64, hi: f64| v.is_finite() && (lo..=hi).contains(&v);
+    match topic {
+        Topic::FileVersion => rosmsg::Cursor::new(data).u32("file_version").is_ok(),
+        Topic::DeviceInfo | Topic::SensorInfo(_) => rosmsg::read_key_value(data)
+            .is_ok_and(|(k, v)| !k.is_empty() && (k + &v).chars().all(|c| !c.is_control())),
+        Topic::SensorOption(..) => rosmsg::Cursor::new(data)
+            .f32("option value")
+            .is_ok_and(|v| v.is_finite()),
+        Topic::StreamInfo(_) => StreamInfo::read(data).is_ok_and(|si| {
+            (1..=1000).contains(&si.fps)
+                && !si.encoding.is_empty()
+                && si.encoding.chars().all(|c| c.is_ascii_graphic())
+        }),
+        Topic::CameraInfo(_) => CameraInfo::read(data)
+            .ok()
+            .and_then(|ci| intrinsics_from_camera_info(&ci).ok())
+            .is_some_and(|k| {
+                let (w, h) = (f64::from(k.width), f64::from(k.height));
+                (1.0..=16384.0).contains(&w)
+                    && (1.0..=16384.0).contains(&h)
+                    && finite_in(k.fx.into(), 1.0, 1e5)
+                    && finite_in(k.fy.into(), 1.0, 1e5)
+                    && finite_in(k.ppx.into(), 0.0, w)
+                    && finite_in(k.ppy.into(), 0.0, h)
+                    && k.coeffs.iter().all(|&c| finite_in(c.into(), -100.0, 100.0))
+            }),
+        Topic::Tf(..) => rosmsg::read_transform(data).is_ok_and(|(t, q)| {
+            let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+            t.iter().all(|&v| finite_in(v, -10.0, 10.0)) && (norm - 1.0).abs() < 1e-4
+        }),
+        _ => true,
+    }
+}
+
+impl StaticDamage {
+    /// The first damage of either kind.
+    pub fn first(&self) -> Option<&BagDamage> {
+        self.records.first().or(self.messages.first())
+    }
+}
+
+/// [`read_metadata`], and the damage read past on the way.
+pub fn read_metadata_past_damage(path: &Path) -> Result<(BagMetadata, StaticDamage), SourceError> {
     let mut reader = BagReader::open(path)?;
+    // The description exists once: what decodes of a damaged chunk holding it is checked
+    // and used (its frames are lost all the same).
+    reader.salvage();
     let mut meta = BagMetadata::default();
     let mut topics: HashMap<u32, Topic> = HashMap::new();
     let mut seen_images: HashMap<StreamId, u32> = HashMap::new();
+    let mut damage = StaticDamage::default();
+    let mut salvaged: Option<(u64, u64, Vec<String>)> = None;
     loop {
-        let m = match reader.next_message() {
-            Ok(Some(m)) => m,
-            Ok(None) => break,
+        let next = reader.next_message().map(|m| m.is_some());
+        damage.records.extend(reader.take_damage());
+        match next {
+            Ok(true) => {}
+            Ok(false) => break,
             // Damage after the header: use what was read; the frame pass reports the error.
             Err(e) if !meta.streams.is_empty() => {
                 tracing::warn!("{e}");
                 break;
             }
             Err(e) => return Err(e.into()),
-        };
+        }
+        let Some(m) = reader.current() else { break };
         let topic = topics
             .entry(m.conn)
             .or_insert_with(|| m.connection.map_or(Topic::Other, |c| classify(&c.topic)));
@@ -266,10 +335,58 @@ pub fn read_metadata(path: &Path) -> Result<BagMetadata, SourceError> {
             }
             continue;
         }
-        meta.absorb(topic, m.data)
-            .map_err(|e| msg_err(path, &m, e))?;
+        if reader.current_is_salvaged() {
+            let (start, end) = reader.message_range();
+            let topic_name = m
+                .connection
+                .map_or_else(|| format!("connection {}", m.conn), |c| c.topic.clone());
+            if matches!(topic, Topic::Other) || !plausible_static(topic, m.data) {
+                continue;
+            }
+            let s = salvaged.get_or_insert((start, end, Vec::new()));
+            s.2.push(topic_name);
+        }
+        if let Err(e) = meta.absorb(topic, m.data) {
+            // A damaged static message is left out; what it described may be missing.
+            let (start, end) = reader.message_range();
+            damage.messages.push(BagDamage {
+                start,
+                end,
+                what: msg_err(path, &m, e).to_string(),
+                messages: Default::default(),
+            });
+        }
     }
-    Ok(meta)
+    if let Some((start, end, topics)) = salvaged {
+        damage.messages.push(BagDamage {
+            start,
+            end,
+            what: format!(
+                "the recording's description was read from damaged data ({} messages: {}); \
+                 its values were checked for range only",
+                topics.len(),
+                topics.join(", ")
+            ),
+            messages: Default::default(),
+        });
+    }
+    Ok((meta, damage))
+}
+
+/// An error from the static description of a recording whose description was damaged: it
+/// names the damage, which is the likelier cause.
+fn described_by_damage(path: &Path, damage: &StaticDamage, e: SourceError) -> SourceError {
+    match damage.first() {
+        Some(d) => SourceError::Bag(BagError::Corrupt {
+            path: path.to_path_buf(),
+            offset: d.start,
+            what: format!(
+                "{} (the recording's description is damaged, and without it: {e})",
+                d.what
+            ),
+        }),
+        None => e,
+    }
 }
 
 /// What the frame pass does with a connection.
@@ -305,7 +422,21 @@ impl std::fmt::Debug for RealSenseBag {
 impl RealSenseBag {
     /// Opens a recording: reads its static description and prepares the frame pass.
     pub fn open(path: &Path) -> Result<Self, SourceError> {
-        let meta = read_metadata(path)?;
+        let (meta, damage) = read_metadata_past_damage(path)?;
+        let mut bag =
+            Self::with_metadata(path, meta).map_err(|e| described_by_damage(path, &damage, e))?;
+        // Static messages the frame pass does not decode again.
+        for d in damage.messages {
+            let location = DamageLocation::Bytes {
+                start: d.start,
+                end: d.end,
+            };
+            bag.frames.damaged(location, d.what, [None, None]);
+        }
+        Ok(bag)
+    }
+
+    fn with_metadata(path: &Path, meta: BagMetadata) -> Result<Self, SourceError> {
         let p = || path.to_path_buf();
         let missing = |stream: &'static str, meta: &BagMetadata| SourceError::MissingStream {
             path: p(),
@@ -361,6 +492,7 @@ impl RealSenseBag {
             depth_aligned_to_color: false,
         });
         let (color_id, depth_id) = (color_id.clone(), depth_id.clone());
+        let fps = (color.fps, depth.fps);
         Ok(Self {
             path: p(),
             reader: BagReader::open(path)?,
@@ -369,7 +501,7 @@ impl RealSenseBag {
             depth_id,
             depth_units,
             roles: HashMap::new(),
-            frames: FrameAssembly::new(pairer, calibration),
+            frames: FrameAssembly::new(pairer, calibration, path, fps),
         })
     }
 
@@ -378,29 +510,75 @@ impl RealSenseBag {
         &self.meta
     }
 
-    /// Reads one message and feeds it to the frame assembly; `Ok(false)` at the end of the
-    /// file.
-    fn read_message(&mut self) -> Result<bool, SourceError> {
-        let m = match self.reader.next_message() {
-            Ok(Some(m)) => m,
-            Ok(None) => return Ok(false),
-            Err(e) => return Err(e.into()),
+    /// The role of a connection (cached).
+    fn role(&mut self, conn: u32) -> Role {
+        if let Some(r) = self.roles.get(&conn) {
+            return *r;
+        }
+        // A connection not declared yet (damage cost its record) is not cached.
+        let Some(c) = self.reader.connection(conn) else {
+            return Role::Ignore;
         };
-        let role = match self.roles.get(&m.conn) {
-            Some(r) => *r,
-            None => {
-                let r = m
-                    .connection
-                    .map_or(Role::Ignore, |c| match classify(&c.topic) {
-                        Topic::ImageData(id) if id == self.color_id => Role::Color,
-                        Topic::ImageData(id) if id == self.depth_id => Role::Depth,
-                        Topic::ImuData(id) if id.kind == "Accel" => Role::Accel,
-                        Topic::ImuData(id) if id.kind == "Gyro" => Role::Gyro,
-                        _ => Role::Ignore,
-                    });
-                self.roles.insert(m.conn, r);
-                r
-            }
+        let r = match classify(&c.topic) {
+            Topic::ImageData(id) if id == self.color_id => Role::Color,
+            Topic::ImageData(id) if id == self.depth_id => Role::Depth,
+            Topic::ImuData(id) if id.kind == "Accel" => Role::Accel,
+            Topic::ImuData(id) if id.kind == "Gyro" => Role::Gyro,
+            _ => Role::Ignore,
+        };
+        self.roles.insert(conn, r);
+        r
+    }
+
+    /// Hands the damage the container read past to the frame assembly, with the colour and
+    /// depth frames the bag's index says it held.
+    fn forward_damage(&mut self) {
+        for d in self.reader.take_damage() {
+            let counts = if d.messages.is_empty() {
+                [None, None]
+            } else {
+                let mut c = [0u64; 2];
+                for (&conn, &n) in &d.messages {
+                    match self.role(conn) {
+                        Role::Color => c[0] += n,
+                        Role::Depth => c[1] += n,
+                        _ => {}
+                    }
+                }
+                [Some(c[0]), Some(c[1])]
+            };
+            let location = DamageLocation::Bytes {
+                start: d.start,
+                end: d.end,
+            };
+            self.frames.damaged(location, d.what, counts);
+        }
+    }
+
+    /// Reads one message and feeds it to the frame assembly; `Ok(false)` at the end of the
+    /// file. A message that does not decode is damage: it costs its frame, not the run.
+    fn read_message(&mut self) -> Result<bool, SourceError> {
+        let next = self.reader.next_message().map(|m| m.map(|m| m.conn));
+        self.forward_damage();
+        let Some(conn) = next? else {
+            return Ok(false);
+        };
+        let role = self.role(conn);
+        if let Err(e) = self.absorb_message(role) {
+            let (start, end) = self.reader.message_range();
+            self.frames.damaged(
+                DamageLocation::Bytes { start, end },
+                e.to_string(),
+                [None, None],
+            );
+        }
+        Ok(true)
+    }
+
+    /// Decodes the current message into the frame assembly.
+    fn absorb_message(&mut self, role: Role) -> Result<(), SourceError> {
+        let Some(m) = self.reader.current() else {
+            return Ok(());
         };
         let path = &self.path;
         match role {
@@ -423,7 +601,7 @@ impl RealSenseBag {
                     } else {
                         RgbImage::without_pixels(img.width, img.height)
                     };
-                    self.frames.pairer.push_color(Pending {
+                    self.frames.push_color(Pending {
                         t,
                         frame_number,
                         item: rgb,
@@ -453,7 +631,7 @@ impl RealSenseBag {
                         _ if self.depth_units > 0.0 => self.depth_units,
                         _ => 0.001,
                     };
-                    self.frames.pairer.push_depth(Pending {
+                    self.frames.push_depth(Pending {
                         t,
                         frame_number,
                         item: DepthImage {
@@ -484,7 +662,7 @@ impl RealSenseBag {
                 }
             }
         }
-        Ok(true)
+        Ok(())
     }
 }
 
@@ -511,6 +689,10 @@ impl Source for RealSenseBag {
 
     fn input_sha256(&mut self) -> Option<std::io::Result<String>> {
         self.reader.finish_hash()
+    }
+
+    fn damage(&self) -> Vec<DamagedRange> {
+        self.frames.damage().to_vec()
     }
 
     fn next_frame(&mut self) -> Result<Option<RgbdFrame>, SourceError> {

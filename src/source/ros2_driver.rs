@@ -40,7 +40,6 @@
 //! MCAP yields every complete chunk. The damage is then reported as an error after the frames.
 
 use std::collections::{HashMap, VecDeque};
-use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -49,18 +48,19 @@ use rusqlite::Connection;
 
 use super::assembly::{self, FrameAssembly, MessagePump};
 use super::cdr::{self, CameraInfo, Image, Imu, TransformStamped};
+use super::damage::{DamageLocation, DamagedRange, Stream};
 use super::frame::{Calibration, DepthImage, ImuSample, RgbImage, RgbdFrame};
-use super::inspect::{CaptureInfo, StreamSummary};
+use super::inspect::{CaptureInfo, DamageBook, StreamSummary};
+use super::mcap_walk::{Item, McapWalker};
 use super::pairing::{Pairer, PairingStats, Pending};
 use super::pixels::{self, ColorEncoding};
-use super::rosbag2::{self, BATCH, BATCH_BYTES};
+use super::rosbag2;
+use super::rows::{RowCursor, RowItem};
 use super::{sniff, CaptureFormat, Source, SourceError};
 use crate::camera::{DistortionModel, Extrinsics, Intrinsics};
 
 /// Depth scale assumed for 16-bit depth (metres per unit; see the module docs).
 pub const DEPTH_SCALE: f32 = 0.001;
-/// Largest MCAP record accepted (bounds the reader's buffers).
-const MAX_RECORD_BYTES: usize = 1 << 30;
 
 /// What a realsense-ros topic carries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -169,13 +169,6 @@ pub fn is_driver_db3(path: &Path) -> Result<bool, SourceError> {
             .any(|t| classify(&t.name, &t.kind).0 != DriverTopic::Other))
 }
 
-fn mcap_err(path: &Path, e: mcap::McapError) -> SourceError {
-    SourceError::Mcap {
-        path: path.to_path_buf(),
-        source: e,
-    }
-}
-
 fn msg_err(path: &Path, topic: &str, reason: impl std::fmt::Display) -> SourceError {
     SourceError::Message {
         path: path.to_path_buf(),
@@ -184,29 +177,26 @@ fn msg_err(path: &Path, topic: &str, reason: impl std::fmt::Display) -> SourceEr
     }
 }
 
-/// sqlite messages in `id` order, in batches.
+/// sqlite messages in `id` order, in batches, past damaged pages.
 struct SqliteMessages {
     conn: Connection,
     /// `topics.id` → index into the topic list, for the wanted topics.
     ids: HashMap<i64, usize>,
-    sql: String,
-    last_id: i64,
-    batch: VecDeque<(usize, Option<Vec<u8>>)>,
-    exhausted: bool,
-    /// A read error met while filling the batch; reported once the batch is consumed.
+    rows: RowCursor,
+    batch: VecDeque<RowItem>,
+    /// The error that ends a truncated file's rows; reported once the batch is consumed.
     pending: Option<SourceError>,
     /// A truncated file: reported after the last row read.
     damage: Option<rosbag2::Damage>,
+    /// The id of the last row handed out.
+    last_id: i64,
 }
 
-/// MCAP records read linearly from the file.
+/// MCAP records read front to back, past damage.
 struct McapMessages {
-    file: std::fs::File,
-    reader: mcap::sans_io::LinearReader,
+    walker: McapWalker,
     /// Channel id → index into the topic list.
     channels: HashMap<u16, usize>,
-    schemas: HashMap<u16, String>,
-    done: bool,
 }
 
 enum Container {
@@ -222,6 +212,8 @@ struct Messages {
     /// Roles whose messages are returned; others are skipped without copying.
     wanted: Vec<DriverTopic>,
     container: Container,
+    /// Damage read past, not yet taken.
+    damage: Vec<(DamageLocation, String)>,
 }
 
 impl Messages {
@@ -249,32 +241,22 @@ impl Messages {
                     None
                 };
                 // Id (insertion) order streams the table b-tree front to back; every row is
-                // checked, so damage shows up as an error instead of missing rows.
-                let sql = rosbag2::id_order_sql(&conn, &list.join(","), damage.as_ref());
+                // checked, so damage shows up instead of missing rows.
+                let rows = RowCursor::by_id(&conn, &list.join(","), damage.as_ref());
                 container = Container::Sqlite(SqliteMessages {
                     conn,
                     ids,
-                    sql,
-                    last_id: i64::MIN,
+                    rows,
                     batch: VecDeque::new(),
-                    exhausted: false,
                     pending: None,
                     damage,
+                    last_id: i64::MIN,
                 });
             }
             CaptureFormat::Mcap => {
-                let file = std::fs::File::open(path).map_err(|source| SourceError::Io {
-                    path: path.to_path_buf(),
-                    source,
-                })?;
-                let opts = mcap::sans_io::LinearReaderOptions::default()
-                    .with_record_length_limit(MAX_RECORD_BYTES);
                 container = Container::Mcap(McapMessages {
-                    file,
-                    reader: mcap::sans_io::LinearReader::new_with_options(opts),
+                    walker: McapWalker::open(path)?,
                     channels: HashMap::new(),
-                    schemas: HashMap::new(),
-                    done: false,
                 });
             }
             other => {
@@ -289,71 +271,85 @@ impl Messages {
             topics,
             wanted: wanted.to_vec(),
             container,
+            damage: Vec::new(),
         })
     }
 
-    /// The next wanted message as (topic index, payload); `Ok(None)` at the end. After an
-    /// error the stream is finished.
+    /// The damage read past since the last call: where, and what was wrong.
+    fn take_damage(&mut self) -> Vec<(DamageLocation, String)> {
+        std::mem::take(&mut self.damage)
+    }
+
+    /// Where the last message returned was stored.
+    fn message_location(&self) -> DamageLocation {
+        match &self.container {
+            Container::Sqlite(s) => DamageLocation::Rows {
+                first: s.last_id,
+                last: s.last_id,
+            },
+            Container::Mcap(m) => {
+                let (start, end) = m.walker.message_range();
+                DamageLocation::Bytes { start, end }
+            }
+        }
+    }
+
+    /// The next wanted message as (topic index, payload); `Ok(None)` at the end. Damage is
+    /// read past ([`Messages::take_damage`]); after an error (truncation) the stream is
+    /// finished.
     fn next(&mut self) -> Result<Option<(usize, Vec<u8>)>, SourceError> {
         let path = &self.path;
         match &mut self.container {
-            Container::Sqlite(s) => {
-                if s.batch.is_empty() && !s.exhausted {
-                    s.refill(path);
+            Container::Sqlite(s) => loop {
+                if s.batch.is_empty() && s.pending.is_none() {
+                    match s.rows.next_batch(&s.conn, path) {
+                        Ok(b) => s.batch.extend(b),
+                        Err(e) => s.pending = Some(e),
+                    }
                 }
                 match s.batch.pop_front() {
-                    Some((i, Some(data))) => Ok(Some((i, data))),
-                    Some((i, None)) => {
-                        s.exhausted = true;
-                        s.batch.clear();
-                        Err(msg_err(path, &self.topics[i].name, "message too large"))
+                    Some(RowItem::Row(r)) => {
+                        s.last_id = r.id;
+                        let Some(&i) = s.ids.get(&r.topic_id) else {
+                            continue;
+                        };
+                        match r.data {
+                            Some(data) => return Ok(Some((i, data))),
+                            None => self.damage.push((
+                                DamageLocation::Rows {
+                                    first: r.id,
+                                    last: r.id,
+                                },
+                                msg_err(path, &self.topics[i].name, "message too large")
+                                    .to_string(),
+                            )),
+                        }
                     }
-                    None => match (s.pending.take(), s.damage.take()) {
-                        (Some(e), _) => Err(e),
-                        (None, Some(d)) => Err(d.error(path)),
-                        (None, None) => Ok(None),
-                    },
+                    Some(RowItem::Damaged { first, last, what }) => {
+                        self.damage
+                            .push((DamageLocation::Rows { first, last }, what));
+                    }
+                    Some(RowItem::End(e)) => s.pending = Some(e),
+                    None => {
+                        return match (s.pending.take(), s.damage.take()) {
+                            (Some(e), _) => Err(e),
+                            (None, Some(d)) => Err(d.error(path)),
+                            (None, None) => Ok(None),
+                        }
+                    }
                 }
-            }
-            Container::Mcap(m) => m.next(path, &mut self.topics, &self.wanted),
-        }
-    }
-}
-
-impl SqliteMessages {
-    /// Fetches the next batch; a read error (a damaged page) ends the stream after the rows
-    /// read before it.
-    fn refill(&mut self, path: &Path) {
-        let sql_err = |source| SourceError::Sqlite {
-            path: path.to_path_buf(),
-            source,
-        };
-        let mut n = 0;
-        let mut bytes = 0;
-        let r = (|| -> Result<(), SourceError> {
-            let mut stmt = self.conn.prepare_cached(&self.sql).map_err(sql_err)?;
-            let mut rows = stmt.query([self.last_id]).map_err(sql_err)?;
-            while let Some(row) = rows.next().map_err(sql_err)? {
-                let r = rosbag2::read_id_row(path, row, self.last_id)?;
-                self.last_id = r.id;
-                n += 1;
-                if let Some(&i) = self.ids.get(&r.topic_id) {
-                    // `None` here is a message over the size limit, reported by `next`.
-                    bytes += r.data.as_ref().map_or(0, Vec::len);
-                    self.batch.push_back((i, r.data));
+            },
+            Container::Mcap(m) => {
+                let r = m.next(path, &mut self.topics, &self.wanted);
+                for d in m.walker.take_damage() {
+                    let location = DamageLocation::Bytes {
+                        start: d.start,
+                        end: d.end,
+                    };
+                    self.damage.push((location, d.what));
                 }
-                if bytes >= BATCH_BYTES {
-                    return Ok(());
-                }
+                r
             }
-            if n < BATCH {
-                self.exhausted = true;
-            }
-            Ok(())
-        })();
-        if let Err(e) = r {
-            self.exhausted = true;
-            self.pending = Some(e);
         }
     }
 }
@@ -365,77 +361,38 @@ impl McapMessages {
         topics: &mut Vec<TopicEntry>,
         wanted: &[DriverTopic],
     ) -> Result<Option<(usize, Vec<u8>)>, SourceError> {
-        if self.done {
-            return Ok(None);
-        }
-        let r = self.next_inner(path, topics, wanted);
-        if !matches!(r, Ok(Some(_))) {
-            self.done = true;
-        }
-        r
-    }
-
-    fn next_inner(
-        &mut self,
-        path: &Path,
-        topics: &mut Vec<TopicEntry>,
-        wanted: &[DriverTopic],
-    ) -> Result<Option<(usize, Vec<u8>)>, SourceError> {
-        use mcap::records::Record;
-        use mcap::sans_io::LinearReadEvent;
-        while let Some(event) = self.reader.next_event() {
-            match event.map_err(|e| mcap_err(path, e))? {
-                LinearReadEvent::ReadRequest(need) => {
-                    let n = self.file.read(self.reader.insert(need)).map_err(|source| {
-                        SourceError::Io {
-                            path: path.to_path_buf(),
-                            source,
-                        }
-                    })?;
-                    self.reader.notify_read(n);
+        loop {
+            match self.walker.next()? {
+                None => return Ok(None),
+                Some(Item::Channel(ch)) => {
+                    let (mut role, namespace) = classify(&ch.topic, &ch.schema);
+                    if ch.message_encoding != "cdr" && role != DriverTopic::Other {
+                        tracing::warn!(
+                            "{}: {}: message encoding {:?} (only cdr is read); ignored",
+                            path.display(),
+                            ch.topic,
+                            ch.message_encoding
+                        );
+                        role = DriverTopic::Other;
+                    }
+                    self.channels.insert(ch.id, topics.len());
+                    topics.push(TopicEntry {
+                        name: ch.topic,
+                        role,
+                        namespace,
+                    });
                 }
-                LinearReadEvent::Record { opcode, data } => {
-                    match mcap::parse_record(opcode, data).map_err(|e| mcap_err(path, e))? {
-                        Record::Schema { header, .. } => {
-                            self.schemas.insert(header.id, header.name);
-                        }
-                        Record::Channel(ch) => {
-                            let kind = self.schemas.get(&ch.schema_id).cloned().unwrap_or_default();
-                            let (mut role, namespace) = classify(&ch.topic, &kind);
-                            if ch.message_encoding != "cdr" && role != DriverTopic::Other {
-                                tracing::warn!(
-                                    "{}: {}: message encoding {:?} (only cdr is read); ignored",
-                                    path.display(),
-                                    ch.topic,
-                                    ch.message_encoding
-                                );
-                                role = DriverTopic::Other;
-                            }
-                            self.channels.insert(ch.id, topics.len());
-                            topics.push(TopicEntry {
-                                name: ch.topic,
-                                role,
-                                namespace,
-                            });
-                        }
-                        Record::Message { header, data } => {
-                            let Some(&i) = self.channels.get(&header.channel_id) else {
-                                return Err(msg_err(
-                                    path,
-                                    &format!("channel {}", header.channel_id),
-                                    "message on an undeclared channel",
-                                ));
-                            };
-                            if wanted.contains(&topics[i].role) {
-                                return Ok(Some((i, data.into_owned())));
-                            }
-                        }
-                        _ => {}
+                Some(Item::Message(channel, data)) => {
+                    // The walker hands out messages on declared channels only.
+                    let Some(&i) = self.channels.get(&channel) else {
+                        continue;
+                    };
+                    if wanted.contains(&topics[i].role) {
+                        return Ok(Some((i, data)));
                     }
                 }
             }
         }
-        Ok(None)
     }
 }
 
@@ -589,8 +546,21 @@ fn survey(path: &Path) -> Result<(Plan, Vec<String>, CaptureFormat), SourceError
     let mut s = Survey::default();
     let mut namespace: Option<String> = None;
     let mut error = None;
+    // The first damage read past, which a missing stream or calibration is blamed on.
+    let mut damage: Option<String> = None;
     loop {
-        let (i, data) = match msgs.next() {
+        let next = msgs.next();
+        let met = msgs.take_damage();
+        if let Some((location, what)) = met.first() {
+            damage.get_or_insert_with(|| format!("damaged data at {location}: {what}"));
+            // The frame period comes from two consecutive frames: not across the damage.
+            for f in [&mut s.color, &mut s.aligned, &mut s.depth] {
+                if f.stamps.len() == 1 {
+                    f.stamps.clear();
+                }
+            }
+        }
+        let (i, data) = match next {
             Ok(Some(m)) => m,
             Ok(None) => break,
             Err(e) => {
@@ -611,42 +581,56 @@ fn survey(path: &Path) -> Result<(Plan, Vec<String>, CaptureFormat), SourceError
         let t = &msgs.topics[i];
         let ns_ok = |ns: &Option<String>| ns.as_ref().is_none_or(|n| *n == t.namespace);
         let err = |e: cdr::CdrError| msg_err(path, &t.name, e);
-        match t.role {
-            DriverTopic::TfStatic => s.tf.extend(cdr::read_tf_message(&data).map_err(err)?),
-            _ if !ns_ok(&namespace) => {}
-            DriverTopic::ColorImage | DriverTopic::AlignedDepthImage | DriverTopic::DepthImage => {
-                let img = Image::read(&data).map_err(err)?;
-                let f = match t.role {
-                    DriverTopic::ColorImage => &mut s.color,
-                    DriverTopic::AlignedDepthImage => &mut s.aligned,
-                    _ => &mut s.depth,
-                };
-                if f.topic.is_none() {
-                    *f = FirstFrames {
-                        topic: Some(i),
-                        frame_id: img.header.frame_id.clone(),
-                        encoding: img.encoding.clone(),
-                        stamps: Vec::new(),
+        let decoded = (|| -> Result<(), SourceError> {
+            match t.role {
+                DriverTopic::TfStatic => s.tf.extend(cdr::read_tf_message(&data).map_err(err)?),
+                _ if !ns_ok(&namespace) => {}
+                DriverTopic::ColorImage
+                | DriverTopic::AlignedDepthImage
+                | DriverTopic::DepthImage => {
+                    let img = Image::read(&data).map_err(err)?;
+                    let f = match t.role {
+                        DriverTopic::ColorImage => &mut s.color,
+                        DriverTopic::AlignedDepthImage => &mut s.aligned,
+                        _ => &mut s.depth,
                     };
+                    if f.topic.is_none() {
+                        *f = FirstFrames {
+                            topic: Some(i),
+                            frame_id: img.header.frame_id.clone(),
+                            encoding: img.encoding.clone(),
+                            stamps: Vec::new(),
+                        };
+                    }
+                    if f.topic == Some(i) && f.stamps.len() < 2 {
+                        f.stamps.push(stamp_ms(&img.header));
+                    }
                 }
-                if f.topic == Some(i) && f.stamps.len() < 2 {
-                    f.stamps.push(stamp_ms(&img.header));
+                DriverTopic::ColorInfo | DriverTopic::AlignedDepthInfo | DriverTopic::DepthInfo => {
+                    let slot = match t.role {
+                        DriverTopic::ColorInfo => &mut s.color_info,
+                        DriverTopic::AlignedDepthInfo => &mut s.aligned_info,
+                        _ => &mut s.depth_info,
+                    };
+                    if slot.is_none() {
+                        *slot = Some(CameraInfo::read(&data).map_err(err)?);
+                    }
+                }
+                DriverTopic::DepthToColor if s.extrinsics.is_none() => {
+                    s.extrinsics = Some(cdr::read_extrinsics(&data).map_err(err)?);
+                }
+                _ => {}
+            }
+            Ok(())
+        })();
+        if let Err(e) = decoded {
+            // A message that does not decode is damage: the next one of its topic serves.
+            damage.get_or_insert_with(|| e.to_string());
+            for f in [&mut s.color, &mut s.aligned, &mut s.depth] {
+                if f.stamps.len() == 1 {
+                    f.stamps.clear();
                 }
             }
-            DriverTopic::ColorInfo | DriverTopic::AlignedDepthInfo | DriverTopic::DepthInfo => {
-                let slot = match t.role {
-                    DriverTopic::ColorInfo => &mut s.color_info,
-                    DriverTopic::AlignedDepthInfo => &mut s.aligned_info,
-                    _ => &mut s.depth_info,
-                };
-                if slot.is_none() {
-                    *slot = Some(CameraInfo::read(&data).map_err(err)?);
-                }
-            }
-            DriverTopic::DepthToColor if s.extrinsics.is_none() => {
-                s.extrinsics = Some(cdr::read_extrinsics(&data).map_err(err)?);
-            }
-            _ => {}
         }
         let has = |r: DriverTopic| {
             msgs.topics
@@ -663,112 +647,122 @@ fn survey(path: &Path) -> Result<(Plan, Vec<String>, CaptureFormat), SourceError
             break;
         }
     }
-    let found = || {
-        msgs.topics
-            .iter()
-            .map(|t| t.name.clone())
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    let p = || path.to_path_buf();
-    let calib_err = |what: String| SourceError::Calibration { path: p(), what };
-    if s.color.topic.is_none() {
-        if let Some(e) = error {
-            return Err(e);
-        }
-        return Err(SourceError::MissingStream {
-            path: p(),
-            stream: "colour",
-            found: found(),
-        });
-    }
-    let use_aligned = s.aligned.topic.is_some();
-    if !use_aligned && s.depth.topic.is_none() {
-        if let Some(e) = error {
-            return Err(e);
-        }
-        return Err(SourceError::MissingStream {
-            path: p(),
-            stream: "depth",
-            found: found(),
-        });
-    }
-    let color_info = s
-        .color_info
-        .as_ref()
-        .ok_or_else(|| calib_err("no color/camera_info message for the colour stream".into()))?;
-    let color = intrinsics_from_camera_info(color_info, true).map_err(&calib_err)?;
-    ColorEncoding::parse(&s.color.encoding).ok_or_else(|| SourceError::UnknownEncoding {
-        path: p(),
-        stream: "colour".into(),
-        encoding: s.color.encoding.clone(),
-    })?;
-    let (depth_role, first, depth, depth_to_color) = if use_aligned {
-        let depth = match &s.aligned_info {
-            Some(ci) => intrinsics_from_camera_info(ci, true).map_err(&calib_err)?,
-            None => color,
+    let planned = (|| -> Result<(Plan, Vec<String>, CaptureFormat), SourceError> {
+        let found = || {
+            msgs.topics
+                .iter()
+                .map(|t| t.name.clone())
+                .collect::<Vec<_>>()
+                .join(", ")
         };
-        if (depth.width, depth.height) != (color.width, color.height) {
-            return Err(calib_err(format!(
-                "aligned depth is {}x{}, colour {}x{}",
-                depth.width, depth.height, color.width, color.height
-            )));
-        }
-        (
-            DriverTopic::AlignedDepthImage,
-            &s.aligned,
-            depth,
-            Extrinsics::identity(),
-        )
-    } else {
-        let ci = s
-            .depth_info
-            .as_ref()
-            .ok_or_else(|| calib_err("no depth/camera_info message for the depth stream".into()))?;
-        let depth = intrinsics_from_camera_info(ci, false).map_err(&calib_err)?;
-        let e = match s.extrinsics {
-            // The driver copies the SDK's `rs2_extrinsics` (f32) into float64: exact.
-            Some((r, t)) => Extrinsics {
-                rotation: r.map(|v| v as f32),
-                translation: t.map(|v| v as f32),
-            },
-            None => {
-                extrinsic_from_tf(&s.tf, &s.depth.frame_id, &s.color.frame_id).ok_or_else(|| {
-                    calib_err(format!(
-                        "no depth→colour extrinsic: neither an extrinsics/depth_to_color topic \
-                         nor /tf_static transforms linking {:?} and {:?}",
-                        s.depth.frame_id, s.color.frame_id
-                    ))
-                })?
+        let p = || path.to_path_buf();
+        let calib_err = |what: String| SourceError::Calibration { path: p(), what };
+        if s.color.topic.is_none() {
+            if let Some(e) = error {
+                return Err(e);
             }
-        };
-        (DriverTopic::DepthImage, &s.depth, depth, e)
-    };
-    if !(pixels::is_depth_encoding(&first.encoding) || first.encoding.eq_ignore_ascii_case("32FC1"))
-    {
-        return Err(SourceError::UnknownEncoding {
+            return Err(SourceError::MissingStream {
+                path: p(),
+                stream: "colour",
+                found: found(),
+            });
+        }
+        let use_aligned = s.aligned.topic.is_some();
+        if !use_aligned && s.depth.topic.is_none() {
+            if let Some(e) = error {
+                return Err(e);
+            }
+            return Err(SourceError::MissingStream {
+                path: p(),
+                stream: "depth",
+                found: found(),
+            });
+        }
+        let color_info = s.color_info.as_ref().ok_or_else(|| {
+            calib_err("no color/camera_info message for the colour stream".into())
+        })?;
+        let color = intrinsics_from_camera_info(color_info, true).map_err(&calib_err)?;
+        ColorEncoding::parse(&s.color.encoding).ok_or_else(|| SourceError::UnknownEncoding {
             path: p(),
-            stream: "depth".into(),
-            encoding: first.encoding.clone(),
-        });
-    }
-    let names = msgs.topics.iter().map(|t| t.name.clone()).collect();
-    Ok((
-        Plan {
-            namespace: namespace.unwrap_or_default(),
-            depth_role,
-            color_fps: period_fps(&s.color.stamps),
-            depth_fps: period_fps(&first.stamps),
-            calibration: Arc::new(Calibration {
-                color,
+            stream: "colour".into(),
+            encoding: s.color.encoding.clone(),
+        })?;
+        let (depth_role, first, depth, depth_to_color) = if use_aligned {
+            let depth = match &s.aligned_info {
+                Some(ci) => intrinsics_from_camera_info(ci, true).map_err(&calib_err)?,
+                None => color,
+            };
+            if (depth.width, depth.height) != (color.width, color.height) {
+                return Err(calib_err(format!(
+                    "aligned depth is {}x{}, colour {}x{}",
+                    depth.width, depth.height, color.width, color.height
+                )));
+            }
+            (
+                DriverTopic::AlignedDepthImage,
+                &s.aligned,
                 depth,
-                depth_to_color,
-                depth_aligned_to_color: use_aligned,
-            }),
-        },
-        names,
-        format,
-    ))
+                Extrinsics::identity(),
+            )
+        } else {
+            let ci = s.depth_info.as_ref().ok_or_else(|| {
+                calib_err("no depth/camera_info message for the depth stream".into())
+            })?;
+            let depth = intrinsics_from_camera_info(ci, false).map_err(&calib_err)?;
+            let e = match s.extrinsics {
+                // The driver copies the SDK's `rs2_extrinsics` (f32) into float64: exact.
+                Some((r, t)) => Extrinsics {
+                    rotation: r.map(|v| v as f32),
+                    translation: t.map(|v| v as f32),
+                },
+                None => extrinsic_from_tf(&s.tf, &s.depth.frame_id, &s.color.frame_id).ok_or_else(
+                    || {
+                        calib_err(format!(
+                            "no depth→colour extrinsic: neither an extrinsics/depth_to_color topic \
+                             nor /tf_static transforms linking {:?} and {:?}",
+                            s.depth.frame_id, s.color.frame_id
+                        ))
+                    },
+                )?,
+            };
+            (DriverTopic::DepthImage, &s.depth, depth, e)
+        };
+        if !(pixels::is_depth_encoding(&first.encoding)
+            || first.encoding.eq_ignore_ascii_case("32FC1"))
+        {
+            return Err(SourceError::UnknownEncoding {
+                path: p(),
+                stream: "depth".into(),
+                encoding: first.encoding.clone(),
+            });
+        }
+        let names = msgs.topics.iter().map(|t| t.name.clone()).collect();
+        Ok((
+            Plan {
+                namespace: namespace.unwrap_or_default(),
+                depth_role,
+                color_fps: period_fps(&s.color.stamps),
+                depth_fps: period_fps(&first.stamps),
+                calibration: Arc::new(Calibration {
+                    color,
+                    depth,
+                    depth_to_color,
+                    depth_aligned_to_color: use_aligned,
+                }),
+            },
+            names,
+            format,
+        ))
+    })();
+    // Without its description a damaged bag cannot be read: say that the damage is why.
+    planned.map_err(|e| match damage {
+        Some(d) => msg_err(
+            path,
+            "(bag)",
+            format!("{d} (the bag's description is damaged, and without it: {e})"),
+        ),
+        None => e,
+    })
 }
 
 /// 32FC1 metres → millimetre units (see the module docs).
@@ -852,7 +846,12 @@ impl RosDriverBag {
             path: path.to_path_buf(),
             format,
             msgs: Messages::open(path, FRAME_ROLES)?,
-            frames: FrameAssembly::new(pairer, plan.calibration.clone()),
+            frames: FrameAssembly::new(
+                pairer,
+                plan.calibration.clone(),
+                path,
+                (plan.color_fps, plan.depth_fps),
+            ),
             plan,
             counters: [0; 4],
         })
@@ -886,17 +885,45 @@ impl RosDriverBag {
         }
     }
 
-    /// Reads one message into the frame assembly; `Ok(false)` at the end.
+    /// Reads one message into the frame assembly; `Ok(false)` at the end. A message that
+    /// does not decode is damage: it costs its frame, not the run.
     fn read_message(&mut self) -> Result<bool, SourceError> {
-        let Some((role, i, data)) = self.next_message()? else {
+        let next = self.next_message();
+        for (location, what) in self.msgs.take_damage() {
+            self.frames.damaged(location, what, [None, None]);
+        }
+        let Some((role, i, data)) = next? else {
             return Ok(false);
         };
+        if let Err(e) = self.absorb_message(role, i, &data) {
+            let location = self.msgs.message_location();
+            self.frames.damaged(location, e.to_string(), [None, None]);
+        }
+        Ok(true)
+    }
+
+    /// The frame number of the next frame of `stream` at `t` (ms): ROS 2 headers have no
+    /// sequence number, so frames are counted, and frames lost to damage by the time.
+    fn frame_number(&mut self, stream: Stream, t: f64) -> u64 {
+        let k = stream as usize;
+        self.counters[k] += self.frames.lost_by_time(stream, t);
+        let n = self.counters[k];
+        self.counters[k] += 1;
+        n
+    }
+
+    fn absorb_message(
+        &mut self,
+        role: DriverTopic,
+        i: usize,
+        data: &[u8],
+    ) -> Result<(), SourceError> {
         let path = &self.path;
         let name = &self.msgs.topics[i].name;
         let err = |e: String| msg_err(path, name, e);
         match role {
             DriverTopic::ColorImage => {
-                let img = Image::read(&data).map_err(|e| err(e.to_string()))?;
+                let img = Image::read(data).map_err(|e| err(e.to_string()))?;
                 let k = &self.plan.calibration.color;
                 if (img.width, img.height) != (k.width, k.height) {
                     return Err(err(format!(
@@ -916,15 +943,16 @@ impl RosDriverBag {
                 } else {
                     RgbImage::without_pixels(img.width, img.height)
                 };
-                self.frames.pairer.push_color(Pending {
-                    t: stamp_ms(&img.header),
-                    frame_number: self.counters[0],
+                let t = stamp_ms(&img.header);
+                let frame_number = self.frame_number(Stream::Color, t);
+                self.frames.push_color(Pending {
+                    t,
+                    frame_number,
                     item: rgb,
                 });
-                self.counters[0] += 1;
             }
             DriverTopic::AlignedDepthImage | DriverTopic::DepthImage => {
-                let img = Image::read(&data).map_err(|e| err(e.to_string()))?;
+                let img = Image::read(data).map_err(|e| err(e.to_string()))?;
                 let k = &self.plan.calibration.depth;
                 if (img.width, img.height) != (k.width, k.height) {
                     return Err(err(format!(
@@ -954,9 +982,11 @@ impl RosDriverBag {
                     )
                     .map_err(err)?
                 };
-                self.frames.pairer.push_depth(Pending {
-                    t: stamp_ms(&img.header),
-                    frame_number: self.counters[1],
+                let t = stamp_ms(&img.header);
+                let frame_number = self.frame_number(Stream::Depth, t);
+                self.frames.push_depth(Pending {
+                    t,
+                    frame_number,
                     item: DepthImage {
                         width: img.width,
                         height: img.height,
@@ -964,11 +994,10 @@ impl RosDriverBag {
                         scale: DEPTH_SCALE,
                     },
                 });
-                self.counters[1] += 1;
             }
             DriverTopic::Accel | DriverTopic::Gyro | DriverTopic::Imu => {
-                let imu = Imu::read(&data).map_err(|e| err(e.to_string()))?;
-                let mut h = cdr::CdrReader::new(&data).map_err(|e| err(e.to_string()))?;
+                let imu = Imu::read(data).map_err(|e| err(e.to_string()))?;
+                let mut h = cdr::CdrReader::new(data).map_err(|e| err(e.to_string()))?;
                 let t = stamp_ms(&cdr::Header::read(&mut h).map_err(|e| err(e.to_string()))?);
                 if role != DriverTopic::Gyro {
                     self.frames.accel.push_back(ImuSample {
@@ -989,7 +1018,7 @@ impl RosDriverBag {
             }
             _ => {}
         }
-        Ok(true)
+        Ok(())
     }
 }
 
@@ -1030,6 +1059,10 @@ impl Source for RosDriverBag {
     fn decode_only(&mut self, range: std::ops::Range<u64>) {
         self.frames.decode_only(range);
     }
+
+    fn damage(&self) -> Vec<DamagedRange> {
+        self.frames.damage().to_vec()
+    }
 }
 
 #[derive(Default)]
@@ -1046,16 +1079,17 @@ struct Acc {
 pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
     let (plan, names, format) = survey(path)?;
     let mut msgs = Messages::open(path, FRAME_ROLES)?;
-    let mut pairer: Pairer<(), ()> = Pairer::new(Pairer::<(), ()>::tolerance_for_fps(
-        plan.color_fps,
-        plan.depth_fps,
-    ));
+    let mut book = DamageBook::new(plan.color_fps, plan.depth_fps);
     let mut acc: HashMap<usize, Acc> = HashMap::new();
     let (mut has_accel, mut has_gyro) = (false, false);
     let mut error = None;
     let mut counts = [0u64; 2];
     loop {
-        let (i, data) = match msgs.next() {
+        let next = msgs.next();
+        for (location, what) in msgs.take_damage() {
+            book.damaged(location, what, [None, None]);
+        }
+        let (i, data) = match next {
             Ok(Some(m)) => m,
             Ok(None) => break,
             Err(e) => {
@@ -1083,8 +1117,9 @@ pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
         let (h, encoding) = match header {
             Ok(v) => v,
             Err(e) => {
-                error = Some(msg_err(path, &t.name, e).to_string());
-                break;
+                let what = msg_err(path, &t.name, e).to_string();
+                book.damaged(msgs.message_location(), what, [None, None]);
+                continue;
             }
         };
         let ts = stamp_ms(&h);
@@ -1103,26 +1138,16 @@ pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
         a.first.get_or_insert(ts);
         a.last = Some(ts);
         a.encoding = encoding;
-        let slot = match t.role {
-            DriverTopic::ColorImage => 0,
-            r if r == plan.depth_role => 1,
+        let (slot, stream) = match t.role {
+            DriverTopic::ColorImage => (0, Stream::Color),
+            r if r == plan.depth_role => (1, Stream::Depth),
             _ => continue,
         };
-        let p = Pending {
-            t: ts,
-            frame_number: counts[slot],
-            item: (),
-        };
+        counts[slot] += book.lost_by_time(stream, ts);
+        book.frame(stream, ts, counts[slot]);
         counts[slot] += 1;
-        if slot == 0 {
-            pairer.push_color(p);
-        } else {
-            pairer.push_depth(p);
-        }
-        while pairer.pop().is_some() {}
     }
-    pairer.finish();
-    while pairer.pop().is_some() {}
+    let (damage, pairing) = book.finish();
     let cal = &plan.calibration;
     let mut streams: Vec<StreamSummary> = acc
         .iter()
@@ -1188,8 +1213,9 @@ pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
             (Some(a), Some(b)) => (b - a) / 1000.0,
             _ => 0.0,
         },
-        pairing: Some(*pairer.stats()),
+        pairing: Some(pairing),
         error,
+        damage,
     })
 }
 

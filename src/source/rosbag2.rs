@@ -38,6 +38,8 @@ use rusqlite::{Connection, OpenFlags};
 
 use super::assembly::{self, FrameAssembly, MessagePump};
 use super::cdr::{self, CompressedImage, Imu};
+use super::damage::{DamageLocation, DamagedRange};
+use super::rows::{RowCursor, RowItem};
 use super::frame::{Calibration, DepthImage, ImuSample, RgbImage, RgbdFrame};
 use super::pairing::{Pairer, PairingStats, Pending};
 use super::pngdec;
@@ -196,7 +198,8 @@ pub fn parse_frame_metadata(s: &str) -> Result<(u64, f64), String> {
     Ok((n, t))
 }
 
-fn sql_err(path: &Path, source: rusqlite::Error) -> SourceError {
+/// An SQLite error naming the file.
+pub(crate) fn sql_err(path: &Path, source: rusqlite::Error) -> SourceError {
     SourceError::Sqlite {
         path: path.to_path_buf(),
         source,
@@ -300,15 +303,6 @@ pub fn detect_damage(path: &Path) -> Result<Option<Damage>, SourceError> {
 pub fn is_damaged(conn: &Connection) -> bool {
     conn.pragma_query_value(None, "writable_schema", |r| r.get::<_, i64>(0))
         .is_ok_and(|v| v != 0)
-}
-
-/// `ORDER BY` for reading messages: time order normally, id order on a damaged file.
-fn message_order(conn: &Connection) -> &'static str {
-    if is_damaged(conn) {
-        "ORDER BY id"
-    } else {
-        "ORDER BY timestamp, id"
-    }
 }
 
 /// Query for streaming messages in id order after id `?1`, checked row by row with
@@ -463,49 +457,70 @@ pub fn read_metadata(
     conn: &Connection,
     topics: &[TopicRow],
 ) -> Result<BagMetadata, SourceError> {
+    read_metadata_past_damage(path, conn, topics).map(|(meta, ..)| meta)
+}
+
+/// [`read_metadata`], and the damage read past on the way: rows that could not be read
+/// (which the frame pass, walking the same table, meets again), and static messages that do
+/// not decode, left out of the description — `(description, rows, messages)`.
+pub fn read_metadata_past_damage(
+    path: &Path,
+    conn: &Connection,
+    topics: &[TopicRow],
+) -> Result<(BagMetadata, Vec<DamagedRange>, Vec<DamagedRange>), SourceError> {
     let by_id: HashMap<i64, &TopicRow> = topics
         .iter()
         .filter(|t| is_static(&t.topic))
         .map(|t| (t.id, t))
         .collect();
     let mut meta = BagMetadata::default();
+    let (mut damage, mut bad) = (Vec::new(), Vec::new());
     if by_id.is_empty() {
-        return Ok(meta);
+        return Ok((meta, damage, bad));
     }
-    let sql = format!(
-        "SELECT topic_id, CASE WHEN length(data) <= {MAX_MESSAGE_BYTES} THEN data END \
-         FROM messages WHERE topic_id IN ({}) {}",
-        id_list(by_id.keys().copied()),
-        message_order(conn)
-    );
-    let mut stmt = conn.prepare(&sql).map_err(|e| sql_err(path, e))?;
-    let mut rows = stmt.query([]).map_err(|e| sql_err(path, e))?;
     let damaged = is_damaged(conn);
+    let truncation = if damaged { detect_damage(path)? } else { None };
+    let mut rows = RowCursor::new(conn, &id_list(by_id.keys().copied()), truncation.as_ref());
     loop {
-        let row = match rows.next() {
-            Ok(Some(row)) => row,
-            Ok(None) => break,
-            // The static topics come first; the frame pass reports the damage after the
-            // frames before it.
-            Err(e) if damaged => {
-                tracing::debug!(
-                    "{}: static topics read up to the damage: {e}",
-                    path.display()
-                );
-                break;
+        let batch = rows.next_batch(conn, path)?;
+        if batch.is_empty() {
+            break;
+        }
+        for item in batch {
+            let r = match item {
+                RowItem::Row(r) => r,
+                RowItem::Damaged { first, last, what } => {
+                    damage.push(DamagedRange::new(DamageLocation::Rows { first, last }, what));
+                    continue;
+                }
+                // The static topics come first; the frame pass reports the damage after the
+                // frames before it.
+                RowItem::End(e) => {
+                    tracing::debug!(
+                        "{}: static topics read up to the damage: {e}",
+                        path.display()
+                    );
+                    return Ok((meta, damage, bad));
+                }
+            };
+            let Some(t) = by_id.get(&r.topic_id) else {
+                continue;
+            };
+            let result = match &r.data {
+                Some(data) => absorb(&mut meta, &t.topic, data),
+                None => Err("message too large".to_string()),
+            };
+            if let Err(e) = result {
+                // A damaged static message is left out; what it described may be missing.
+                let location = DamageLocation::Rows {
+                    first: r.id,
+                    last: r.id,
+                };
+                bad.push(DamagedRange::new(location, msg_err(path, &t.name, e).to_string()));
             }
-            Err(e) => return Err(sql_err(path, e)),
-        };
-        let tid: i64 = row.get(0).map_err(|e| sql_err(path, e))?;
-        let Some(t) = by_id.get(&tid) else { continue };
-        let data: Option<&[u8]> = row
-            .get_ref(1)
-            .and_then(|v| v.as_blob_or_null().map_err(Into::into))
-            .map_err(|e| sql_err(path, e))?;
-        let data = data.ok_or_else(|| msg_err(path, &t.name, "message too large"))?;
-        absorb(&mut meta, &t.topic, data).map_err(|e| msg_err(path, &t.name, e))?;
+        }
     }
-    Ok(meta)
+    Ok((meta, damage, bad))
 }
 
 fn absorb(meta: &mut BagMetadata, topic: &Db3Topic, data: &[u8]) -> Result<(), String> {
@@ -549,12 +564,15 @@ fn absorb(meta: &mut BagMetadata, topic: &Db3Topic, data: &[u8]) -> Result<(), S
 
 /// Streams the per-frame metadata messages (images and IMU) in record order, calling
 /// `visit(stream, is_image, frame_number, timestamp_ms)` for each; no pixels are decoded.
-/// Returns the first damaged message as an error after visiting all messages before it.
+/// Rows that cannot be read and messages that do not decode are read past and handed to
+/// `damaged` where they are met; a truncated database ends with its error after all messages
+/// before it.
 pub fn scan_frame_metadata(
     path: &Path,
     conn: &Connection,
     topics: &[TopicRow],
     mut visit: impl FnMut(&StreamId, bool, u64, f64),
+    mut damaged: impl FnMut(DamagedRange),
 ) -> Result<(), SourceError> {
     let by_id: HashMap<i64, (&TopicRow, &StreamId, bool)> = topics
         .iter()
@@ -567,29 +585,47 @@ pub fn scan_frame_metadata(
     if by_id.is_empty() {
         return Ok(());
     }
-    let sql = format!(
-        "SELECT topic_id, CASE WHEN length(data) <= {MAX_MESSAGE_BYTES} THEN data END \
-         FROM messages WHERE topic_id IN ({}) {}",
-        id_list(by_id.keys().copied()),
-        message_order(conn)
-    );
-    let mut stmt = conn.prepare(&sql).map_err(|e| sql_err(path, e))?;
-    let mut rows = stmt.query([]).map_err(|e| sql_err(path, e))?;
-    while let Some(row) = rows.next().map_err(|e| sql_err(path, e))? {
-        let tid: i64 = row.get(0).map_err(|e| sql_err(path, e))?;
-        let Some((t, id, is_image)) = by_id.get(&tid) else {
-            continue;
-        };
-        let data: Option<&[u8]> = row
-            .get_ref(1)
-            .and_then(|v| v.as_blob_or_null().map_err(Into::into))
-            .map_err(|e| sql_err(path, e))?;
-        let data = data.ok_or_else(|| msg_err(path, &t.name, "message too large"))?;
-        let s = cdr::read_string(data).map_err(|e| msg_err(path, &t.name, e))?;
-        let (n, ts) = parse_frame_metadata(&s).map_err(|e| msg_err(path, &t.name, e))?;
-        visit(id, *is_image, n, ts);
+    let truncation = if is_damaged(conn) {
+        detect_damage(path)?
+    } else {
+        None
+    };
+    let mut rows = RowCursor::new(conn, &id_list(by_id.keys().copied()), truncation.as_ref());
+    loop {
+        let batch = rows.next_batch(conn, path)?;
+        if batch.is_empty() {
+            return Ok(());
+        }
+        for item in batch {
+            let r = match item {
+                RowItem::Row(r) => r,
+                RowItem::Damaged { first, last, what } => {
+                    damaged(DamagedRange::new(DamageLocation::Rows { first, last }, what));
+                    continue;
+                }
+                RowItem::End(e) => return Err(e),
+            };
+            let Some((t, id, is_image)) = by_id.get(&r.topic_id) else {
+                continue;
+            };
+            let parsed = match &r.data {
+                Some(data) => cdr::read_string(data)
+                    .map_err(|e| e.to_string())
+                    .and_then(|s| parse_frame_metadata(&s)),
+                None => Err("message too large".to_string()),
+            };
+            match parsed {
+                Ok((n, ts)) => visit(id, *is_image, n, ts),
+                Err(e) => {
+                    let location = DamageLocation::Rows {
+                        first: r.id,
+                        last: r.id,
+                    };
+                    damaged(DamagedRange::new(location, msg_err(path, &t.name, e).to_string()));
+                }
+            }
+        }
     }
-    Ok(())
 }
 
 /// What the frame pass does with a topic.
@@ -620,22 +656,23 @@ pub struct RealSenseDb3 {
     meta: BagMetadata,
     depth_units: f32,
     roles: HashMap<i64, (Role, String)>,
-    sql: String,
-    /// Keyset position `(timestamp, id)` of the last row fetched.
-    position: (i64, i64),
-    batch: VecDeque<(i64, Option<Vec<u8>>)>,
-    exhausted: bool,
-    /// A read error met while filling the batch (a damaged page); reported after the rows
-    /// fetched before it, so a truncated database keeps every frame before the damage.
-    read_error: Option<SourceError>,
+    rows: RowCursor,
+    batch: VecDeque<RowItem>,
     /// Set for a truncated file: rows are read in id order and this is reported at the end.
     damage: Option<Damage>,
+    /// A read error that ends the rows (a truncated file's damaged page), reported after the
+    /// frames before it.
+    read_error: Option<SourceError>,
+    /// Static messages that do not decode, reported with the frames' damage.
+    static_damage: Vec<DamagedRange>,
     waiting: [Option<Waiting>; 4],
     frames: FrameAssembly,
     /// Data messages that never got their metadata message.
     orphans: u64,
     /// First and last message timestamps (ns), for progress.
     time_span: Option<(i64, i64)>,
+    /// The record time of the last row read (ns), for progress.
+    position: i64,
 }
 
 impl std::fmt::Debug for RealSenseDb3 {
@@ -646,11 +683,39 @@ impl std::fmt::Debug for RealSenseDb3 {
     }
 }
 
+/// An error from the static description of a database whose description was damaged: it
+/// names the damage, which is the likelier cause.
+fn described_by_damage(path: &Path, damage: &[DamagedRange], e: SourceError) -> SourceError {
+    match damage.first() {
+        Some(d) => msg_err(
+            path,
+            "(messages table)",
+            format!(
+                "damaged {}: {} (the recording's description is damaged, and without it: {e})",
+                d.location, d.what
+            ),
+        ),
+        None => e,
+    }
+}
+
 impl RealSenseDb3 {
     /// Opens a recording: reads topics and static description, prepares the frame pass.
     pub fn open(path: &Path) -> Result<Self, SourceError> {
         let (conn, topics) = open_db(path)?;
-        let meta = read_metadata(path, &conn, &topics)?;
+        let (meta, rows, bad) = read_metadata_past_damage(path, &conn, &topics)?;
+        let all: Vec<DamagedRange> = rows.into_iter().chain(bad.iter().cloned()).collect();
+        Self::with_metadata(path, conn, &topics, meta, bad)
+            .map_err(|e| described_by_damage(path, &all, e))
+    }
+
+    fn with_metadata(
+        path: &Path,
+        conn: Connection,
+        topics: &[TopicRow],
+        meta: BagMetadata,
+        static_damage: Vec<DamagedRange>,
+    ) -> Result<Self, SourceError> {
         let p = || path.to_path_buf();
         let missing = |stream: &'static str| SourceError::MissingStream {
             path: p(),
@@ -679,7 +744,7 @@ impl RealSenseDb3 {
             }
         };
         let mut roles = HashMap::new();
-        for t in &topics {
+        for t in topics {
             let role = match &t.topic {
                 Db3Topic::ImageData(id) if id == color_id => Role::ColorData,
                 Db3Topic::ImageMetadata(id) if id == color_id => Role::ColorMeta,
@@ -698,16 +763,9 @@ impl RealSenseDb3 {
         } else {
             None
         };
-        let sql = match &damage {
-            Some(d) => id_order_sql(&conn, &id_list(roles.keys().copied()), Some(d)),
-            None => format!(
-                "SELECT id, timestamp, topic_id, CASE WHEN length(data) <= {MAX_MESSAGE_BYTES} \
-                 THEN data END FROM messages WHERE topic_id IN ({}) AND \
-                 (timestamp > ?1 OR (timestamp = ?1 AND id > ?2)) ORDER BY timestamp, id LIMIT {BATCH}",
-                id_list(roles.keys().copied())
-            ),
-        };
+        let rows = RowCursor::new(&conn, &id_list(roles.keys().copied()), damage.as_ref());
         let pairer = Pairer::new(Pairer::<(), ()>::tolerance_for_fps(color.fps, depth.fps));
+        let fps = (color.fps, depth.fps);
         // Only for progress: a damaged file may not answer, which is fine.
         let time_span = conn
             .query_row(
@@ -730,16 +788,16 @@ impl RealSenseDb3 {
             meta,
             depth_units,
             roles,
-            sql,
-            position: (i64::MIN, i64::MIN),
+            rows,
             batch: VecDeque::new(),
-            exhausted: false,
-            read_error: None,
             damage,
+            read_error: None,
+            static_damage,
             waiting: [None, None, None, None],
-            frames: FrameAssembly::new(pairer, calibration),
+            frames: FrameAssembly::new(pairer, calibration, path, fps),
             orphans: 0,
             time_span,
+            position: i64::MIN,
         })
     }
 
@@ -753,65 +811,60 @@ impl RealSenseDb3 {
         self.orphans
     }
 
-    fn refill(&mut self) -> Result<(), SourceError> {
-        let path = &self.path;
-        let mut stmt = self
-            .conn
-            .prepare_cached(&self.sql)
-            .map_err(|e| sql_err(path, e))?;
-        let mut rows = if self.damage.is_some() {
-            stmt.query([self.position.1])
-        } else {
-            stmt.query(rusqlite::params![self.position.0, self.position.1])
-        }
-        .map_err(|e| sql_err(path, e))?;
-        let (mut n, mut bytes) = (0, 0);
-        while let Some(row) = rows.next().map_err(|e| sql_err(path, e))? {
-            let (id, ts, tid, data) = if self.damage.is_some() {
-                let r = read_id_row(path, row, self.position.1)?;
-                (r.id, r.timestamp, r.topic_id, r.data)
-            } else {
-                (
-                    row.get(0).map_err(|e| sql_err(path, e))?,
-                    row.get(1).map_err(|e| sql_err(path, e))?,
-                    row.get(2).map_err(|e| sql_err(path, e))?,
-                    row.get(3).map_err(|e| sql_err(path, e))?,
-                )
-            };
-            self.position = (ts, id);
-            bytes += data.as_ref().map_or(0, Vec::len);
-            self.batch.push_back((tid, data));
-            n += 1;
-            if bytes >= BATCH_BYTES {
-                // The keyset position resumes after this row on the next refill.
-                return Ok(());
-            }
-        }
-        if n < BATCH {
-            self.exhausted = true;
-        }
-        Ok(())
-    }
-
-    /// Handles one message; `Ok(false)` at the end of the database.
+    /// Handles one row; `Ok(false)` at the end of the database. Rows that cannot be read and
+    /// messages that do not decode are damage: they cost their frames, not the run.
     fn read_message(&mut self) -> Result<bool, SourceError> {
-        if self.batch.is_empty() && !self.exhausted {
-            if let Err(e) = self.refill() {
-                self.exhausted = true;
-                self.read_error = Some(e);
+        for d in std::mem::take(&mut self.static_damage) {
+            self.frames.damaged(d.location, d.what, [None, None]);
+        }
+        if self.batch.is_empty() && self.read_error.is_none() {
+            match self.rows.next_batch(&self.conn, &self.path) {
+                Ok(b) => self.batch.extend(b),
+                Err(e) => self.read_error = Some(e),
             }
         }
-        let Some((tid, data)) = self.batch.pop_front() else {
-            return match (self.read_error.take(), self.damage.take()) {
-                (Some(e), _) => Err(e),
-                (None, Some(d)) => Err(d.error(&self.path)),
-                (None, None) => Ok(false),
-            };
+        let r = match self.batch.pop_front() {
+            Some(RowItem::Row(r)) => r,
+            Some(RowItem::Damaged { first, last, what }) => {
+                self.frames
+                    .damaged(DamageLocation::Rows { first, last }, what, [None, None]);
+                return Ok(true);
+            }
+            Some(RowItem::End(e)) => {
+                self.read_error = Some(e);
+                return Ok(true);
+            }
+            None => {
+                return match (self.read_error.take(), self.damage.take()) {
+                    (Some(e), _) => Err(e),
+                    (None, Some(d)) => Err(d.error(&self.path)),
+                    (None, None) => Ok(false),
+                };
+            }
         };
-        let Some((role, name)) = self.roles.get(&tid) else {
+        self.position = r.timestamp;
+        let Some((role, name)) = self.roles.get(&r.topic_id) else {
             return Ok(true);
         };
-        let (role, path) = (*role, &self.path);
+        let (role, name) = (*role, name.clone());
+        if let Err(e) = self.absorb_row(role, &name, r.data) {
+            let location = DamageLocation::Rows {
+                first: r.id,
+                last: r.id,
+            };
+            self.frames.damaged(location, e.to_string(), [None, None]);
+        }
+        Ok(true)
+    }
+
+    /// Decodes one message into the frame assembly.
+    fn absorb_row(
+        &mut self,
+        role: Role,
+        name: &str,
+        data: Option<Vec<u8>>,
+    ) -> Result<(), SourceError> {
+        let path = &self.path;
         let data = data.ok_or_else(|| msg_err(path, name, "message too large"))?;
         let slot = match role {
             Role::ColorData | Role::ColorMeta => 0,
@@ -872,23 +925,29 @@ impl RealSenseDb3 {
             }
             _ => None,
         };
+        // After damage a missing partner is what the damage cost, not news.
+        let damaged = !self.frames.damage().is_empty();
         if let Some(w) = waiting {
             if self.waiting[slot].replace(w).is_some() {
                 self.orphans += 1;
-                tracing::warn!("{}: {name}: data message without metadata", path.display());
+                if damaged {
+                    tracing::debug!("{}: {name}: data message without metadata", path.display());
+                } else {
+                    tracing::warn!("{}: {name}: data message without metadata", path.display());
+                }
             }
-            return Ok(true);
+            return Ok(());
         }
         // A metadata message: completes the data message before it.
         let s = cdr::read_string(&data).map_err(|e| err(e.to_string()))?;
         let (frame_number, t) = parse_frame_metadata(&s).map_err(err)?;
         match self.waiting[slot].take() {
-            Some(Waiting::Color(item)) => self.frames.pairer.push_color(Pending {
+            Some(Waiting::Color(item)) => self.frames.push_color(Pending {
                 t,
                 frame_number,
                 item,
             }),
-            Some(Waiting::Depth(item)) => self.frames.pairer.push_depth(Pending {
+            Some(Waiting::Depth(item)) => self.frames.push_depth(Pending {
                 t,
                 frame_number,
                 item,
@@ -905,9 +964,12 @@ impl RealSenseDb3 {
                     self.frames.gyro.push_back(s);
                 }
             }
+            None if damaged => {
+                tracing::debug!("{}: {name}: metadata without data", path.display())
+            }
             None => tracing::warn!("{}: {name}: metadata without data", path.display()),
         }
-        Ok(true)
+        Ok(())
     }
 }
 
@@ -956,7 +1018,11 @@ impl Source for RealSenseDb3 {
         if self.frames.input_ended() {
             return Some(1.0);
         }
-        Some(((self.position.0.max(a) - a) as f64 / (b - a) as f64).clamp(0.0, 1.0))
+        Some(((self.position.max(a) - a) as f64 / (b - a) as f64).clamp(0.0, 1.0))
+    }
+
+    fn damage(&self) -> Vec<DamagedRange> {
+        self.frames.damage().to_vec()
     }
 }
 

@@ -11,6 +11,26 @@ use opencv::prelude::*;
 use opencv::{imgcodecs, imgproc};
 use serde::Deserialize;
 
+/// A small deterministic generator (xorshift64) for the mutation tests: the same seed gives
+/// the same inputs on every machine.
+pub struct XorShift(pub u64);
+
+impl XorShift {
+    pub fn next(&mut self) -> u64 {
+        let mut x = self.0;
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        self.0 = x;
+        x
+    }
+
+    /// A number in `0..n` (0 for `n` = 0).
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.next() % n.max(1) as u64) as usize
+    }
+}
+
 /// The arm joints the accuracy tests check.
 pub const ARM_JOINTS: [Joint; 6] = [
     Joint::RShoulder,

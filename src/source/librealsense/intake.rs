@@ -296,6 +296,7 @@ impl Intake {
             accel,
             gyro,
             arrived: Some(c.arrived.max(d.arrived)),
+            lost: None,
         };
         st.queue.push_back(frame);
         st.counts.max_waiting = st.counts.max_waiting.max(st.queue.len());
