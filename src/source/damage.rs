@@ -23,8 +23,9 @@ pub enum DamageLocation {
         /// Where reading resumed (the next valid record, or the end of the file).
         end: u64,
     },
-    /// Rows of a rosbag2 database's `messages` table, by `id`, inclusive; the ids are those of
-    /// the last row read before and the first row read after the damage, plus and minus one.
+    /// Rows of a rosbag2 database's `messages` table, by `id`, inclusive: the rows SQLite's
+    /// recovery did not find, or a row that did not decode. `first > last` for damage that
+    /// cost no row (of an index, say, which the recovery rebuilt).
     Rows {
         /// First row id that could not be read.
         first: i64,
@@ -37,7 +38,14 @@ impl fmt::Display for DamageLocation {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             DamageLocation::Bytes { start, end } => write!(f, "bytes {start}..{end}"),
+            DamageLocation::Rows { first, last } if first > last => {
+                f.write_str("pages of the database that held no row")
+            }
             DamageLocation::Rows { first, last } if first == last => write!(f, "row id {first}"),
+            DamageLocation::Rows {
+                first,
+                last: i64::MAX,
+            } => write!(f, "row ids from {first}"),
             DamageLocation::Rows { first, last } => write!(f, "row ids {first}..={last}"),
         }
     }

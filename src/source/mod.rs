@@ -20,8 +20,8 @@
 //! (the input's SHA-256, also of an image folder).
 
 pub(crate) mod assembly;
-pub mod damage;
 pub mod cdr;
+pub mod damage;
 pub mod digest;
 pub mod frame;
 pub mod fuzzing;
@@ -41,6 +41,7 @@ pub mod rosbag1_writer;
 pub mod rosbag2;
 pub mod rosmsg;
 pub mod rows;
+pub mod sqlite_recover;
 
 use std::io::Read;
 use std::path::{Path, PathBuf};

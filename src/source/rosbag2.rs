@@ -39,11 +39,11 @@ use rusqlite::{Connection, OpenFlags};
 use super::assembly::{self, FrameAssembly, MessagePump};
 use super::cdr::{self, CompressedImage, Imu};
 use super::damage::{DamageLocation, DamagedRange};
-use super::rows::{RowCursor, RowItem};
 use super::frame::{Calibration, DepthImage, ImuSample, RgbImage, RgbdFrame};
 use super::pairing::{Pairer, PairingStats, Pending};
 use super::pngdec;
 use super::realsense_bag::{depth_to_color_from_tf, BagMetadata, StreamId};
+use super::rows::{RowCursor, RowItem};
 use super::{Source, SourceError};
 use crate::camera::{DistortionModel, Extrinsics, Intrinsics};
 
@@ -305,30 +305,7 @@ pub fn is_damaged(conn: &Connection) -> bool {
         .is_ok_and(|v| v != 0)
 }
 
-/// Query for streaming messages in id order after id `?1`, checked row by row with
-/// [`read_id_row`]: no topic filter (so that a damaged row is seen, not skipped), payloads only
-/// for the `wanted` topic ids (comma-separated). On a file cut mid-page the newest row is left
-/// out ([`Damage`]).
-pub fn id_order_sql(conn: &Connection, wanted: &str, damage: Option<&Damage>) -> String {
-    let newest = match damage {
-        Some(d) if d.mid_page => conn
-            .query_row("SELECT max(id) FROM messages", [], |r| {
-                r.get::<_, Option<i64>>(0)
-            })
-            .ok()
-            .flatten()
-            .map(|m| format!(" AND id < {m}"))
-            .unwrap_or_default(),
-        _ => String::new(),
-    };
-    format!(
-        "SELECT id, timestamp, topic_id, CASE WHEN topic_id IN ({wanted}) AND \
-         length(data) <= {MAX_MESSAGE_BYTES} THEN data END, data IS NULL FROM messages \
-         WHERE id > ?1{newest} ORDER BY id LIMIT {BATCH}"
-    )
-}
-
-/// A row of [`id_order_sql`].
+/// A row of the `messages` table as [`super::rows::RowCursor`] reads it.
 #[derive(Debug)]
 pub struct IdRow {
     /// `messages.id`.
@@ -341,7 +318,8 @@ pub struct IdRow {
     pub data: Option<Vec<u8>>,
 }
 
-/// Reads and checks a row of [`id_order_sql`]: ids must increase and the `NOT NULL` columns
+/// Reads and checks a row read in id order (`id, timestamp, topic_id, data, data IS NULL`):
+/// ids must increase and the `NOT NULL` columns
 /// be present, which is how rows zero-filled by SQLite on a truncated file show up.
 pub fn read_id_row(
     path: &Path,
@@ -490,7 +468,10 @@ pub fn read_metadata_past_damage(
             let r = match item {
                 RowItem::Row(r) => r,
                 RowItem::Damaged { first, last, what } => {
-                    damage.push(DamagedRange::new(DamageLocation::Rows { first, last }, what));
+                    damage.push(DamagedRange::new(
+                        DamageLocation::Rows { first, last },
+                        what,
+                    ));
                     continue;
                 }
                 // The static topics come first; the frame pass reports the damage after the
@@ -516,7 +497,10 @@ pub fn read_metadata_past_damage(
                     first: r.id,
                     last: r.id,
                 };
-                bad.push(DamagedRange::new(location, msg_err(path, &t.name, e).to_string()));
+                bad.push(DamagedRange::new(
+                    location,
+                    msg_err(path, &t.name, e).to_string(),
+                ));
             }
         }
     }
@@ -600,7 +584,10 @@ pub fn scan_frame_metadata(
             let r = match item {
                 RowItem::Row(r) => r,
                 RowItem::Damaged { first, last, what } => {
-                    damaged(DamagedRange::new(DamageLocation::Rows { first, last }, what));
+                    damaged(DamagedRange::new(
+                        DamageLocation::Rows { first, last },
+                        what,
+                    ));
                     continue;
                 }
                 RowItem::End(e) => return Err(e),
@@ -621,7 +608,10 @@ pub fn scan_frame_metadata(
                         first: r.id,
                         last: r.id,
                     };
-                    damaged(DamagedRange::new(location, msg_err(path, &t.name, e).to_string()));
+                    damaged(DamagedRange::new(
+                        location,
+                        msg_err(path, &t.name, e).to_string(),
+                    ));
                 }
             }
         }

@@ -2,29 +2,24 @@
 //!
 //! An intact database is read in time order through its `timestamp_idx` index (the SDK
 //! reader) or in id order (realsense-ros bags), in batches with a keyset condition, so the
-//! statement borrows nothing across calls. When SQLite reports a damaged page (or a row
-//! whose columns do not read back), reading goes on in id order, which walks the table's own
-//! b-tree: rows the time pass has read already are skipped by their `(timestamp, id)`, and the
-//! damaged part is stepped over with point queries on the rowid — the first readable id after
-//! the last good row is found by an exponential then binary search over `id > x` seeks, each
-//! of which descends the b-tree afresh, so a damaged leaf costs its own rows only (a damaged
-//! interior page the rows below it). The rows skipped are reported as a [`RowItem::Damaged`].
-//!
-//! SQLite's own recovery (`sqlite3_recover_*`, the `.recover` command and its
-//! `sqlite_dbdata` table) lives in `ext/recover/` of the SQLite sources and is built into the
-//! `sqlite3` shell only: the amalgamation bundled by `libsqlite3-sys` 0.41 (SQLite 3.55.0)
-//! has neither, and its `sqlite_dbpage` table is left out of that build
-//! (`SQLITE_ENABLE_DBPAGE_VTAB` is not set). So the b-tree is read only by SQLite's own
-//! cursor, as above; rows on a page no cursor can reach any more are lost.
+//! statement borrows nothing across calls. When SQLite reports a damaged page (or a row whose
+//! columns do not read back), the database is handed to SQLite's own recovery
+//! ([`super::sqlite_recover`]), and reading goes on from the same keyset position in the
+//! recovered copy, which holds every row SQLite could still find on the file's pages. The
+//! rows it could not find show as gaps in rosbag2's row ids 1, 2, 3 …; each gap is reported
+//! as a [`RowItem::Damaged`] where reading passes it, so that the frames it held are logged
+//! as lost at their place.
 //!
 //! A truncated database ([`Damage`]) is read in id order with every row checked and ends at
 //! its first damaged row with the truncation error, as it did before damage was read past.
 
+use std::collections::VecDeque;
 use std::path::Path;
 
 use rusqlite::{Connection, ErrorCode};
 
 use super::rosbag2::{read_id_row, sql_err, Damage, IdRow, BATCH, BATCH_BYTES, MAX_MESSAGE_BYTES};
+use super::sqlite_recover::{self, Recovered};
 use super::SourceError;
 
 /// What a batch holds.
@@ -32,13 +27,14 @@ use super::SourceError;
 pub enum RowItem {
     /// A row.
     Row(IdRow),
-    /// Rows with ids `first..=last` could not be read.
+    /// Rows with ids `first..=last` could not be read (`first > last`: damage that cost no
+    /// row, e.g. of an index, which the recovery rebuilt).
     Damaged {
         /// First id not read.
         first: i64,
-        /// Last id not read (`i64::MAX` when the table's end was not reached).
+        /// Last id not read (`i64::MAX` when the rest of the table is lost).
         last: i64,
-        /// SQLite's words.
+        /// What was wrong.
         what: String,
     },
     /// The error that ends a truncated database, after the rows before it.
@@ -49,9 +45,8 @@ pub enum RowItem {
 enum Order {
     /// `(timestamp, id)` of the last row read in time order.
     Time(i64, i64),
-    /// The last id read in id order; rows at or before the `(timestamp, id)` the time pass
-    /// reached are skipped.
-    Id(i64, Option<(i64, i64)>),
+    /// The last id read in id order.
+    Id(i64),
 }
 
 /// A walk over the `messages` table (see the module docs).
@@ -65,6 +60,13 @@ pub struct RowCursor {
     /// A truncated database: the first damaged row ends it.
     truncated: bool,
     exhausted: bool,
+    /// The recovered copy, read from once damage was met.
+    recovered: Option<Recovered>,
+    /// The recovered copy's gaps not yet passed, ascending.
+    gaps: VecDeque<(i64, i64)>,
+    /// Reading from the recovered copy (kept apart from `recovered`, which is taken out of
+    /// `self` while a batch is read).
+    gaps_known: bool,
 }
 
 /// Whether an error says the database (or a row of it) is damaged, rather than that it
@@ -86,6 +88,11 @@ fn is_damage(e: &SourceError) -> bool {
         _ => false,
     }
 }
+
+/// Rows of a recovered copy with the types rosbag2 writes; the recovery may return others
+/// from a damaged cell, which count as lost ([`sqlite_recover::missing_ids`] leaves them out).
+const TYPED: &str = " AND typeof(topic_id) = 'integer' AND typeof(timestamp) = 'integer' \
+                     AND typeof(data) = 'blob'";
 
 impl RowCursor {
     /// A walk in time order (in id order on a truncated database) reading the payloads of
@@ -117,25 +124,19 @@ impl RowCursor {
             } else {
                 wanted.to_string()
             },
-            order: Order::Id(i64::MIN, None),
+            order: Order::Id(i64::MIN),
             newest,
             truncated: damage.is_some(),
             exhausted: false,
+            recovered: None,
+            gaps: VecDeque::new(),
+            gaps_known: false,
         }
     }
 
-    /// Whether the walk went on in id order after damage.
+    /// Whether damage was met and the rest is read from SQLite's recovered copy.
     pub fn met_damage(&self) -> bool {
-        matches!(self.order, Order::Id(_, Some(_)))
-    }
-
-    /// `(timestamp, id)` of the last row read in time order, for progress.
-    pub fn time_position(&self) -> Option<i64> {
-        match self.order {
-            Order::Time(t, _) => Some(t),
-            Order::Id(_, Some((t, _))) => Some(t),
-            Order::Id(..) => None,
-        }
+        self.recovered.is_some()
     }
 
     /// The next rows (empty at the end).
@@ -146,14 +147,109 @@ impl RowCursor {
     ) -> Result<Vec<RowItem>, SourceError> {
         let mut out = Vec::new();
         while out.is_empty() && !self.exhausted {
-            match self.order {
-                Order::Time(t, id) => self.time_batch(conn, path, t, id, &mut out)?,
-                Order::Id(last, after) => self.id_batch(conn, path, last, after, &mut out)?,
+            // Out of `self` for the batch, which borrows it mutably.
+            let recovered = self.recovered.take();
+            let db = recovered.as_ref().map_or(conn, |r| &r.conn);
+            let r = match self.order {
+                Order::Time(t, id) => self.time_batch(db, path, t, id, &mut out),
+                Order::Id(last) => self.id_batch(db, path, last, &mut out),
+            };
+            self.recovered = recovered;
+            match r {
+                Ok(end) => self.exhausted = end,
+                Err(e) if self.truncated => {
+                    self.exhausted = true;
+                    out.push(RowItem::End(e));
+                }
+                Err(e) if is_damage(&e) && self.recovered.is_none() => {
+                    self.recover(path, &e, &mut out);
+                }
+                Err(e) if is_damage(&e) => {
+                    // The recovered copy is SQLite's own, written anew: it should not fail.
+                    self.exhausted = true;
+                    out.push(RowItem::Damaged {
+                        first: self.last_id().saturating_add(1),
+                        last: i64::MAX,
+                        what: format!(
+                            "{} (in the copy SQLite's recovery made)",
+                            crate::error_chain(&e)
+                        ),
+                    });
+                }
+                Err(e) => return Err(e),
             }
         }
         Ok(out)
     }
 
+    fn last_id(&self) -> i64 {
+        match self.order {
+            Order::Time(_, id) | Order::Id(id) => id.max(0),
+        }
+    }
+
+    /// Damage `e` was met: reading goes on in SQLite's recovered copy, from where it stopped.
+    fn recover(&mut self, path: &Path, e: &SourceError, out: &mut Vec<RowItem>) {
+        let what = crate::error_chain(e);
+        let started = std::time::Instant::now();
+        let rec = sqlite_recover::recover(path).and_then(|r| {
+            let gaps = sqlite_recover::missing_ids(&r.conn).map_err(|e| e.to_string())?;
+            Ok((r, gaps))
+        });
+        match rec {
+            Ok((r, gaps)) => {
+                tracing::info!(
+                    "{}: {what}: read on in SQLite's recovery of the file ({} ms; {} ranges \
+                     of row ids missing)",
+                    path.display(),
+                    started.elapsed().as_millis(),
+                    gaps.len()
+                );
+                self.gaps = gaps.into();
+                self.gaps_known = true;
+                self.recovered = Some(r);
+                let (first, last) = self.gaps.pop_front().unwrap_or((1, 0));
+                out.push(RowItem::Damaged {
+                    first,
+                    last,
+                    what: format!("{what} (read past with SQLite's recovery)"),
+                });
+            }
+            Err(why) => {
+                self.exhausted = true;
+                out.push(RowItem::Damaged {
+                    first: self.last_id().saturating_add(1),
+                    last: i64::MAX,
+                    what: format!("{what}; SQLite's recovery failed too: {why}"),
+                });
+            }
+        }
+    }
+
+    /// Queues `r`, after the gaps of the recovered copy that lie before it.
+    fn push_row(&mut self, r: IdRow, out: &mut Vec<RowItem>) {
+        while self.gaps.front().is_some_and(|&(_, last)| last < r.id) {
+            if let Some((first, last)) = self.gaps.pop_front() {
+                out.push(RowItem::Damaged {
+                    first,
+                    last,
+                    what: "rows on damaged pages, which SQLite's recovery did not find".into(),
+                });
+            }
+        }
+        out.push(RowItem::Row(r));
+    }
+
+    /// The conditions a recovered copy's rows must meet.
+    fn typed(&self) -> &'static str {
+        if self.gaps_known {
+            TYPED
+        } else {
+            ""
+        }
+    }
+
+    /// One batch in time order; `Ok(true)` at the end.
     fn time_batch(
         &mut self,
         conn: &Connection,
@@ -161,174 +257,72 @@ impl RowCursor {
         t: i64,
         id: i64,
         out: &mut Vec<RowItem>,
-    ) -> Result<(), SourceError> {
+    ) -> Result<bool, SourceError> {
         let sql = format!(
             "SELECT id, timestamp, topic_id, CASE WHEN length(data) <= {MAX_MESSAGE_BYTES} \
              THEN data END FROM messages WHERE topic_id IN ({}) AND \
-             (timestamp > ?1 OR (timestamp = ?1 AND id > ?2)) ORDER BY timestamp, id LIMIT {BATCH}",
-            self.wanted
+             (timestamp > ?1 OR (timestamp = ?1 AND id > ?2)){} ORDER BY timestamp, id \
+             LIMIT {BATCH}",
+            self.wanted,
+            self.typed()
         );
-        let r = (|| -> Result<bool, SourceError> {
-            let mut stmt = conn.prepare_cached(&sql).map_err(|e| sql_err(path, e))?;
-            let mut rows = stmt
-                .query(rusqlite::params![t, id])
-                .map_err(|e| sql_err(path, e))?;
-            let (mut n, mut bytes) = (0, 0);
-            while let Some(row) = rows.next().map_err(|e| sql_err(path, e))? {
-                let get = |e| sql_err(path, e);
-                let r = IdRow {
-                    id: row.get(0).map_err(get)?,
-                    timestamp: row.get(1).map_err(get)?,
-                    topic_id: row.get(2).map_err(get)?,
-                    data: row.get(3).map_err(get)?,
-                };
-                self.order = Order::Time(r.timestamp, r.id);
-                bytes += r.data.as_ref().map_or(0, Vec::len);
-                out.push(RowItem::Row(r));
-                n += 1;
-                if bytes >= BATCH_BYTES {
-                    // The keyset position resumes after this row on the next batch.
-                    return Ok(false);
-                }
+        let mut stmt = conn.prepare_cached(&sql).map_err(|e| sql_err(path, e))?;
+        let mut rows = stmt
+            .query(rusqlite::params![t, id])
+            .map_err(|e| sql_err(path, e))?;
+        let (mut n, mut bytes) = (0, 0);
+        while let Some(row) = rows.next().map_err(|e| sql_err(path, e))? {
+            let get = |e| sql_err(path, e);
+            let r = IdRow {
+                id: row.get(0).map_err(get)?,
+                timestamp: row.get(1).map_err(get)?,
+                topic_id: row.get(2).map_err(get)?,
+                data: row.get(3).map_err(get)?,
+            };
+            self.order = Order::Time(r.timestamp, r.id);
+            bytes += r.data.as_ref().map_or(0, Vec::len);
+            self.push_row(r, out);
+            n += 1;
+            if bytes >= BATCH_BYTES {
+                // The keyset position resumes after this row on the next batch.
+                return Ok(false);
             }
-            Ok(n < BATCH)
-        })();
-        match r {
-            Ok(end) => self.exhausted = end,
-            Err(e) if is_damage(&e) => {
-                // Go on in id order from the start, skipping what the time pass read.
-                let Order::Time(t, id) = self.order else {
-                    unreachable!("time order")
-                };
-                tracing::debug!("{}: time-ordered read stopped: {e}", path.display());
-                self.order = Order::Id(i64::MIN, Some((t, id)));
-            }
-            Err(e) => return Err(e),
         }
-        Ok(())
+        Ok(n < BATCH)
     }
 
-    fn id_sql(&self, after: bool) -> String {
-        let skip = if after {
-            " AND (+timestamp > ?2 OR (+timestamp = ?2 AND id > ?3))"
-        } else {
-            ""
-        };
-        format!(
-            "SELECT id, timestamp, topic_id, CASE WHEN topic_id IN ({}) AND \
-             length(data) <= {MAX_MESSAGE_BYTES} THEN data END, data IS NULL FROM messages \
-             WHERE id > ?1{}{skip} ORDER BY id LIMIT {BATCH}",
-            self.wanted, self.newest
-        )
-    }
-
+    /// One batch in id order, every row checked ([`read_id_row`]); `Ok(true)` at the end.
     fn id_batch(
         &mut self,
         conn: &Connection,
         path: &Path,
         last: i64,
-        after: Option<(i64, i64)>,
         out: &mut Vec<RowItem>,
-    ) -> Result<(), SourceError> {
-        let sql = self.id_sql(after.is_some());
-        let mut last_id = last;
-        let r = (|| -> Result<bool, SourceError> {
-            let mut stmt = conn.prepare_cached(&sql).map_err(|e| sql_err(path, e))?;
-            let mut rows = match after {
-                Some((t, id)) => stmt.query(rusqlite::params![last, t, id]),
-                None => stmt.query([last]),
+    ) -> Result<bool, SourceError> {
+        let sql = format!(
+            "SELECT id, timestamp, topic_id, CASE WHEN topic_id IN ({}) AND \
+             length(data) <= {MAX_MESSAGE_BYTES} THEN data END, data IS NULL FROM messages \
+             WHERE id > ?1{}{} ORDER BY id LIMIT {BATCH}",
+            self.wanted,
+            self.newest,
+            self.typed()
+        );
+        let mut stmt = conn.prepare_cached(&sql).map_err(|e| sql_err(path, e))?;
+        let mut rows = stmt.query([last]).map_err(|e| sql_err(path, e))?;
+        let (mut n, mut bytes) = (0, 0);
+        while let Some(row) = rows.next().map_err(|e| sql_err(path, e))? {
+            let Order::Id(last_id) = self.order else {
+                unreachable!("id order")
+            };
+            let r = read_id_row(path, row, last_id)?;
+            self.order = Order::Id(r.id);
+            bytes += r.data.as_ref().map_or(0, Vec::len);
+            self.push_row(r, out);
+            n += 1;
+            if bytes >= BATCH_BYTES {
+                return Ok(false);
             }
-            .map_err(|e| sql_err(path, e))?;
-            let (mut n, mut bytes) = (0, 0);
-            while let Some(row) = rows.next().map_err(|e| sql_err(path, e))? {
-                let r = read_id_row(path, row, last_id)?;
-                last_id = r.id;
-                bytes += r.data.as_ref().map_or(0, Vec::len);
-                out.push(RowItem::Row(r));
-                n += 1;
-                if bytes >= BATCH_BYTES {
-                    return Ok(false);
-                }
-            }
-            Ok(n < BATCH)
-        })();
-        self.order = Order::Id(last_id, after);
-        match r {
-            Ok(end) => self.exhausted = end,
-            Err(e) if self.truncated => {
-                self.exhausted = true;
-                out.push(RowItem::End(e));
-            }
-            Err(e) if is_damage(&e) => {
-                let what = crate::error_chain(&e);
-                let (first, last) = match step_over(conn, last_id) {
-                    // Only this row's columns or payload are damaged.
-                    Step::Row(r) => (r, r),
-                    Step::Resume(next) => (last_id.saturating_add(1), next - 1),
-                    Step::End => {
-                        self.exhausted = true;
-                        (last_id.saturating_add(1), i64::MAX)
-                    }
-                };
-                out.push(RowItem::Damaged { first, last, what });
-                self.order = Order::Id(last.max(last_id), after);
-            }
-            Err(e) => return Err(e),
         }
-        Ok(())
+        Ok(n < BATCH)
     }
-}
-
-/// Where reading goes on after a failure past row `after`.
-enum Step {
-    /// SQLite seeks to row `r` but cannot read it: that row alone is damaged.
-    Row(i64),
-    /// Seeks fail up to the rows from this id on: the rows between are on damaged pages.
-    Resume(i64),
-    /// No row can be reached after the damage.
-    End,
-}
-
-/// Steps over the damage after row `after` (see the module docs).
-fn step_over(conn: &Connection, after: i64) -> Step {
-    let probe = |x: i64| -> Result<Option<i64>, ()> {
-        let mut stmt = conn
-            .prepare_cached("SELECT id FROM messages WHERE id > ?1 ORDER BY id LIMIT 1")
-            .map_err(|_| ())?;
-        let mut rows = stmt.query([x]).map_err(|_| ())?;
-        match rows.next() {
-            Ok(Some(r)) => r.get(0).map(Some).map_err(|_| ()),
-            Ok(None) => Ok(None),
-            Err(_) => Err(()),
-        }
-    };
-    match probe(after) {
-        Ok(Some(r)) => return Step::Row(r),
-        Ok(None) => return Step::End,
-        Err(()) => {}
-    }
-    // Exponential steps until a seek passes, then halve the interval down to the boundary.
-    let (mut bad, mut step) = (after, 1i64);
-    let (mut good, mut found) = loop {
-        let x = after.saturating_add(step);
-        match probe(x) {
-            Ok(r) => break (x, r),
-            Err(()) if x == i64::MAX => return Step::End,
-            Err(()) => {
-                bad = x;
-                step = step.saturating_mul(2);
-            }
-        }
-    };
-    while good - bad > 1 {
-        let mid = bad + (good - bad) / 2;
-        match probe(mid) {
-            Ok(r) => {
-                good = mid;
-                found = r;
-            }
-            Err(()) => bad = mid,
-        }
-    }
-    found.map_or(Step::End, Step::Resume)
 }
