@@ -258,6 +258,12 @@ pub struct McapWalker {
     open_damage: Option<McapDamage>,
     /// The file range of the last message handed out.
     msg_range: (u64, u64),
+    /// The channels the summary section declares (read once damage is met, which may have
+    /// cost the records that declared them in the data section).
+    summary_channels: Option<HashMap<u16, ChannelInfo>>,
+    /// Items to hand out before reading on (a channel declared by the summary, before its
+    /// first message).
+    queued: std::collections::VecDeque<Item>,
 }
 
 impl std::fmt::Debug for McapWalker {
@@ -302,6 +308,8 @@ impl McapWalker {
             damage: Vec::new(),
             open_damage: None,
             msg_range: (0, 0),
+            summary_channels: None,
+            queued: std::collections::VecDeque::new(),
         })
     }
 
@@ -355,6 +363,7 @@ impl McapWalker {
     }
 
     fn note_damage(&mut self, start: u64, end: u64, what: String) {
+        self.load_summary_channels();
         match &mut self.open_damage {
             Some(d) => d.end = d.end.max(end),
             None => {
@@ -369,9 +378,92 @@ impl McapWalker {
         }
     }
 
+    /// Reads the schemas and channels of the summary section, which the footer locates (none
+    /// when the footer or the summary is damaged, or the file has none).
+    fn load_summary_channels(&mut self) {
+        if self.summary_channels.is_some() {
+            return;
+        }
+        let found = self.read_summary_channels().unwrap_or_default();
+        self.summary_channels = Some(found);
+    }
+
+    fn read_summary_channels(&mut self) -> Option<HashMap<u16, ChannelInfo>> {
+        // Footer: opcode, length 20, summary start, summary offset start, CRC; then the magic.
+        const FOOTER: u64 = 1 + 8 + 20;
+        let at = self.file_len.checked_sub(FOOTER + MAGIC.len() as u64)?;
+        let mut footer = [0u8; FOOTER as usize];
+        self.read_at(at, &mut footer).ok()?;
+        let mut f = Fields::new(&footer);
+        let (op, len, start) = (f.take(1).ok()?[0], f.u64().ok()?, f.u64().ok()?);
+        if op != OP_FOOTER || len != 20 || start == 0 || start >= at {
+            return None;
+        }
+        let mut summary = vec![0u8; usize::try_from(at - start).ok()?];
+        self.read_at(start, &mut summary).ok()?;
+        let (mut schemas, mut channels) = (HashMap::new(), HashMap::new());
+        let mut f = Fields::new(&summary);
+        while !f.rest().is_empty() {
+            let op = f.take(1).ok()?[0];
+            let n = usize::try_from(f.u64().ok()?).ok()?;
+            let rec = f.take(n).ok()?;
+            match op {
+                OP_SCHEMA => {
+                    if let Ok((id, name)) = parse_schema(rec) {
+                        schemas.insert(id, name);
+                    }
+                }
+                OP_CHANNEL => {
+                    if let Ok((id, schema, topic, message_encoding)) = parse_channel(rec) {
+                        let schema = schemas.get(&schema).cloned().unwrap_or_default();
+                        let c = ChannelInfo {
+                            id,
+                            topic,
+                            schema,
+                            message_encoding,
+                        };
+                        channels.insert(id, c);
+                    }
+                }
+                _ => {}
+            }
+        }
+        Some(channels)
+    }
+
+    /// Whether messages on channel `id` can be read: declared so far, or by the summary once
+    /// damage was met.
+    fn channel_known(&self, id: u16) -> bool {
+        self.channels.contains_key(&id)
+            || self
+                .summary_channels
+                .as_ref()
+                .is_some_and(|m| m.contains_key(&id))
+    }
+
+    /// A message on channel `id`: when only the summary declares it (damage cost its record),
+    /// the declaration is handed out first. `Err` for a channel nothing declares.
+    fn message_channel(&mut self, id: u16) -> Result<(), String> {
+        if self.channels.contains_key(&id) {
+            return Ok(());
+        }
+        match self.summary_channels.as_ref().and_then(|m| m.get(&id)) {
+            Some(c) => {
+                let c = c.clone();
+                self.channels.insert(id, c.clone());
+                self.queued.push_back(Item::Channel(c));
+                Ok(())
+            }
+            None => Err(format!("message on undeclared channel {id}")),
+        }
+    }
+
     /// The next channel or message; `Ok(None)` at the end. After an error (truncation, a
     /// failing disk) the walker is finished.
     pub fn next(&mut self) -> Result<Option<Item>, SourceError> {
+        if let Some(item) = self.queued.pop_front() {
+            return Ok(Some(item));
+        }
         if self.done {
             return Ok(None);
         }
@@ -518,11 +610,11 @@ impl McapWalker {
             OP_CHANNEL => self.channel(rec).map(Some),
             OP_MESSAGE => {
                 let (channel, data) = parse_message(rec)?;
-                if !self.channels.contains_key(&channel) {
-                    return Err(format!("message on undeclared channel {channel}"));
-                }
+                self.message_channel(channel)?;
                 self.msg_range = range;
-                Ok(Some(Item::Message(channel, data.to_vec())))
+                Ok(Some(
+                    self.queue_behind(Item::Message(channel, data.to_vec())),
+                ))
             }
             _ => {
                 let (size, crc, compression, data) = parse_chunk(rec)?;
@@ -535,6 +627,17 @@ impl McapWalker {
                 self.chunk_range = range;
                 Ok(None)
             }
+        }
+    }
+
+    /// `item`, or the first queued item with `item` queued behind it.
+    fn queue_behind(&mut self, item: Item) -> Item {
+        match self.queued.pop_front() {
+            Some(first) => {
+                self.queued.push_back(item);
+                first
+            }
+            None => item,
         }
     }
 
@@ -565,6 +668,7 @@ impl McapWalker {
                     }
                 }
                 Err(what) => {
+                    self.load_summary_channels();
                     let buf = &self.chunk[..self.chunk_len];
                     let next = (at + 1..buf.len())
                         .find(|&p| self.plausible_inner(&buf[p..]))
@@ -604,11 +708,9 @@ impl McapWalker {
             OP_CHANNEL => Some(self.channel(&rec)?),
             OP_MESSAGE => {
                 let (channel, data) = parse_message(&rec)?;
-                if !self.channels.contains_key(&channel) {
-                    return Err(format!("message on undeclared channel {channel}"));
-                }
+                self.message_channel(channel)?;
                 self.msg_range = self.chunk_range;
-                Some(Item::Message(channel, data.to_vec()))
+                Some(self.queue_behind(Item::Message(channel, data.to_vec())))
             }
             other => return Err(format!("record opcode {other:#04x} in a chunk")),
         };
@@ -623,14 +725,16 @@ impl McapWalker {
         let mut l = [0u8; 8];
         l.copy_from_slice(&head[1..]);
         let len = u64::from_le_bytes(l);
-        let Some(rec) = usize::try_from(len).ok().and_then(|n| b.get(9..9usize.checked_add(n)?))
+        let Some(rec) = usize::try_from(len)
+            .ok()
+            .and_then(|n| b.get(9..9usize.checked_add(n)?))
         else {
             return false;
         };
         match head[0] {
             OP_SCHEMA => parse_schema(rec).is_ok(),
             OP_CHANNEL => parse_channel(rec).is_ok(),
-            OP_MESSAGE => parse_message(rec).is_ok_and(|(c, _)| self.channels.contains_key(&c)),
+            OP_MESSAGE => parse_message(rec).is_ok_and(|(c, _)| self.channel_known(c)),
             _ => false,
         }
     }
@@ -711,11 +815,7 @@ impl McapWalker {
                 .unwrap_or(false)
             }
             OP_MESSAGE => {
-                len >= 22
-                    && b.len() >= 11
-                    && self
-                        .channels
-                        .contains_key(&u16::from_le_bytes([b[9], b[10]]))
+                len >= 22 && b.len() >= 11 && self.channel_known(u16::from_le_bytes([b[9], b[10]]))
             }
             OP_SCHEMA => whole.is_some_and(|r| parse_schema(r).is_ok()),
             OP_CHANNEL => whole.is_some_and(|r| {
