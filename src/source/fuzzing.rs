@@ -2,7 +2,8 @@
 //!
 //! The readers stream from files, so the bytes go to a temporary file (unique per process and
 //! call) that is removed afterwards. The functions exist so that `fuzz/` can drive the
-//! readers through the public API exactly as `source::open` does.
+//! readers through the public API exactly as `source::open` does: [`parse_bag_bytes`] for
+//! ROS1 bags, [`parse_capture_bytes`] for any capture (the `.db3` and MCAP targets).
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -20,9 +21,44 @@ pub struct ParseCounts {
 }
 
 fn temp_path() -> std::path::PathBuf {
+    temp_path_with("bag")
+}
+
+fn temp_path_with(ext: &str) -> std::path::PathBuf {
     static N: AtomicU64 = AtomicU64::new(0);
     let n = N.fetch_add(1, Ordering::Relaxed);
-    std::env::temp_dir().join(format!("manipulens-bytes-{}-{n}.bag", std::process::id()))
+    std::env::temp_dir().join(format!("manipulens-bytes-{}-{n}.{ext}", std::process::id()))
+}
+
+/// Parses `data` as any capture file [`super::open`] reads (the reader chosen by content, as
+/// for a file on disk: a rosbag2 `.db3` of the SDK or of realsense-ros, an MCAP bag, a ROS1
+/// bag) and drains its frames; also summarises it as `manipulens inspect` does. Returns the
+/// frames (lost ones included) and the first error, if any.
+pub fn parse_capture_bytes(data: &[u8], ext: &str) -> (u64, Option<SourceError>) {
+    let path = temp_path_with(ext);
+    if let Err(source) = std::fs::write(&path, data) {
+        return (0, Some(SourceError::Io { path, source }));
+    }
+    let mut frames = 0;
+    let mut first_err = None;
+    match super::open(&path) {
+        Ok(mut s) => loop {
+            match s.next_frame() {
+                Ok(Some(_)) => frames += 1,
+                Ok(None) => break,
+                Err(e) => {
+                    first_err = Some(e);
+                    break;
+                }
+            }
+        },
+        Err(e) => first_err = Some(e),
+    }
+    if let Err(e) = super::inspect::inspect(&path) {
+        first_err.get_or_insert(e);
+    }
+    let _ = std::fs::remove_file(&path);
+    (frames, first_err)
 }
 
 /// Parses `data` as a ROS1 bag twice: with the container reader (every message) and as a
