@@ -21,12 +21,13 @@ use manipulens::source::{self, RgbdFrame};
 use crate::common::XorShift;
 use crate::source_ros2_driver as drv;
 
-/// Flips per reader (at least the 1 000 the issue asks for).
+/// Flips per reader in the always-run tests; `DAMAGE_FLIPS=n` sets it (the `#[ignore]`d
+/// `…_1000_flips` tests run the 1 000 the issue asks for).
 fn flips() -> usize {
     std::env::var("DAMAGE_FLIPS")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(1000)
+        .unwrap_or(150)
 }
 
 /// Longest one parse of a damaged copy may take (the intact ones take well under a second).
@@ -127,10 +128,17 @@ fn compare(reference: &[Seen], got: &Read) -> Outcome {
         {
             delivered[i] = true;
             o.intact += 1;
-        } else if let Some(i) = (0..reference.len()).find(|&i| !delivered[i] && same_pixels(&reference[i]))
+        } else if let Some(i) =
+            (0..reference.len()).find(|&i| !delivered[i] && same_pixels(&reference[i]))
         {
             delivered[i] = true;
             o.renumbered += 1;
+            if std::env::var_os("DAMAGE_VERBOSE").is_some() {
+                eprintln!(
+                    "renumbered: {:?} {:?} was {:?} {:?}",
+                    f.numbers, f.times, reference[i].numbers, reference[i].times
+                );
+            }
         } else {
             o.spurious += 1;
         }
@@ -195,20 +203,24 @@ impl std::fmt::Display for Report {
 enum Bound {
     /// At most this many frames.
     Frames(usize),
+    /// The byte holds what the whole capture is read through (a database's header and
+    /// schema): at most this many frames, or none at all with an error.
+    Whole(usize),
     /// The byte holds part of the recording's description (calibration, streams), which
     /// exists once: at most this many frames, or, when the description did not survive, the
     /// whole capture with an error that says so.
     Description(usize),
 }
 
-/// Flips one byte at `flips` seeded positions of `original` (a file with extension `ext`)
+/// Flips one byte at `n` seeded positions of `original` (a file with extension `ext`)
 /// and checks each copy against the intact frames: no spurious frame, and no more frames
 /// lost than `bound(offset)` allows for a flip at `offset`.
-fn flip_each(
+fn flip_n(
     name: &str,
     original: &Path,
     ext: &str,
     seed: u64,
+    n: usize,
     bound: impl Fn(usize) -> Bound,
 ) -> Report {
     let bytes = std::fs::read(original).expect("fixture");
@@ -223,7 +235,7 @@ fn flip_each(
     let dir = tempfile::tempdir().expect("tempdir");
     let mut rng = XorShift(seed);
     let mut report = Report::default();
-    for k in 0..flips() {
+    for k in 0..n {
         let at = rng.below(bytes.len());
         let xor = 1 + rng.below(255) as u8;
         let mut b = bytes.clone();
@@ -235,7 +247,10 @@ fn flip_each(
         let got = read_in_time(p.clone(), &what);
         report.slowest = report.slowest.max(t0.elapsed());
         let o = compare(&reference, &got);
-        assert_eq!(o.spurious, 0, "{what}: frames that are not the recording's: {got:?}");
+        assert_eq!(
+            o.spurious, 0,
+            "{what}: frames that are not the recording's: {got:?}"
+        );
         assert!(got.indices_in_order, "{what}: frame indices out of order");
         let description_lost = got
             .error
@@ -244,6 +259,7 @@ fn flip_each(
         let allowed = match bound(at) {
             Bound::Frames(n) => o.lost <= n,
             Bound::Description(n) => o.lost <= n || (description_lost && o.intact == 0),
+            Bound::Whole(n) => o.lost <= n || (got.error.is_some() && o.intact == 0),
         };
         assert!(
             allowed,
@@ -257,7 +273,10 @@ fn flip_each(
         *report.histogram.entry(o.lost).or_default() += 1;
         report.unreported += o.lost - o.reported;
         if o.lost > o.reported && std::env::var_os("DAMAGE_VERBOSE").is_some() {
-            eprintln!("{what}: unreported {o:?} lost={:?} damage={:?}", got.lost, got.damage);
+            eprintln!(
+                "{what}: unreported {o:?} lost={:?} damage={:?}",
+                got.lost, got.damage
+            );
         }
         report.renumbered += o.renumbered;
         report.errors += usize::from(got.error.is_some());
@@ -298,10 +317,24 @@ fn description_chunks(path: &Path) -> Vec<(u64, u64)> {
 /// the first two chunks, once.
 #[test]
 fn one_flipped_byte_of_an_sdk_bag_costs_at_most_two_frames() {
+    sdk_bag_flips(flips());
+}
+
+/// [`one_flipped_byte_of_an_sdk_bag_costs_at_most_two_frames`] with the issue's 1 000 flips.
+#[test]
+#[ignore = "long: 1 000 parses of a 30-frame 640x480 bag"]
+fn sdk_bag_1000_flips() {
+    sdk_bag_flips(1000);
+}
+
+fn sdk_bag_flips(n: usize) {
     let path = fixture("d435_scene_640x480_30f_lz4.bag");
     let described = description_chunks(&path);
-    assert!(!described.is_empty() && described.len() <= 3, "{described:?}");
-    let r = flip_each("SDK bag 640x480", &path, "bag", 0x5eed_0001, |at| {
+    assert!(
+        !described.is_empty() && described.len() <= 3,
+        "{described:?}"
+    );
+    let r = flip_n("SDK bag 640x480", &path, "bag", 0x5eed_0001, n, |at| {
         let at = at as u64;
         if described.iter().any(|&(a, b)| a <= at && at < b) {
             Bound::Description(2)
@@ -309,7 +342,245 @@ fn one_flipped_byte_of_an_sdk_bag_costs_at_most_two_frames() {
             Bound::Frames(2)
         }
     });
-    assert!(r.histogram.get(&1).is_some(), "some flips must cost a frame: {r}");
+    assert!(
+        n < 100 || r.histogram.get(&1).is_some(),
+        "some flips must cost a frame: {r}"
+    );
     // The description is a few kilobytes of compressed data at the start.
     assert!(r.description_lost * 50 <= r.flips, "{r}");
+}
+
+/// Which rows of a SQLite database's table have bytes on each page: the table's b-tree walked
+/// from `root` (interior pages hold keys only; a leaf cell's row, and the overflow pages its
+/// payload runs on to). Pages not listed hold no row of the table.
+fn rows_by_page(db: &[u8], root: u32) -> BTreeMap<u32, Vec<i64>> {
+    let page_size = match u16::from_be_bytes([db[16], db[17]]) {
+        1 => 65536,
+        n => usize::from(n),
+    };
+    let usable = page_size - usize::from(db[20]);
+    let page = |n: u32| &db[(n as usize - 1) * page_size..n as usize * page_size];
+    let be16 = |b: &[u8], at: usize| usize::from(u16::from_be_bytes([b[at], b[at + 1]]));
+    let be32 = |b: &[u8], at: usize| u32::from_be_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]]);
+    let varint = |b: &[u8], at: &mut usize| {
+        let mut v: u64 = 0;
+        for i in 0..9 {
+            let c = b[*at];
+            *at += 1;
+            if i == 8 {
+                return (v << 8) | u64::from(c);
+            }
+            v = (v << 7) | u64::from(c & 0x7f);
+            if c & 0x80 == 0 {
+                break;
+            }
+        }
+        v
+    };
+    let mut out: BTreeMap<u32, Vec<i64>> = BTreeMap::new();
+    let mut todo = vec![root];
+    while let Some(n) = todo.pop() {
+        let p = page(n);
+        let h = if n == 1 { 100 } else { 0 };
+        let cells = be16(p, h + 3);
+        match p[h] {
+            0x05 => {
+                todo.push(be32(p, h + 8));
+                for c in 0..cells {
+                    todo.push(be32(p, be16(p, h + 12 + 2 * c)));
+                }
+            }
+            0x0d => {
+                for c in 0..cells {
+                    let mut at = be16(p, h + 8 + 2 * c);
+                    let len = varint(p, &mut at) as usize;
+                    let rowid = varint(p, &mut at) as i64;
+                    out.entry(n).or_default().push(rowid);
+                    // The local part of the payload (the file format's rule).
+                    let x = usable - 35;
+                    if len <= x {
+                        continue;
+                    }
+                    let m = (usable - 12) * 32 / 255 - 23;
+                    let k = m + (len - m) % (usable - 4);
+                    let local = if k <= x { k } else { m };
+                    let mut next = be32(p, at + local);
+                    while next != 0 {
+                        out.entry(next).or_default().push(rowid);
+                        next = be32(page(next), 0);
+                    }
+                }
+            }
+            other => panic!("page {n}: not a table b-tree page ({other:#04x})"),
+        }
+    }
+    out
+}
+
+/// The SDK's `.db3` (15 frames at 640×480, PNG images, 4 KiB pages; most images run over
+/// several overflow pages): one flipped byte costs at most the frames whose image rows have
+/// bytes on the damaged page; a page of the index, the table's interior page or a free page
+/// costs none (SQLite's recovery rebuilds what they held). The database header and schema
+/// (page 1) and the topics table are what the rest is read through: damage there may cost
+/// the whole capture, with an error.
+#[test]
+fn one_flipped_byte_of_an_sdk_db3_costs_at_most_the_rows_of_its_page() {
+    sdk_db3_flips(flips());
+}
+
+/// [`one_flipped_byte_of_an_sdk_db3_costs_at_most_the_rows_of_its_page`] with the issue's
+/// 1 000 flips.
+#[test]
+#[ignore = "long: 1 000 parses and recoveries of a 15-frame 640x480 database"]
+fn sdk_db3_1000_flips() {
+    sdk_db3_flips(1000);
+}
+
+fn sdk_db3_flips(n: usize) {
+    let path = fixture("dev_D1_c2_h369_first15.db3");
+    let bytes = std::fs::read(&path).expect("fixture");
+    let conn =
+        rusqlite::Connection::open_with_flags(&path, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+            .expect("opens");
+    let root = |name: &str| -> u32 {
+        conn.query_row(
+            "SELECT rootpage FROM sqlite_master WHERE name = ?1",
+            [name],
+            |r| r.get(0),
+        )
+        .expect("root page")
+    };
+    let (messages, topics) = (root("messages"), root("topics"));
+    // Row id → what its topic is to a frame.
+    let mut kind: BTreeMap<i64, Row> = BTreeMap::new();
+    let mut stmt = conn
+        .prepare("SELECT m.id, t.name FROM messages m JOIN topics t ON t.id = m.topic_id")
+        .expect("query");
+    let rows = stmt
+        .query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?)))
+        .expect("rows");
+    for row in rows {
+        let (id, topic) = row.expect("row");
+        let k = if topic.contains("/image/data") || topic.ends_with("/image/metadata") {
+            Row::Image
+        } else if topic.contains("/imu/") || topic.ends_with("/image/camera_info") {
+            Row::Other
+        } else {
+            Row::Description
+        };
+        kind.insert(id, k);
+    }
+    let by_page = rows_by_page(&bytes, messages);
+    let topic_pages: Vec<u32> = rows_by_page(&bytes, topics).into_keys().collect();
+    let page_size = 4096;
+    let r = flip_n("SDK db3 640x480", &path, "db3", 0x5eed_0002, n, |at| {
+        let page = (at / page_size) as u32 + 1;
+        if page == 1 || topic_pages.contains(&page) {
+            return Bound::Whole(0);
+        }
+        let rows = by_page.get(&page).map_or(&[][..], Vec::as_slice);
+        let images = rows.iter().filter(|id| kind[id] == Row::Image).count();
+        if rows.iter().any(|id| kind[id] == Row::Description) {
+            Bound::Description(images)
+        } else {
+            Bound::Frames(images)
+        }
+    });
+    assert!(r.flips == n, "{r}");
+}
+
+/// What a row of the SDK's `.db3` is to the frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Row {
+    /// An image or its metadata: losing it costs that frame.
+    Image,
+    /// The recording's description (streams, calibration), once.
+    Description,
+    /// Motion samples and per-frame camera info: no frame depends on them.
+    Other,
+}
+
+/// A realsense-ros MCAP bag (30 frames of 64×48, rgb8 and aligned 16UC1, zstd chunks of
+/// about one frame, as `mcap`'s writer makes them): one flipped byte costs at most the frames
+/// whose images were in the damaged chunk; outside chunks (message indexes, the summary, the
+/// footer) none.
+#[test]
+fn one_flipped_byte_of_a_driver_mcap_costs_at_most_its_chunks_frames() {
+    driver_mcap_flips(flips());
+}
+
+/// [`one_flipped_byte_of_a_driver_mcap_costs_at_most_its_chunks_frames`] with the issue's
+/// 1 000 flips.
+#[test]
+#[ignore = "long: 1 000 parses of a 30-frame bag"]
+fn driver_mcap_1000_flips() {
+    driver_mcap_flips(1000);
+}
+
+fn driver_mcap_flips(n: usize) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("driver.mcap");
+    let msgs = drv::messages_sized(30, 64, 48);
+    // About one frame's messages per chunk (its two images are 9 KiB and 6 KiB).
+    drv::write_mcap(&path, &msgs, Some(16 << 10));
+    let bytes = std::fs::read(&path).expect("written");
+    // Message sequence (log time in ms) → the frame its image belongs to.
+    let mut frame_of: Vec<Option<u32>> = Vec::new();
+    let mut images: BTreeMap<&str, u32> = BTreeMap::new();
+    for (topic, _, _) in &msgs {
+        let image = topic.ends_with("/image_raw");
+        frame_of.push(image.then(|| {
+            let k = images.entry(topic).or_default();
+            *k += 1;
+            *k - 1
+        }));
+    }
+    let summary = mcap::Summary::read(&bytes)
+        .expect("summary reads")
+        .expect("summary");
+    let chunks: Vec<(u64, u64, usize)> = summary
+        .chunk_indexes
+        .iter()
+        .map(|c| {
+            let (a, b) = (
+                c.message_start_time / 1_000_000,
+                c.message_end_time / 1_000_000,
+            );
+            let frames: std::collections::BTreeSet<u32> = (a..=b)
+                .filter_map(|seq| frame_of.get(seq as usize).copied().flatten())
+                .collect();
+            (
+                c.chunk_start_offset,
+                c.chunk_start_offset + c.chunk_length,
+                frames.len(),
+            )
+        })
+        .collect();
+    assert!(chunks.len() >= 20, "{} chunks", chunks.len());
+    let r = flip_n("driver MCAP 64x48", &path, "mcap", 0x5eed_0003, n, |at| {
+        let at = at as u64;
+        match chunks.iter().find(|&&(a, b, _)| a <= at && at < b) {
+            // The first chunk also declares the channels and holds the calibration.
+            Some(&(a, _, frames)) if a == chunks[0].0 => Bound::Description(frames),
+            Some(&(_, _, frames)) => Bound::Frames(frames),
+            None => Bound::Frames(0),
+        }
+    });
+    assert!(r.flips == n, "{r}");
+}
+
+/// Writes the small realsense-ros bags the `db3` and `mcap` fuzz targets start from
+/// (`fuzz/seeds/`); run it after changing the generator.
+#[test]
+#[ignore = "writes fuzz/seeds"]
+fn write_fuzz_seeds() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/seeds");
+    for d in ["db3", "mcap"] {
+        std::fs::create_dir_all(root.join(d)).expect("seed folder");
+    }
+    let msgs = drv::messages_sized(3, 8, 6);
+    drv::write_mcap(&root.join("mcap/driver_3f.mcap"), &msgs, Some(1 << 10));
+    let db = root.join("db3/driver_3f.db3");
+    let _ = std::fs::remove_file(&db);
+    drv::write_db3(&db, &msgs);
 }

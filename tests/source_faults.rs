@@ -143,7 +143,7 @@ fn drain_damage(mut s: Box<dyn source::Source>) -> Vec<source::damage::DamagedRa
 #[test]
 fn flipped_bytes_never_panic() {
     let bytes = std::fs::read(fixture("d435i_imu_424x240_5f_lz4.bag")).expect("fixture");
-    let mut errors = 0;
+    let mut detected = 0;
     for k in 0..24 {
         let mut b = bytes.clone();
         // Spread over the file, including headers, chunk data and the index.
@@ -152,13 +152,17 @@ fn flipped_bytes_never_panic() {
         b[(at + 1) % bytes.len()] ^= 0x5a;
         let p = temp_copy(&format!("flip{k}"), &b);
         let (_, err) = read(&p);
-        if let Some(e) = err {
-            errors += 1;
+        if let Some(e) = &err {
             assert!(e.to_string().contains(&p.display().to_string()), "{e}");
+        }
+        // Damage is read past (and reported) or ends the capture with an error.
+        let damage = source::open(&p).map(drain_damage).unwrap_or_default();
+        if err.is_some() || !damage.is_empty() {
+            detected += 1;
         }
         let _ = std::fs::remove_file(p);
     }
-    assert!(errors > 0, "some flips must be detected");
+    assert!(detected > 0, "some flips must be detected");
 }
 
 fn replace_all(b: &mut [u8], from: &[u8], to: &[u8]) -> usize {

@@ -232,6 +232,23 @@ fn messages(depth: Depth, color_enc: &str) -> Vec<(String, &'static str, Vec<u8>
 }
 
 fn messages_in(ns: &str, depth: Depth, color_enc: &str) -> Vec<(String, &'static str, Vec<u8>)> {
+    messages_with(ns, depth, color_enc, FRAMES, (W, H))
+}
+
+/// An aligned-depth rgb8 bag of `frames` frames of `w`×`h` (the mutation tests' recording).
+pub(crate) fn messages_sized(frames: u32, w: u32, h: u32) -> Vec<(String, &'static str, Vec<u8>)> {
+    messages_with(NS, Depth::Aligned, "rgb8", frames, (w, h))
+}
+
+/// [`messages_in`] with a frame count and an image size.
+fn messages_with(
+    ns: &str,
+    depth: Depth,
+    color_enc: &str,
+    frames: u32,
+    (w, h): (u32, u32),
+) -> Vec<(String, &'static str, Vec<u8>)> {
+    let sized = |c: Cam| Cam { w, h, ..c };
     let img = "sensor_msgs/msg/Image";
     let info = "sensor_msgs/msg/CameraInfo";
     let mut out = Vec::new();
@@ -281,7 +298,7 @@ fn messages_in(ns: &str, depth: Depth, color_enc: &str) -> Vec<(String, &'static
         "rcl_interfaces/msg/Log",
         Cdr::new().header(SEC, 0, "x").done(),
     ));
-    for i in 0..FRAMES {
+    for i in 0..frames {
         let s = stamp(i);
         let (bpp, order): (usize, &[usize]) = match color_enc {
             "rgb8" => (3, &[0, 1, 2]),
@@ -292,10 +309,10 @@ fn messages_in(ns: &str, depth: Depth, color_enc: &str) -> Vec<(String, &'static
             other => panic!("{other}"),
         };
         // Rows padded by 4 bytes to check `step`.
-        let step = W as usize * bpp + 4;
-        let mut px = vec![0xEEu8; step * H as usize];
-        for y in 0..H {
-            for x in 0..W {
+        let step = w as usize * bpp + 4;
+        let mut px = vec![0xEEu8; step * h as usize];
+        for y in 0..h {
+            for x in 0..w {
                 let c = rgb_at(i, x, y);
                 let o = y as usize * step + x as usize * bpp;
                 for (k, &ch) in order.iter().enumerate() {
@@ -309,8 +326,8 @@ fn messages_in(ns: &str, depth: Depth, color_enc: &str) -> Vec<(String, &'static
             image(
                 s,
                 "camera_color_optical_frame",
-                W,
-                H,
+                w,
+                h,
                 color_enc,
                 step as u32,
                 &px,
@@ -319,11 +336,11 @@ fn messages_in(ns: &str, depth: Depth, color_enc: &str) -> Vec<(String, &'static
         out.push((
             format!("{ns}/color/camera_info"),
             info,
-            camera_info(s, "camera_color_optical_frame", &color_cam()),
+            camera_info(s, "camera_color_optical_frame", &sized(color_cam())),
         ));
         let mut d = Vec::new();
-        for y in 0..H {
-            for x in 0..W {
+        for y in 0..h {
+            for x in 0..w {
                 d.extend(depth_at(i, x, y).to_le_bytes());
             }
         }
@@ -332,24 +349,24 @@ fn messages_in(ns: &str, depth: Depth, color_enc: &str) -> Vec<(String, &'static
                 out.push((
                     format!("{ns}/aligned_depth_to_color/image_raw"),
                     img,
-                    image(s, "camera_color_optical_frame", W, H, "16UC1", W * 2, &d),
+                    image(s, "camera_color_optical_frame", w, h, "16UC1", w * 2, &d),
                 ));
                 out.push((
                     format!("{ns}/aligned_depth_to_color/camera_info"),
                     info,
-                    camera_info(s, "camera_color_optical_frame", &color_cam()),
+                    camera_info(s, "camera_color_optical_frame", &sized(color_cam())),
                 ));
             }
             Depth::RawWithExtrinsicsTopic | Depth::RawWithTfOnly => {
                 out.push((
                     format!("{ns}/depth/image_rect_raw"),
                     img,
-                    image(s, "camera_depth_optical_frame", W, H, "16UC1", W * 2, &d),
+                    image(s, "camera_depth_optical_frame", w, h, "16UC1", w * 2, &d),
                 ));
                 out.push((
                     format!("{ns}/depth/camera_info"),
                     info,
-                    camera_info(s, "camera_depth_optical_frame", &depth_cam()),
+                    camera_info(s, "camera_depth_optical_frame", &sized(depth_cam())),
                 ));
             }
             Depth::None => {}
@@ -367,7 +384,11 @@ fn messages_in(ns: &str, depth: Depth, color_enc: &str) -> Vec<(String, &'static
     out
 }
 
-fn write_mcap(path: &Path, msgs: &[(String, &'static str, Vec<u8>)], chunk: Option<u64>) {
+pub(crate) fn write_mcap(
+    path: &Path,
+    msgs: &[(String, &'static str, Vec<u8>)],
+    chunk: Option<u64>,
+) {
     let f = std::io::BufWriter::new(std::fs::File::create(path).expect("create"));
     let mut w = mcap::WriteOptions::new()
         .chunk_size(chunk)
@@ -399,7 +420,7 @@ fn write_mcap(path: &Path, msgs: &[(String, &'static str, Vec<u8>)], chunk: Opti
     w.finish().expect("finish");
 }
 
-fn write_db3(path: &Path, msgs: &[(String, &'static str, Vec<u8>)]) {
+pub(crate) fn write_db3(path: &Path, msgs: &[(String, &'static str, Vec<u8>)]) {
     let c = rusqlite::Connection::open(path).expect("db");
     c.execute_batch(
         "CREATE TABLE schema(schema_version INTEGER PRIMARY KEY, ros_distro TEXT NOT NULL);
