@@ -41,6 +41,8 @@ pub(crate) struct FrameAssembly {
     losses: LossTracker,
     /// The damage read past, in the order met.
     damage: Vec<DamagedRange>,
+    /// The depth scale of the last depth image (for the placeholders of lost ones).
+    depth_scale: f32,
 }
 
 /// A reader of messages that a [`FrameAssembly`] turns into frames.
@@ -76,6 +78,7 @@ impl FrameAssembly {
             path: path.to_path_buf(),
             losses: LossTracker::new(fps.0, fps.1),
             damage: Vec::new(),
+            depth_scale: 0.001,
         }
     }
 
@@ -151,6 +154,33 @@ impl FrameAssembly {
         self.damage.push(DamagedRange::new(location, what));
     }
 
+    /// Whether damage was met since the last image of `stream`.
+    pub fn pending(&self, stream: Stream) -> bool {
+        self.losses.pending(stream)
+    }
+
+    /// An image of `stream` that the damage met last cost, whose frame number and time are
+    /// known all the same (the SDK's `.db3` keeps them in a row of their own): a lost frame
+    /// at exactly its place, after the ones the damage before it cost.
+    pub fn push_lost(&mut self, stream: Stream, t: f64, frame_number: u64) {
+        let Some(damage) = self.damage.len().checked_sub(1) else {
+            return;
+        };
+        let mut lost = self.losses.frame(stream, t, frame_number);
+        lost.push(super::damage::Placeholder {
+            t,
+            frame_number,
+            damage,
+        });
+        let (w, h) = (self.calibration.color.width, self.calibration.color.height);
+        for ph in lost {
+            match stream {
+                Stream::Color => self.push_lost_color(ph, w, h),
+                Stream::Depth => self.push_lost_depth(ph, self.depth_scale),
+            }
+        }
+    }
+
     /// Adds a colour image (after the ones damage before it cost).
     pub fn push_color(&mut self, p: Pending<RgbImage>) {
         let (w, h) = (self.calibration.color.width, self.calibration.color.height);
@@ -163,6 +193,7 @@ impl FrameAssembly {
     /// Adds a depth image (after the ones damage before it cost).
     pub fn push_depth(&mut self, p: Pending<DepthImage>) {
         let scale = p.item.scale;
+        self.depth_scale = scale;
         for ph in self.losses.frame(Stream::Depth, p.t, p.frame_number) {
             self.push_lost_depth(ph, scale);
         }
@@ -208,7 +239,7 @@ impl FrameAssembly {
         for ph in self.losses.finish(Stream::Color, td) {
             self.push_lost_color(ph, w, h);
         }
-        let scale = 0.001;
+        let scale = self.depth_scale;
         for ph in self.losses.finish(Stream::Depth, tc) {
             self.push_lost_depth(ph, scale);
         }

@@ -16,7 +16,7 @@
 //! runs past the end with no valid record after it, or a file without its footer, is
 //! truncation: every message before it, then the error.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
@@ -62,7 +62,8 @@ pub enum Item {
     Message(u16, Vec<u8>),
 }
 
-/// Damage read past: bytes `[start, end)` and what was wrong.
+/// Damage read past: bytes `[start, end)`, what was wrong, and how many messages of each
+/// channel a damaged chunk held when the message index records after it say so.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct McapDamage {
     /// First damaged byte.
@@ -71,6 +72,8 @@ pub struct McapDamage {
     pub end: u64,
     /// What was wrong.
     pub what: String,
+    /// Channel id → messages the damaged chunk held (from its message index records).
+    pub messages: BTreeMap<u16, u64>,
 }
 
 /// A little-endian reader over a record's content.
@@ -261,6 +264,9 @@ pub struct McapWalker {
     /// The channels the summary section declares (read once damage is met, which may have
     /// cost the records that declared them in the data section).
     summary_channels: Option<HashMap<u16, ChannelInfo>>,
+    /// The open damage began at a chunk: the message index records after it count what it
+    /// held.
+    open_is_chunk: bool,
     /// Items to hand out before reading on (a channel declared by the summary, before its
     /// first message).
     queued: std::collections::VecDeque<Item>,
@@ -309,6 +315,7 @@ impl McapWalker {
             open_damage: None,
             msg_range: (0, 0),
             summary_channels: None,
+            open_is_chunk: false,
             queued: std::collections::VecDeque::new(),
         })
     }
@@ -367,12 +374,18 @@ impl McapWalker {
         match &mut self.open_damage {
             Some(d) => d.end = d.end.max(end),
             None => {
-                self.open_damage = Some(McapDamage { start, end, what });
+                self.open_damage = Some(McapDamage {
+                    start,
+                    end,
+                    what,
+                    messages: BTreeMap::new(),
+                });
             }
         }
     }
 
     fn close_damage(&mut self) {
+        self.open_is_chunk = false;
         if let Some(d) = self.open_damage.take() {
             self.damage.push(d);
         }
@@ -431,6 +444,13 @@ impl McapWalker {
         Some(channels)
     }
 
+    /// Channel `id` as declared so far, or by the summary section (read once damage was met).
+    pub fn channel_info(&self, id: u16) -> Option<&ChannelInfo> {
+        self.channels
+            .get(&id)
+            .or_else(|| self.summary_channels.as_ref()?.get(&id))
+    }
+
     /// Whether messages on channel `id` can be read: declared so far, or by the summary once
     /// damage was met.
     fn channel_known(&self, id: u16) -> bool {
@@ -460,7 +480,7 @@ impl McapWalker {
 
     /// The next channel or message; `Ok(None)` at the end. After an error (truncation, a
     /// failing disk) the walker is finished.
-    pub fn next(&mut self) -> Result<Option<Item>, SourceError> {
+    pub fn next_item(&mut self) -> Result<Option<Item>, SourceError> {
         if let Some(item) = self.queued.pop_front() {
             return Ok(Some(item));
         }
@@ -506,13 +526,20 @@ impl McapWalker {
                 return Err(self.truncated(self.pos, "file ends before the MCAP footer"));
             }
             let start = self.pos;
-            let (what, overrun) = match self.record_at(start) {
+            let failed = match self.record_at(start) {
                 Ok(Some(item)) => return Ok(Some(item)),
                 Ok(None) => continue,
-                Err(Fail::Overrun(w)) => (w, true),
-                Err(Fail::Corrupt(w)) => (w, false),
-                Err(Fail::Contents(w, end)) => {
+                Err(f) => f,
+            };
+            // A chunk's message index records follow it: they tell what a lost one held.
+            let mut op = [0u8; 1];
+            let chunk = self.read_at(start, &mut op).is_ok() && op[0] == OP_CHUNK;
+            let (what, overrun) = match failed {
+                Fail::Overrun(w) => (w, true),
+                Fail::Corrupt(w) => (w, false),
+                Fail::Contents(w, end) => {
                     self.note_damage(start, end, w);
+                    self.open_is_chunk |= chunk;
                     self.pos = end;
                     continue;
                 }
@@ -520,6 +547,7 @@ impl McapWalker {
             match self.scan(start + 1)? {
                 Some(at) => {
                     self.note_damage(start, at, what);
+                    self.open_is_chunk |= chunk;
                     self.pos = at;
                 }
                 // A length past the end with nothing valid after it: the file was cut.
@@ -572,6 +600,23 @@ impl McapWalker {
                 self.pos = end;
                 self.footer_seen = true;
                 self.close_damage();
+                return Ok(None);
+            }
+            OP_MESSAGE_INDEX if self.open_is_chunk && len <= 16 << 20 => {
+                // Right after a lost chunk: how many messages of a channel it held.
+                let mut rec = vec![0u8; len as usize];
+                self.read_at(start + 9, &mut rec)
+                    .map_err(|e| Fail::Overrun(e.to_string()))?;
+                let mut f = Fields::new(&rec);
+                if let (Ok(channel), Ok(n)) = (f.u16(), f.u32()) {
+                    if n as usize == f.rest().len() && n % 16 == 0 {
+                        if let Some(d) = &mut self.open_damage {
+                            *d.messages.entry(channel).or_default() += u64::from(n / 16);
+                            d.end = end;
+                        }
+                    }
+                }
+                self.pos = end;
                 return Ok(None);
             }
             OP_HEADER | OP_MESSAGE_INDEX | 0x08..=OP_DATA_END => {
@@ -678,6 +723,7 @@ impl McapWalker {
                         start,
                         end,
                         what: format!("chunk at byte {start}, record at chunk byte {at}: {what}"),
+                        messages: BTreeMap::new(),
                     });
                     self.chunk_pos = next;
                 }

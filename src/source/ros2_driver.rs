@@ -213,7 +213,44 @@ struct Messages {
     wanted: Vec<DriverTopic>,
     container: Container,
     /// Damage read past, not yet taken.
-    damage: Vec<(DamageLocation, String)>,
+    damage: Vec<Met>,
+}
+
+/// Damage a container read past: where, what was wrong, and the messages of each topic
+/// (role and namespace) that a lost MCAP chunk held, from its message index records.
+struct Met {
+    location: DamageLocation,
+    what: String,
+    held: Vec<(DriverTopic, String, u64)>,
+}
+
+impl Met {
+    fn new(location: DamageLocation, what: String) -> Self {
+        Met {
+            location,
+            what,
+            held: Vec::new(),
+        }
+    }
+
+    /// The colour and depth images of the camera in `namespace` it held (depth being
+    /// `depth_role`), when the container says.
+    fn counts(&self, depth_role: DriverTopic, namespace: &str) -> [Option<u64>; 2] {
+        if self.held.is_empty() {
+            return [None, None];
+        }
+        let count = |role: DriverTopic| {
+            self.held
+                .iter()
+                .filter(|(r, ns, _)| *r == role && ns == namespace)
+                .map(|(_, _, n)| n)
+                .sum::<u64>()
+        };
+        [
+            Some(count(DriverTopic::ColorImage)),
+            Some(count(depth_role)),
+        ]
+    }
 }
 
 impl Messages {
@@ -275,8 +312,8 @@ impl Messages {
         })
     }
 
-    /// The damage read past since the last call: where, and what was wrong.
-    fn take_damage(&mut self) -> Vec<(DamageLocation, String)> {
+    /// The damage read past since the last call.
+    fn take_damage(&mut self) -> Vec<Met> {
         std::mem::take(&mut self.damage)
     }
 
@@ -315,7 +352,7 @@ impl Messages {
                         };
                         match r.data {
                             Some(data) => return Ok(Some((i, data))),
-                            None => self.damage.push((
+                            None => self.damage.push(Met::new(
                                 DamageLocation::Rows {
                                     first: r.id,
                                     last: r.id,
@@ -327,7 +364,7 @@ impl Messages {
                     }
                     Some(RowItem::Damaged { first, last, what }) => {
                         self.damage
-                            .push((DamageLocation::Rows { first, last }, what));
+                            .push(Met::new(DamageLocation::Rows { first, last }, what));
                     }
                     Some(RowItem::End(e)) => s.pending = Some(e),
                     None => {
@@ -346,7 +383,20 @@ impl Messages {
                         start: d.start,
                         end: d.end,
                     };
-                    self.damage.push((location, d.what));
+                    let held = d
+                        .messages
+                        .iter()
+                        .filter_map(|(&ch, &n)| {
+                            let c = m.walker.channel_info(ch)?;
+                            let (role, ns) = classify(&c.topic, &c.schema);
+                            Some((role, ns, n))
+                        })
+                        .collect();
+                    self.damage.push(Met {
+                        location,
+                        what: d.what,
+                        held,
+                    });
                 }
                 r
             }
@@ -362,7 +412,7 @@ impl McapMessages {
         wanted: &[DriverTopic],
     ) -> Result<Option<(usize, Vec<u8>)>, SourceError> {
         loop {
-            match self.walker.next()? {
+            match self.walker.next_item()? {
                 None => return Ok(None),
                 Some(Item::Channel(ch)) => {
                     let (mut role, namespace) = classify(&ch.topic, &ch.schema);
@@ -551,8 +601,8 @@ fn survey(path: &Path) -> Result<(Plan, Vec<String>, CaptureFormat), SourceError
     loop {
         let next = msgs.next();
         let met = msgs.take_damage();
-        if let Some((location, what)) = met.first() {
-            damage.get_or_insert_with(|| format!("damaged data at {location}: {what}"));
+        if let Some(d) = met.first() {
+            damage.get_or_insert_with(|| format!("damaged data at {}: {}", d.location, d.what));
             // The frame period comes from two consecutive frames: not across the damage.
             for f in [&mut s.color, &mut s.aligned, &mut s.depth] {
                 if f.stamps.len() == 1 {
@@ -889,8 +939,9 @@ impl RosDriverBag {
     /// does not decode is damage: it costs its frame, not the run.
     fn read_message(&mut self) -> Result<bool, SourceError> {
         let next = self.next_message();
-        for (location, what) in self.msgs.take_damage() {
-            self.frames.damaged(location, what, [None, None]);
+        for d in self.msgs.take_damage() {
+            let counts = d.counts(self.plan.depth_role, &self.plan.namespace);
+            self.frames.damaged(d.location, d.what, counts);
         }
         let Some((role, i, data)) = next? else {
             return Ok(false);
@@ -1086,8 +1137,9 @@ pub fn inspect(path: &Path) -> Result<CaptureInfo, SourceError> {
     let mut counts = [0u64; 2];
     loop {
         let next = msgs.next();
-        for (location, what) in msgs.take_damage() {
-            book.damaged(location, what, [None, None]);
+        for d in msgs.take_damage() {
+            let counts = d.counts(plan.depth_role, &plan.namespace);
+            book.damaged(d.location, d.what, counts);
         }
         let (i, data) = match next {
             Ok(Some(m)) => m,

@@ -38,7 +38,7 @@ use rusqlite::{Connection, OpenFlags};
 
 use super::assembly::{self, FrameAssembly, MessagePump};
 use super::cdr::{self, CompressedImage, Imu};
-use super::damage::{DamageLocation, DamagedRange};
+use super::damage::{DamageLocation, DamagedRange, Stream};
 use super::frame::{Calibration, DepthImage, ImuSample, RgbImage, RgbdFrame};
 use super::pairing::{Pairer, PairingStats, Pending};
 use super::pngdec;
@@ -637,6 +637,17 @@ enum Waiting {
     Color(RgbImage),
     Depth(DepthImage),
     Imu([f32; 3]),
+    /// An image whose data row was damaged: its metadata row names the frame lost.
+    Lost,
+}
+
+/// The image stream of a waiting slot (0 colour, 1 depth).
+fn stream_of(slot: usize) -> Stream {
+    if slot == 0 {
+        Stream::Color
+    } else {
+        Stream::Depth
+    }
 }
 
 /// A RealSense rosbag2 (`.db3`) recording as a stream of paired frames.
@@ -843,6 +854,12 @@ impl RealSenseDb3 {
                 last: r.id,
             };
             self.frames.damaged(location, e.to_string(), [None, None]);
+            // The image's own metadata row follows and names the frame it cost.
+            match role {
+                Role::ColorData => self.waiting[0] = Some(Waiting::Lost),
+                Role::DepthData => self.waiting[1] = Some(Waiting::Lost),
+                _ => {}
+            }
         }
         Ok(true)
     }
@@ -953,6 +970,11 @@ impl RealSenseDb3 {
                 } else {
                     self.frames.gyro.push_back(s);
                 }
+            }
+            Some(Waiting::Lost) => self.frames.push_lost(stream_of(slot), t, frame_number),
+            // Damage since this stream's last image cost the data row: the frame is lost.
+            None if slot < 2 && self.frames.pending(stream_of(slot)) => {
+                self.frames.push_lost(stream_of(slot), t, frame_number)
             }
             None if damaged => {
                 tracing::debug!("{}: {name}: metadata without data", path.display())
