@@ -343,7 +343,7 @@ fn sdk_bag_flips(n: usize) {
         }
     });
     assert!(
-        n < 100 || r.histogram.get(&1).is_some(),
+        n < 100 || r.histogram.contains_key(&1),
         "some flips must cost a frame: {r}"
     );
     // The description is a few kilobytes of compressed data at the start.

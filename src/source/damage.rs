@@ -219,6 +219,18 @@ pub struct LossTracker {
     tracks: [Track; 2],
 }
 
+/// The `lost` frames after the frame `(t0, n0)`, `step` ms apart (at most
+/// [`MAX_LOST_PER_GAP`]), charged to damage number `damage`.
+fn following((t0, n0): (f64, u64), step: f64, lost: u64, damage: usize) -> Vec<Placeholder> {
+    (1..=lost.min(MAX_LOST_PER_GAP))
+        .map(|k| Placeholder {
+            t: t0 + k as f64 * step,
+            frame_number: n0 + k,
+            damage,
+        })
+        .collect()
+}
+
 fn period(fps: u32) -> f64 {
     if fps == 0 {
         0.0
@@ -297,15 +309,8 @@ impl LossTracker {
                     let by_time = ((t - t0) / tr.period_ms).round().max(0.0) as u64;
                     lost = lost.min(by_time + 1);
                 }
-                let lost = lost.min(MAX_LOST_PER_GAP);
                 let step = (t - t0) / (frame_number - n0) as f64;
-                (1..=lost)
-                    .map(|k| Placeholder {
-                        t: t0 + k as f64 * step,
-                        frame_number: n0 + k,
-                        damage,
-                    })
-                    .collect()
+                following((t0, n0), step, lost, damage)
             }
             None => {
                 // Damage before the stream's first frame: only the container can tell.
@@ -343,15 +348,8 @@ impl LossTracker {
             (Some(c), _) => c,
             (None, Some(u)) if u > t0 => ((u - t0) / step).round().max(0.0) as u64,
             _ => 0,
-        }
-        .min(MAX_LOST_PER_GAP);
-        (1..=lost)
-            .map(|k| Placeholder {
-                t: t0 + k as f64 * step,
-                frame_number: n0 + k,
-                damage,
-            })
-            .collect()
+        };
+        following((t0, n0), step, lost, damage)
     }
 
     /// Timestamp (ms) of the last frame of `stream`.

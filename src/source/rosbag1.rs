@@ -1537,47 +1537,63 @@ pub(crate) mod tests {
         r
     }
 
-    /// A small bag with one connection and `n` messages in one chunk of the given compression.
-    pub(crate) fn tiny_bag(compression: &str, n: u32) -> Vec<u8> {
+    /// The connection record (op `op`: 7) of the test bags' one connection, `/x`.
+    fn connection_record(op: u8) -> Vec<u8> {
         let mut conn_data = Vec::new();
         for (k, v) in [("type", "std_msgs/UInt32"), ("md5sum", "abc")] {
             let f = format!("{k}={v}");
             conn_data.extend_from_slice(&(f.len() as u32).to_le_bytes());
             conn_data.extend_from_slice(f.as_bytes());
         }
-        let mut inner = record(
+        record(
             &[
-                ("op", &[7]),
+                ("op", &[op]),
                 ("conn", &0u32.to_le_bytes()),
                 ("topic", b"/x"),
             ],
             &conn_data,
-        );
-        for i in 0..n {
-            let t = (u64::from(i) << 32) | 5;
-            inner.extend(record(
-                &[
-                    ("op", &[2]),
-                    ("conn", &0u32.to_le_bytes()),
-                    ("time", &t.to_le_bytes()),
-                ],
-                &i.to_le_bytes(),
-            ));
-        }
-        let stored = match compression {
-            "none" => inner.clone(),
+        )
+    }
+
+    /// A message record on connection 0 holding `v` at ROS time `t`.
+    fn message_record(v: u32, t: u64) -> Vec<u8> {
+        record(
+            &[
+                ("op", &[2]),
+                ("conn", &0u32.to_le_bytes()),
+                ("time", &t.to_le_bytes()),
+            ],
+            &v.to_le_bytes(),
+        )
+    }
+
+    /// A chunk's records as stored with `compression` (LZ4 frames with their content
+    /// checksum when `checksum`).
+    fn compress(compression: &str, inner: &[u8], checksum: bool) -> Vec<u8> {
+        match compression {
+            "none" => inner.to_vec(),
             "lz4" => {
-                let mut enc = lz4_flex::frame::FrameEncoder::new(Vec::new());
-                std::io::Write::write_all(&mut enc, &inner).expect("in memory");
+                let info = lz4_flex::frame::FrameInfo::new().content_checksum(checksum);
+                let mut enc = lz4_flex::frame::FrameEncoder::with_frame_info(info, Vec::new());
+                std::io::Write::write_all(&mut enc, inner).expect("in memory");
                 enc.finish().expect("in memory")
             }
             "bz2" => {
                 let mut enc = bzip2::write::BzEncoder::new(Vec::new(), bzip2::Compression::fast());
-                std::io::Write::write_all(&mut enc, &inner).expect("in memory");
+                std::io::Write::write_all(&mut enc, inner).expect("in memory");
                 enc.finish().expect("in memory")
             }
-            _ => unreachable!(),
-        };
+            other => unreachable!("{other}"),
+        }
+    }
+
+    /// A small bag with one connection and `n` messages in one chunk of the given compression.
+    pub(crate) fn tiny_bag(compression: &str, n: u32) -> Vec<u8> {
+        let mut inner = connection_record(7);
+        for i in 0..n {
+            inner.extend(message_record(i, (u64::from(i) << 32) | 5));
+        }
+        let stored = compress(compression, &inner, false);
         let chunk = record(
             &[
                 ("op", &[5]),
@@ -1615,7 +1631,10 @@ pub(crate) mod tests {
 
     /// Messages read (conn, time, first u32 of the data), the error that ended the bag, the
     /// damage read past.
-    fn read_damaged(bytes: &[u8]) -> (Vec<(u32, u64, u32)>, Option<BagError>, Vec<BagDamage>) {
+    /// A message as the tests see it: connection, time, the first `u32` of its data.
+    type Seen = (u32, u64, u32);
+
+    fn read_damaged(bytes: &[u8]) -> (Vec<Seen>, Option<BagError>, Vec<BagDamage>) {
         let dir = std::env::temp_dir().join(format!("mlens-bag-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("temp dir");
         static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
@@ -1650,7 +1669,7 @@ pub(crate) mod tests {
         (out, err, damage)
     }
 
-    fn read_all(bytes: &[u8]) -> (Vec<(u32, u64, u32)>, Option<BagError>) {
+    fn read_all(bytes: &[u8]) -> (Vec<Seen>, Option<BagError>) {
         let (m, e, _) = read_damaged(bytes);
         (m, e)
     }
@@ -1737,25 +1756,7 @@ pub(crate) mod tests {
     /// followed by its index data record, and the index section (connection and chunk info
     /// records) at the end, as rosbag writes them. Returns the bag and each chunk's offset.
     fn chunked_bag(compression: &str, chunks: u32, per: u32) -> (Vec<u8>, Vec<usize>) {
-        let conn_data = {
-            let mut d = Vec::new();
-            for (k, v) in [("type", "std_msgs/UInt32"), ("md5sum", "abc")] {
-                let f = format!("{k}={v}");
-                d.extend_from_slice(&(f.len() as u32).to_le_bytes());
-                d.extend_from_slice(f.as_bytes());
-            }
-            d
-        };
-        let conn = |op: u8| {
-            record(
-                &[
-                    ("op", &[op]),
-                    ("conn", &0u32.to_le_bytes()),
-                    ("topic", b"/x"),
-                ],
-                &conn_data,
-            )
-        };
+        let conn = connection_record;
         let mut body = Vec::new();
         let mut offsets = Vec::new();
         let hdr_len = 13
@@ -1777,32 +1778,9 @@ pub(crate) mod tests {
                 let t = (u64::from(v) << 32) | 5;
                 index.extend_from_slice(&t.to_le_bytes());
                 index.extend_from_slice(&(inner.len() as u32).to_le_bytes());
-                inner.extend(record(
-                    &[
-                        ("op", &[2]),
-                        ("conn", &0u32.to_le_bytes()),
-                        ("time", &t.to_le_bytes()),
-                    ],
-                    &v.to_le_bytes(),
-                ));
+                inner.extend(message_record(v, t));
             }
-            let stored = match compression {
-                "none" => inner.clone(),
-                "bz2" => {
-                    let mut enc =
-                        bzip2::write::BzEncoder::new(Vec::new(), bzip2::Compression::fast());
-                    std::io::Write::write_all(&mut enc, &inner).expect("in memory");
-                    enc.finish().expect("in memory")
-                }
-                _ => {
-                    let mut enc = lz4_flex::frame::FrameEncoder::with_frame_info(
-                        lz4_flex::frame::FrameInfo::new().content_checksum(true),
-                        Vec::new(),
-                    );
-                    std::io::Write::write_all(&mut enc, &inner).expect("in memory");
-                    enc.finish().expect("in memory")
-                }
-            };
+            let stored = compress(compression, &inner, true);
             offsets.push(hdr_len + body.len());
             body.extend(record(
                 &[

@@ -150,10 +150,7 @@ impl RowCursor {
             // Out of `self` for the batch, which borrows it mutably.
             let recovered = self.recovered.take();
             let db = recovered.as_ref().map_or(conn, |r| &r.conn);
-            let r = match self.order {
-                Order::Time(t, id) => self.time_batch(db, path, t, id, &mut out),
-                Order::Id(last) => self.id_batch(db, path, last, &mut out),
-            };
+            let r = self.batch(db, path, &mut out);
             self.recovered = recovered;
             match r {
                 Ok(end) => self.exhausted = end,
@@ -249,77 +246,63 @@ impl RowCursor {
         }
     }
 
-    /// One batch in time order; `Ok(true)` at the end.
-    fn time_batch(
+    /// One batch in the walk's order (in id order every row checked, [`read_id_row`]);
+    /// `Ok(true)` at the end.
+    fn batch(
         &mut self,
         conn: &Connection,
         path: &Path,
-        t: i64,
-        id: i64,
         out: &mut Vec<RowItem>,
     ) -> Result<bool, SourceError> {
-        let sql = format!(
-            "SELECT id, timestamp, topic_id, CASE WHEN length(data) <= {MAX_MESSAGE_BYTES} \
-             THEN data END FROM messages WHERE topic_id IN ({}) AND \
-             (timestamp > ?1 OR (timestamp = ?1 AND id > ?2)){} ORDER BY timestamp, id \
-             LIMIT {BATCH}",
-            self.wanted,
-            self.typed()
-        );
+        let (sql, params) = match self.order {
+            Order::Time(t, id) => (
+                format!(
+                    "SELECT id, timestamp, topic_id, CASE WHEN length(data) <= \
+                     {MAX_MESSAGE_BYTES} THEN data END FROM messages WHERE topic_id IN ({}) \
+                     AND (timestamp > ?1 OR (timestamp = ?1 AND id > ?2)){} \
+                     ORDER BY timestamp, id LIMIT {BATCH}",
+                    self.wanted,
+                    self.typed()
+                ),
+                vec![t, id],
+            ),
+            Order::Id(last) => (
+                format!(
+                    "SELECT id, timestamp, topic_id, CASE WHEN topic_id IN ({}) AND \
+                     length(data) <= {MAX_MESSAGE_BYTES} THEN data END, data IS NULL \
+                     FROM messages WHERE id > ?1{}{} ORDER BY id LIMIT {BATCH}",
+                    self.wanted,
+                    self.newest,
+                    self.typed()
+                ),
+                vec![last],
+            ),
+        };
         let mut stmt = conn.prepare_cached(&sql).map_err(|e| sql_err(path, e))?;
         let mut rows = stmt
-            .query(rusqlite::params![t, id])
+            .query(rusqlite::params_from_iter(params))
             .map_err(|e| sql_err(path, e))?;
         let (mut n, mut bytes) = (0, 0);
         while let Some(row) = rows.next().map_err(|e| sql_err(path, e))? {
             let get = |e| sql_err(path, e);
-            let r = IdRow {
-                id: row.get(0).map_err(get)?,
-                timestamp: row.get(1).map_err(get)?,
-                topic_id: row.get(2).map_err(get)?,
-                data: row.get(3).map_err(get)?,
+            let r = match self.order {
+                Order::Time(..) => IdRow {
+                    id: row.get(0).map_err(get)?,
+                    timestamp: row.get(1).map_err(get)?,
+                    topic_id: row.get(2).map_err(get)?,
+                    data: row.get(3).map_err(get)?,
+                },
+                Order::Id(last) => read_id_row(path, row, last)?,
             };
-            self.order = Order::Time(r.timestamp, r.id);
+            self.order = match self.order {
+                Order::Time(..) => Order::Time(r.timestamp, r.id),
+                Order::Id(_) => Order::Id(r.id),
+            };
             bytes += r.data.as_ref().map_or(0, Vec::len);
             self.push_row(r, out);
             n += 1;
             if bytes >= BATCH_BYTES {
                 // The keyset position resumes after this row on the next batch.
-                return Ok(false);
-            }
-        }
-        Ok(n < BATCH)
-    }
-
-    /// One batch in id order, every row checked ([`read_id_row`]); `Ok(true)` at the end.
-    fn id_batch(
-        &mut self,
-        conn: &Connection,
-        path: &Path,
-        last: i64,
-        out: &mut Vec<RowItem>,
-    ) -> Result<bool, SourceError> {
-        let sql = format!(
-            "SELECT id, timestamp, topic_id, CASE WHEN topic_id IN ({}) AND \
-             length(data) <= {MAX_MESSAGE_BYTES} THEN data END, data IS NULL FROM messages \
-             WHERE id > ?1{}{} ORDER BY id LIMIT {BATCH}",
-            self.wanted,
-            self.newest,
-            self.typed()
-        );
-        let mut stmt = conn.prepare_cached(&sql).map_err(|e| sql_err(path, e))?;
-        let mut rows = stmt.query([last]).map_err(|e| sql_err(path, e))?;
-        let (mut n, mut bytes) = (0, 0);
-        while let Some(row) = rows.next().map_err(|e| sql_err(path, e))? {
-            let Order::Id(last_id) = self.order else {
-                unreachable!("id order")
-            };
-            let r = read_id_row(path, row, last_id)?;
-            self.order = Order::Id(r.id);
-            bytes += r.data.as_ref().map_or(0, Vec::len);
-            self.push_row(r, out);
-            n += 1;
-            if bytes >= BATCH_BYTES {
                 return Ok(false);
             }
         }
