@@ -293,3 +293,25 @@ fn rows_still_in_the_write_ahead_log_are_read() {
     drop(writer);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A damaged byte in the topics table (here a type name, no longer UTF-8) costs at most that
+/// topic, not the database: every frame is still read (found by the mutation test).
+#[test]
+fn a_topic_row_that_is_not_utf8_costs_no_frame() {
+    let mut bytes = std::fs::read(fixture(DB3)).expect("fixture");
+    let at = bytes
+        .windows(19)
+        .position(|w| w == b"std_msgs/msg/String")
+        .expect("a topic type");
+    bytes[at + 2] ^= 0xb1;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = dir.path().join("topic.db3");
+    std::fs::write(&p, &bytes).expect("write");
+    let mut s = source::open(&p).expect("opens");
+    let mut n = 0;
+    while let Some(f) = s.next_frame().expect("no read error") {
+        assert!(f.lost.is_none(), "frame {}", f.index);
+        n += 1;
+    }
+    assert_eq!(n, 15);
+}

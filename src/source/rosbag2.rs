@@ -382,13 +382,17 @@ pub fn open_db(path: &Path) -> Result<(Connection, Vec<TopicRow>), SourceError> 
     let topics = conn
         .prepare("SELECT id, name, type, serialization_format FROM topics ORDER BY id")
         .and_then(|mut s| {
+            // Names read lossily: a damaged byte in one topic's row then costs that topic
+            // (its name no longer classifies), not the whole database.
+            let text = |r: &rusqlite::Row<'_>, i| -> rusqlite::Result<String> {
+                let v = r.get_ref(i)?;
+                let b = v.as_bytes().map_err(|e| {
+                    rusqlite::Error::FromSqlConversionFailure(i, v.data_type(), Box::new(e))
+                })?;
+                Ok(String::from_utf8_lossy(b).into_owned())
+            };
             s.query_map([], |r| {
-                Ok((
-                    r.get::<_, i64>(0)?,
-                    r.get::<_, String>(1)?,
-                    r.get::<_, String>(2)?,
-                    r.get::<_, String>(3)?,
-                ))
+                Ok((r.get::<_, i64>(0)?, text(r, 1)?, text(r, 2)?, text(r, 3)?))
             })?
             .collect::<Result<Vec<_>, _>>()
         })
