@@ -104,7 +104,7 @@ impl Default for DepthWindow {
 
 /// Typical distance (m) from the visible surface to the joint centre, along the viewing ray,
 /// for BODY-25 keypoints (0 for face points, which are on the surface).
-pub fn surface_offset_m(joint: Joint) -> f64 {
+pub const fn surface_offset_m(joint: Joint) -> f64 {
     use Joint::*;
     match joint {
         Neck => 0.05,

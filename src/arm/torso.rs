@@ -50,7 +50,7 @@ const IN_FRONT_M: f64 = 0.08;
 /// The joint centres of the torso's line (neck, mid-hip) behind its front surface (m): the
 /// neck's typical offset ([`crate::arm::depth::surface_offset_m`]), used for both ends so that
 /// the line runs parallel to the surface.
-pub const LINE_DEPTH_M: f64 = 0.05;
+pub const LINE_DEPTH_M: f64 = crate::arm::depth::surface_offset_m(Joint::Neck);
 
 /// The fitted torso surface, in the colour camera frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
