@@ -170,6 +170,22 @@ impl ArmStage {
         &self.arms[k].subject
     }
 
+    /// Learns from this frame's lifted `skeleton`, before any arm is placed in it: each arm's
+    /// subject model takes the other arm's forearm where its elbow and wrist were measured in
+    /// depth (see [`ArmSubject::observe_other_arm`]).
+    pub fn observe(&mut self, skeleton: &Skeleton3d) {
+        for slot in &mut self.arms {
+            let other = ArmJoints::of(slot.side.other());
+            let measured = |j| match skeleton[j].source {
+                DepthSource::Measured => skeleton[j].vector(),
+                _ => None,
+            };
+            if let (Some(e), Some(w)) = (measured(other.elbow), measured(other.wrist)) {
+                slot.subject.observe_other_arm(&e, &w);
+            }
+        }
+    }
+
     /// Places arm `k` in this frame and writes its joints into `skeleton`; `up` is the world
     /// up in the colour camera frame.
     pub fn estimate(
@@ -245,4 +261,44 @@ fn check_inputs(body: &Body25, skeleton: &Skeleton3d, arm: ArmJoints) -> Result<
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arm::LengthSource;
+
+    fn at(x: f64, y: f64, z: f64, source: DepthSource) -> Keypoint3d {
+        Keypoint3d {
+            position: Some([x, y, z]),
+            source,
+            samples: 9,
+        }
+    }
+
+    /// Each assessed arm learns the other arm's forearm from the lifted skeleton, and only
+    /// where both of its ends were measured in depth.
+    #[test]
+    fn each_arm_learns_the_other_arms_measured_forearm() {
+        let mut stage = ArmStage::new(
+            &[Side::Right, Side::Left],
+            SubjectPriors::default(),
+            ArmFit::Dense,
+        );
+        let mut skeleton = Skeleton3d::from_fn(|_| Keypoint3d::MISSING);
+        skeleton[Joint::LElbow] = at(0.2, 0.3, 2.0, DepthSource::Measured);
+        skeleton[Joint::LWrist] = at(0.22, 0.55, 2.02, DepthSource::Measured);
+        // The right arm's wrist was only constrained: the left arm learns nothing from it.
+        skeleton[Joint::RElbow] = at(-0.2, 0.3, 2.0, DepthSource::Measured);
+        skeleton[Joint::RWrist] = at(-0.22, 0.55, 2.02, DepthSource::Constrained);
+        for _ in 0..crate::arm::subject::MIN_CALIBRATION_SAMPLES {
+            stage.observe(&skeleton);
+        }
+        let right = stage.subject(0).forearm();
+        assert_eq!(right.source, LengthSource::OtherArm);
+        assert!(
+            (right.m - (0.02f64.powi(2) + 0.25f64.powi(2) + 0.02f64.powi(2)).sqrt()).abs() < 1e-12
+        );
+        assert_eq!(stage.subject(1).forearm().source, LengthSource::Default);
+    }
 }

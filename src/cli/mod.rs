@@ -1236,6 +1236,7 @@ fn length_text(m: Option<f64>, source: LengthSource, default: f64) -> String {
         (None, _) => format!("{default} (default: never seen side-on)"),
         (Some(v), LengthSource::Measured) => format!("{v:.3} (measured)"),
         (Some(v), LengthSource::Height) => format!("{v:.3} (from the height)"),
+        (Some(v), LengthSource::OtherArm) => format!("{v:.3} (the other arm's)"),
         (Some(v), _) => format!("{v:.3}"),
     }
 }

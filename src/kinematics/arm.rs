@@ -37,6 +37,14 @@ impl Side {
         }
     }
 
+    /// The other arm.
+    pub fn other(self) -> Side {
+        match self {
+            Side::Right => Side::Left,
+            Side::Left => Side::Right,
+        }
+    }
+
     /// `m` of docs/CONVENTIONS.md: −1 for the right arm, +1 for the left.
     pub fn mirror(self) -> f64 {
         match self {

@@ -203,6 +203,7 @@ impl<'c> FrameStages<'c> {
             Some(g) => Skeleton3d::given(g),
             None => depth.lift(&body),
         };
+        self.arms.observe(&skeleton);
         let mut first_failure: Option<(Side, ArmFailure)> = None;
         let mut assessed_any = false;
         for k in 0..self.config.arms.len() {

@@ -54,7 +54,7 @@ pub fn direction_name(label: &str, hour: Option<f64>) -> String {
 }
 
 /// The end record's `arm_lengths` (each length and where it came from: `measured`, `height`,
-/// `side_on`, `default`); "–" for a log without them.
+/// `side_on`, `other_arm`, `default`); "–" for a log without them.
 fn arm_lengths(json: Option<String>) -> String {
     let Some(Value::Array(arms)) = json.and_then(|j| serde_json::from_str(&j).ok()) else {
         return "–".into();

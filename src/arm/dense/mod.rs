@@ -167,7 +167,7 @@ impl DenseEstimator {
     fn length_sigma(&self, l: Length) -> f64 {
         match l.source {
             LengthSource::Measured | LengthSource::SideOn => self.options.calibrated_length_sigma_m,
-            LengthSource::Height => self.options.height_length_sigma_m,
+            LengthSource::Height | LengthSource::OtherArm => self.options.height_length_sigma_m,
             LengthSource::Default => self.options.default_length_sigma_m,
         }
     }

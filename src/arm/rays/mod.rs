@@ -78,7 +78,7 @@ impl RaysEstimator {
     fn length_prior(&self, l: Length) -> (f64, f64) {
         let sigma = match l.source {
             LengthSource::Measured | LengthSource::SideOn => self.priors.calibrated_length_sigma,
-            LengthSource::Height => self.priors.height_length_sigma,
+            LengthSource::Height | LengthSource::OtherArm => self.priors.height_length_sigma,
             LengthSource::Default => self.priors.default_length_sigma,
         };
         (l.m, sigma)
