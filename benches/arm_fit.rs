@@ -59,13 +59,14 @@ fn arm_fit(c: &mut Criterion) {
         intrinsics: rig.color.intrinsics,
         window: DepthWindow::default(),
     };
-    let skeleton = depth.lift(&body);
+    let (skeleton, torso) = depth.lift_with_torso(&body);
     let input = ArmInput {
         side: Side::Right,
         joints: ArmJoints::of(Side::Right),
         body: &body,
         skeleton: &skeleton,
         depth: &depth,
+        torso: torso.as_ref(),
         upper_arm: Length {
             m: dims.upper_arm,
             source: LengthSource::Height,

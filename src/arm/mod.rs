@@ -61,6 +61,9 @@ pub struct ArmInput<'a> {
     pub skeleton: &'a Skeleton3d,
     /// Depth in the colour camera, with the camera model.
     pub depth: &'a DepthView<'a>,
+    /// The torso's fitted surface in this frame ([`DepthView::lift_with_torso`]; `None` where
+    /// its core showed too little depth).
+    pub torso: Option<&'a torso::TorsoSurface>,
     /// The subject's upper-arm length now.
     pub upper_arm: Length,
     /// The subject's forearm length now.

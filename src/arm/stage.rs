@@ -65,16 +65,24 @@ impl DepthView<'_> {
     /// mid-hip then put on the torso's line behind its fitted surface, where the torso's core
     /// shows enough depth ([`TorsoSurface::place_torso_line`]).
     pub fn lift(&self, body: &Body25) -> Skeleton3d {
+        self.lift_with_torso(body).0
+    }
+
+    /// [`DepthView::lift`], with the torso's fitted surface it used (`None` where the torso's
+    /// core showed too little depth): the dense fit takes the torso's flank from it, so the
+    /// surface is fitted once per frame ([`ArmInput::torso`]).
+    pub fn lift_with_torso(&self, body: &Body25) -> (Skeleton3d, Option<TorsoSurface>) {
         let deproject = |px: [f64; 2], d: f64| self.deproject(px, d);
         let mut skeleton = Skeleton3d::from_fn(|j| {
             let kp = &body[j];
             let px = kp.is_present().then_some([kp.x as f64, kp.y as f64]);
             lift_keypoint(j, px, &self.aligned, &deproject, &self.window)
         });
-        if let Some(torso) = TorsoSurface::fit(self, body) {
-            torso.place_torso_line(&mut skeleton, self, body);
+        let torso = TorsoSurface::fit(self, body);
+        if let Some(t) = &torso {
+            t.place_torso_line(&mut skeleton, self, body);
         }
-        skeleton
+        (skeleton, torso)
     }
 }
 
@@ -186,14 +194,16 @@ impl ArmStage {
         }
     }
 
-    /// Places arm `k` in this frame and writes its joints into `skeleton`; `up` is the world
-    /// up in the colour camera frame.
+    /// Places arm `k` in this frame and writes its joints into `skeleton`; `torso` is the
+    /// torso surface the lifting fitted ([`DepthView::lift_with_torso`]), `up` the world up in
+    /// the colour camera frame.
     pub fn estimate(
         &mut self,
         k: usize,
         body: &Body25,
         skeleton: &mut Skeleton3d,
         depth: &DepthView,
+        torso: Option<&TorsoSurface>,
         up: &Vector3<f64>,
     ) -> Result<StagedArm, ArmFailure> {
         let slot = &mut self.arms[k];
@@ -218,6 +228,7 @@ impl ArmStage {
             body,
             skeleton,
             depth,
+            torso,
             upper_arm: slot.subject.upper_arm(),
             forearm: slot.subject.forearm(),
             up: *up,

@@ -3,6 +3,7 @@
 
 use super::summary::ArmTally;
 use super::{AssessConfig, PipelineError};
+use crate::arm::torso::TorsoSurface;
 use crate::arm::{
     lift_hand, AlignedDepth, ArmFailure, ArmStage, DepthPixels, DepthView, DepthWindow, HandLift,
     Skeleton3d,
@@ -199,16 +200,24 @@ impl<'c> FrameStages<'c> {
             intrinsics: frame.calibration.color,
             window: self.window,
         };
-        let mut skeleton = match &given_3d {
-            Some(g) => Skeleton3d::given(g),
-            None => depth.lift(&body),
+        let (mut skeleton, torso) = match &given_3d {
+            Some(g) => (Skeleton3d::given(g), None),
+            None => depth.lift_with_torso(&body),
         };
         self.arms.observe(&skeleton);
         let mut first_failure: Option<(Side, ArmFailure)> = None;
         let mut assessed_any = false;
         for k in 0..self.config.arms.len() {
             let side = self.config.arms[k];
-            let outcome = self.arm(k, frame.index, &body, hands, &mut skeleton, &depth, up);
+            let outcome = self.arm(
+                k,
+                frame.index,
+                &body,
+                hands,
+                &mut skeleton,
+                (&depth, torso.as_ref()),
+                up,
+            );
             match &outcome.geometry {
                 Some(_) => assessed_any = true,
                 None if first_failure.is_none() => {
@@ -290,7 +299,7 @@ impl<'c> FrameStages<'c> {
         body: &Body25,
         hands: &Hands,
         skeleton: &mut Skeleton3d,
-        depth: &DepthView,
+        (depth, torso): (&DepthView, Option<&TorsoSurface>),
         up: &nalgebra::Vector3<f64>,
     ) -> ArmOutcome {
         let side = self.config.arms[k];
@@ -299,7 +308,7 @@ impl<'c> FrameStages<'c> {
             geometry: None,
             cloud: None,
         };
-        let staged = match self.arms.estimate(k, body, skeleton, depth, up) {
+        let staged = match self.arms.estimate(k, body, skeleton, depth, torso, up) {
             Ok(s) => s,
             Err(f) => return failed(f),
         };

@@ -395,8 +395,7 @@ impl ArmEstimator for DenseEstimator {
             return self.fallback(input, rays);
         }
         // The torso's own surface takes the flank beside the arm.
-        let torso = TorsoSurface::fit(input.depth, input.body);
-        let Some(solution) = self.fit(input, &shape, &arm, &points, torso.as_ref(), &starts) else {
+        let Some(solution) = self.fit(input, &shape, &arm, &points, input.torso, &starts) else {
             return self.fallback(input, rays);
         };
         let prior = ArmShape::of_lengths(input.upper_arm.m, input.forearm.m);
