@@ -99,10 +99,6 @@ impl McapSession {
             // Level 1: about a third less CPU than the default (3) for about 10 % more bytes
             // (depth images dominate), and the writer shares the cores with inference.
             .compression_level(1)
-            // zstd's own worker threads (the crate's default is one per core) copy each chunk
-            // into job buffers and hand it between threads; the writer thread compresses a
-            // chunk faster on its own, and inference wants the other core.
-            .compression_threads(0)
             .chunk_size(Some(4 << 20))
             .disable_seeking(options.crash_safe);
         let writer = opts
