@@ -179,7 +179,7 @@ impl ArmStage {
     }
 
     /// Learns from this frame's lifted `skeleton`, before any arm is placed in it: each arm's
-    /// subject model takes the other arm's forearm where its elbow and wrist were measured in
+    /// subject model takes the other arm's forearm where its shoulder, elbow and wrist were measured in
     /// depth (see [`ArmSubject::observe_other_arm`]).
     pub fn observe(&mut self, skeleton: &Skeleton3d) {
         for slot in &mut self.arms {
@@ -188,8 +188,8 @@ impl ArmStage {
                 DepthSource::Measured => skeleton[j].vector(),
                 _ => None,
             };
-            if let (Some(e), Some(w)) = (measured(other.elbow), measured(other.wrist)) {
-                slot.subject.observe_other_arm(&e, &w);
+            if let [Some(s), Some(e), Some(w)] = other.all().map(measured) {
+                slot.subject.observe_other_arm(&s, &e, &w);
             }
         }
     }
@@ -288,7 +288,7 @@ mod tests {
     }
 
     /// Each assessed arm learns the other arm's forearm from the lifted skeleton, and only
-    /// where both of its ends were measured in depth.
+    /// where its shoulder, elbow and wrist were measured in depth.
     #[test]
     fn each_arm_learns_the_other_arms_measured_forearm() {
         let mut stage = ArmStage::new(
@@ -297,6 +297,8 @@ mod tests {
             ArmFit::Dense,
         );
         let mut skeleton = Skeleton3d::from_fn(|_| Keypoint3d::MISSING);
+        skeleton[Joint::LShoulder] = at(0.2, 0.0, 2.0, DepthSource::Measured);
+        skeleton[Joint::RShoulder] = at(-0.2, 0.0, 2.0, DepthSource::Measured);
         skeleton[Joint::LElbow] = at(0.2, 0.3, 2.0, DepthSource::Measured);
         skeleton[Joint::LWrist] = at(0.22, 0.55, 2.02, DepthSource::Measured);
         // The right arm's wrist was only constrained: the left arm learns nothing from it.

@@ -43,6 +43,13 @@ pub const MIN_CALIBRATION_SAMPLES: usize = 5;
 pub const UPPER_ARM_PER_HEIGHT: f64 = 0.186;
 /// Forearm / stature (same table).
 pub const FOREARM_PER_HEIGHT: f64 = 0.146;
+/// The other arm's keypoint forearm / upper arm lengths a frame may show for its forearm to be
+/// learned. Joint centre to joint centre the ratio is 0.79 (Winter's table above) and the adult
+/// brachial index 0.73–0.85; the keypoint shoulder lies nearer the elbow than the joint centre,
+/// which raises it (0.83–0.92 on the developer mannequin with the bundled model). An elbow
+/// keypoint misplaced along the arm moves the ratio twice over (one segment longer, the other
+/// shorter): 15 px towards the shoulder at 640×480 and 2 m makes it about 1.15.
+pub const OTHER_FORE_PER_UPPER: (f64, f64) = (0.65, 1.05);
 /// Statures (m) `--subject-height` accepts.
 pub const HEIGHT_RANGE: (f64, f64) = (1.0, 2.3);
 
@@ -186,12 +193,20 @@ impl ArmSubject {
         }
     }
 
-    /// Learns from this frame's lifted elbow and wrist of the *other* arm (camera frame): a
-    /// forearm seen side-on adds its length to what this arm's forearm may use.
-    pub fn observe_other_arm(&mut self, elbow: &Vector3<f64>, wrist: &Vector3<f64>) {
-        if side_on(elbow, wrist) {
-            self.other_fore
-                .add((wrist - elbow).norm(), FOREARM_RANGE.0, FOREARM_RANGE.1);
+    /// Learns from this frame's lifted shoulder, elbow and wrist of the *other* arm (camera
+    /// frame): a forearm seen side-on adds its length to what this arm's forearm may use, unless
+    /// its ratio to that arm's upper arm says the elbow keypoint is misplaced along the arm
+    /// ([`OTHER_FORE_PER_UPPER`]).
+    pub fn observe_other_arm(
+        &mut self,
+        shoulder: &Vector3<f64>,
+        elbow: &Vector3<f64>,
+        wrist: &Vector3<f64>,
+    ) {
+        let (upper, fore) = ((elbow - shoulder).norm(), (wrist - elbow).norm());
+        let (lo, hi) = OTHER_FORE_PER_UPPER;
+        if side_on(elbow, wrist) && upper > 0.0 && (lo..=hi).contains(&(fore / upper)) {
+            self.other_fore.add(fore, FOREARM_RANGE.0, FOREARM_RANGE.1);
         }
     }
 
@@ -432,15 +447,22 @@ mod tests {
     #[test]
     fn the_other_arms_forearm_stands_in_for_an_unseen_one() {
         let e = Vector3::new(0.2, 0.3, 2.0);
+        let s = e - Vector3::new(0.0, 0.29, 0.01);
         let across = e + Vector3::new(0.02, 0.24, 0.03); // 0.2427 m, side-on
         let towards = e + Vector3::new(0.0, 0.05, -0.25); // pointing at the camera
         let mut arm = ArmSubject::default();
         for _ in 0..20 {
-            arm.observe_other_arm(&e, &towards);
+            arm.observe_other_arm(&s, &e, &towards);
+        }
+        assert_eq!(arm.forearm().source, LengthSource::Default);
+        // An elbow keypoint 5 cm up the arm: forearm / upper arm 1.23, not learned.
+        let high = e - Vector3::new(0.0, 0.05, 0.0);
+        for _ in 0..20 {
+            arm.observe_other_arm(&s, &high, &across);
         }
         assert_eq!(arm.forearm().source, LengthSource::Default);
         for n in 1..=MIN_CALIBRATION_SAMPLES {
-            arm.observe_other_arm(&e, &across);
+            arm.observe_other_arm(&s, &e, &across);
             let f = arm.forearm();
             assert_eq!(
                 f.source == LengthSource::OtherArm,
@@ -458,7 +480,6 @@ mod tests {
             ]
         );
         // This arm's own side-on views take over.
-        let s = e - Vector3::new(0.0, 0.30, 0.0);
         let w = e + Vector3::new(0.26, 0.0, 0.0);
         for _ in 0..MIN_CALIBRATION_SAMPLES {
             arm.observe(&s, &e, &w);
@@ -476,7 +497,7 @@ mod tests {
             ..Default::default()
         });
         for _ in 0..MIN_CALIBRATION_SAMPLES {
-            tall.observe_other_arm(&e, &across);
+            tall.observe_other_arm(&s, &e, &across);
         }
         assert_eq!(tall.forearm().source, LengthSource::Height);
     }
