@@ -258,11 +258,14 @@ impl ArmSubject {
     }
 
     /// The session's upper-arm and forearm lengths for the summary: the user's or the
-    /// height's when given, else the median of every side-on view of this arm, else of the
-    /// other arm (`None` when never seen side-on), each with its source.
+    /// height's when given, the other arm's when it stands in, else the median of every
+    /// side-on view of this arm, else of the other arm (`None` when never seen side-on), each
+    /// with its source.
     pub fn session_lengths(&self) -> [(Option<f64>, LengthSource); 2] {
         let summary = |now: Length, learned: &[(&SegmentLength, LengthSource)]| match now.source {
-            LengthSource::Measured | LengthSource::Height => (Some(now.m), now.source),
+            LengthSource::Measured | LengthSource::Height | LengthSource::OtherArm => {
+                (Some(now.m), now.source)
+            }
             _ => learned
                 .iter()
                 .find_map(|(seg, src)| seg.median(1).map(|m| (Some(m), *src)))
@@ -479,9 +482,14 @@ mod tests {
                 (Some((across - e).norm()), LengthSource::OtherArm)
             ]
         );
-        // This arm's own side-on views take over.
+        // One side-on view of this arm is not enough to replace the other arm's, in use or in
+        // the summary.
         let w = e + Vector3::new(0.26, 0.0, 0.0);
-        for _ in 0..MIN_CALIBRATION_SAMPLES {
+        arm.observe(&s, &e, &w);
+        assert_eq!(arm.forearm().source, LengthSource::OtherArm);
+        assert_eq!(arm.session_lengths()[1].1, LengthSource::OtherArm);
+        // This arm's own side-on views take over.
+        for _ in 1..MIN_CALIBRATION_SAMPLES {
             arm.observe(&s, &e, &w);
         }
         assert_eq!(
