@@ -506,6 +506,37 @@ fn subject_lengths_come_with_their_source() {
     assert!(err.contains("--subject-height = 0.3 m is outside"), "{err}");
 }
 
+/// In configuration 2 the assessed forearm points at the camera all session; the resting left
+/// arm hangs across the view, so its forearm stands in, and it lands within 1.5 cm of the
+/// length the sample's renderer built the subject with (its ground truth, both arms alike).
+#[test]
+fn the_other_arms_forearm_stands_in_for_one_pointing_at_the_camera() {
+    let out = tmp("other-arm.mcap");
+    let o = assess(&[
+        SAMPLE,
+        "-o",
+        out.to_str().unwrap(),
+        "--frames",
+        "0:60",
+        "--images",
+        "none",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let arm = &summary["arms"][0];
+    assert_eq!(arm["forearm_source"], "other_arm", "{arm}");
+    let gt: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(SAMPLE.replace(".bag", ".gt.json")).unwrap())
+            .unwrap();
+    let truth = gt["spec"]["subject"]["forearm_m"].as_f64().unwrap();
+    let got = arm["forearm_m"].as_f64().unwrap();
+    assert!(
+        (got - truth).abs() < 0.015,
+        "forearm {got} m, truth {truth} m"
+    );
+}
+
 /// The dense fit logs what it saw: a point cloud per assessed arm, in the colour camera frame,
 /// with every point coloured as one of the three segments and lying in front of the camera near
 /// the arm's logged joints; and the first-order σ of r and l per direction.
