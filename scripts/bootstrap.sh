@@ -2,7 +2,8 @@
 # Installs what manipulens needs to build and run, idempotently. Sourced by the other scripts
 # (run-sample.sh, test.sh) so that a fresh Debian/Ubuntu machine needs no other step.
 #
-#  * system packages for the `opencv` crate: libopencv-dev, clang, libclang-dev (apt, as root);
+#  * system packages for the `opencv` crate: libopencv-dev, clang, libclang-dev, and for the
+#    colour JPEG (libjpeg-turbo's TurboJPEG API, `turbojpeg-sys`): libturbojpeg0-dev (apt, as root);
 #  * the ONNX Runtime shared library for `ort` (load-dynamic): taken from the pinned
 #    `onnxruntime` wheel on PyPI, SHA-256 checked, only libonnxruntime.so* unpacked into
 #    .cache/onnxruntime/, which ORT_DYLIB_PATH (and .cargo/config.toml) point at;
@@ -24,7 +25,7 @@ RS_MODULE="pyrealsense2.cpython-311-x86_64-linux-gnu.so"
 RS_MODULE_SHA256="5da768d495ba927f444484c3728d8e3283c623bdfc2f4382cd714c7febe5a401"
 RS_DIR="${MANIPULENS_ROOT}/.cache/realsense"
 # libpython3.11: the Python runtime library the SDK module refers to (no interpreter runs).
-APT_PACKAGES=(libopencv-dev clang libclang-dev pkg-config python3-pip python3-venv libpython3.11)
+APT_PACKAGES=(libopencv-dev libturbojpeg0-dev clang libclang-dev pkg-config python3-pip python3-venv libpython3.11)
 
 log() { printf '[bootstrap] %s\n' "$*" >&2; }
 

@@ -14,7 +14,7 @@ use nalgebra::{DMatrix, Rotation3, Vector3};
 use serde::Serialize;
 
 use super::foxglove_msgs as fm;
-use super::images::{depth_to_mm_le, encode_jpeg};
+use super::images::{depth_to_mm_le, JpegEncoder};
 use super::{topics, McapSession, SessionEnd, SessionSink, SessionStart, SinkError, SinkOptions};
 use crate::assess::Direction;
 use crate::camera::Intrinsics;
@@ -71,6 +71,8 @@ pub struct McapSink {
     calibration: Calibration,
     arm_schema: serde_json::Value,
     status_schema: serde_json::Value,
+    /// The colour JPEG encoder, made at the first JPEG frame.
+    jpeg: Option<JpegEncoder>,
 }
 
 impl McapSink {
@@ -104,6 +106,7 @@ impl McapSink {
             status_schema: schema::frame_status(),
             options,
             calibration: calibration.clone(),
+            jpeg: None,
         })
     }
 
@@ -112,11 +115,15 @@ impl McapSink {
         let cam = topics::CAMERA_FRAME;
         match self.options.images {
             ImageLogging::Jpeg => {
-                let jpeg =
-                    encode_jpeg(c.width, c.height, &c.data).map_err(|e| SinkError::Encode {
-                        topic: topics::COLOR_IMAGE.into(),
-                        message: e.to_string(),
-                    })?;
+                let failed = |message: String| SinkError::Encode {
+                    topic: topics::COLOR_IMAGE.into(),
+                    message,
+                };
+                let encoder = match &mut self.jpeg {
+                    Some(e) => e,
+                    None => self.jpeg.insert(JpegEncoder::new().map_err(failed)?),
+                };
+                let jpeg = encoder.encode(c.width, c.height, &c.data).map_err(failed)?;
                 self.session
                     .write_foxglove(topics::COLOR_IMAGE, ns, &fm::jpeg_image(ns, cam, jpeg))
             }
