@@ -104,10 +104,13 @@ impl Threads {
         }
     }
 
-    /// Inference as one stage of `assess`: one core is left to the reader, lifting and writer
-    /// threads, and workers sleep between parallel sections. On 2 cores this is a single
-    /// inference thread, which measured faster overall than two threads fighting the other
-    /// stages for the cores.
+    /// Inference as one stage of `assess`: an intra-op thread per core (up to 4), whose
+    /// workers sleep between parallel sections, so a core the reader, lifting or writer thread
+    /// needs is theirs and an idle one serves inference. The pose stage is the pipeline's
+    /// slowest (11–14 ms of one core per 640×480 frame here, against 8–10 ms for the three
+    /// other stages together): on 2 cores two sleeping workers measured 8 % more frames/s than
+    /// one (`assess --threads 2` against `--threads 3` of the former N − 1 rule, three
+    /// alternating runs each) for 1.2 ms more CPU per frame, with identical outputs.
     pub fn pipelined() -> Threads {
         Self::pipelined_on(Self::cores())
     }
@@ -115,7 +118,7 @@ impl Threads {
     /// [`Threads::pipelined`] for a run limited to `cores` cores (`assess --threads`).
     pub fn pipelined_on(cores: usize) -> Threads {
         Threads {
-            intra: (cores.max(1) - 1).clamp(1, 4),
+            intra: cores.clamp(1, 4),
             spin: false,
         }
     }

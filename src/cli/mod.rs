@@ -494,9 +494,10 @@ struct AssessArgs {
     /// One Euro speed coefficient (per px/s); higher = less lag when moving.
     #[arg(long, default_value_t = OneEuroParams::default().beta, requires = "smooth")]
     smooth_beta: f64,
-    /// Cores the run may use (default: all). Inference gets N − 1 threads (at least 1, at
-    /// most 4); the reader, arm and writer stages are one thread each, and OpenCV's own
-    /// parallel loops are off (its images here are too small to gain from them).
+    /// Cores the run may use (default: all). Inference gets N intra-op threads (at most 4)
+    /// that sleep between parallel sections; the reader, arm and writer stages are one thread
+    /// each, and OpenCV's own parallel loops are off (its images here are too small to gain
+    /// from them).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
     threads: Option<u16>,
     /// Print the summary as JSON on stdout.
