@@ -10,9 +10,10 @@
 //! Per round it prints the bare model (frames/s, CPU per frame) and the whole run (frames/s,
 //! CPU per frame), and two readings of the non-model CPU:
 //! * `whole − bare`: the whole run's CPU per frame less the bare model's;
-//! * `outside pose`: the whole run's CPU less the CPU the pose stage's calls took on their own
-//!   thread (crop, inference, decoding) — exact with one inference thread (`--threads 2`), an
-//!   upper bound with more (their workers' CPU counts as "outside").
+//! * `outside pose`: the whole run's CPU less the pose stage's: the CPU its calls took on their
+//!   own thread (crop, inference, decoding) plus what ONNX Runtime's intra-op workers took
+//!   meanwhile (every thread alive before and after the run but this one: the pipeline's own
+//!   threads have ended by then).
 //!
 //! Peak memory of the command itself: `/usr/bin/time -v manipulens assess …` (this process also
 //! holds the decoded frames of the bare run).
@@ -49,6 +50,26 @@ fn thread_cpu_seconds() -> f64 {
     // SAFETY: a valid clock id and a valid out-pointer.
     unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
     t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
+
+/// CPU time (s) of every live thread of this process but the calling one, from
+/// `/proc/self/task/*/stat` (clock ticks of 1/100 s); 0 off Linux.
+fn other_threads_cpu_seconds() -> f64 {
+    // SAFETY: gettid takes no arguments.
+    let me = unsafe { libc::syscall(libc::SYS_gettid) }.to_string();
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return 0.0;
+    };
+    tasks
+        .flatten()
+        .filter(|t| t.file_name().to_str() != Some(me.as_str()))
+        .filter_map(|t| std::fs::read_to_string(t.path().join("stat")).ok())
+        .filter_map(|stat| {
+            let rest = &stat[stat.rfind(')')? + 2..];
+            let f: Vec<&str> = rest.split_whitespace().collect();
+            Some((f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?) / 100.0)
+        })
+        .sum()
 }
 
 /// A pose model that adds up the CPU its calls take on the calling thread.
@@ -178,6 +199,7 @@ fn main() {
             cpu_s: 0.0,
         };
         let mut frames_in = 0;
+        let workers_before = other_threads_cpu_seconds();
         let (wall, cpu_whole, steal_whole) = measure(|| {
             let summary =
                 pipeline::run_assess(&config, &mut model, &StopFlag::default(), &mut |_| {})
@@ -185,6 +207,7 @@ fn main() {
             frames_in = summary.frames_in;
         });
         let whole = frames_in as f64 / wall;
+        let pose_cpu = model.cpu_s + (other_threads_cpu_seconds() - workers_before);
         let log_mb = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0) as f64 / 1e6;
         let _ = std::fs::remove_file(&out);
         let per = |s: f64| 1e3 * s / frames_in as f64;
@@ -200,8 +223,8 @@ fn main() {
             100.0 * steal_whole,
             100.0 * whole / bare,
             per(cpu_whole) - 1e3 * cpu_bare / n,
-            per(cpu_whole - model.cpu_s),
-            per(model.cpu_s),
+            per(cpu_whole - pose_cpu),
+            per(pose_cpu),
         );
         best_bare = best_bare.max(bare);
         best_whole = best_whole.max(whole);
