@@ -108,9 +108,9 @@ impl Threads {
     /// workers sleep between parallel sections, so a core the reader, lifting or writer thread
     /// needs is theirs and an idle one serves inference. The pose stage is the pipeline's
     /// slowest (11–14 ms of one core per 640×480 frame here, against 8–10 ms for the three
-    /// other stages together): on 2 cores two sleeping workers measured 8 % more frames/s than
-    /// one (`assess --threads 2` against `--threads 3` of the former N − 1 rule, three
-    /// alternating runs each) for 1.2 ms more CPU per frame, with identical outputs.
+    /// other stages together): on 2 cores two sleeping workers measured 8–12 % more frames/s
+    /// than one (alternating runs on a quiet and on a busy host) for 1.2–2.2 ms more CPU per
+    /// frame, with identical outputs.
     pub fn pipelined() -> Threads {
         Self::pipelined_on(Self::cores())
     }
