@@ -389,20 +389,19 @@ mod tests {
     }
 
     fn body() -> Body25 {
-        let mut b = Body25::default();
-        for (j, x, y) in [
-            (Joint::Neck, 100.0, 36.0),
-            (Joint::RShoulder, 72.0, 42.0),
-            (Joint::LShoulder, 128.0, 42.0),
-            // The hidden elbow, guessed 8 px off towards the shoulder.
-            (Joint::RElbow, 72.0, 72.0),
-            (Joint::RWrist, 82.0, 88.0),
-            (Joint::RHip, 88.0, 120.0),
-            (Joint::LHip, 112.0, 120.0),
-        ] {
-            b.set(j, Keypoint::new(x, y, 0.9));
-        }
-        b
+        Body25::from_pixels(
+            &[
+                (Joint::Neck, 100.0, 36.0),
+                (Joint::RShoulder, 72.0, 42.0),
+                (Joint::LShoulder, 128.0, 42.0),
+                // The hidden elbow, guessed 8 px off towards the shoulder.
+                (Joint::RElbow, 72.0, 72.0),
+                (Joint::RWrist, 82.0, 88.0),
+                (Joint::RHip, 88.0, 120.0),
+                (Joint::LHip, 112.0, 120.0),
+            ],
+            0.9,
+        )
     }
 
     fn view(data: &[u16]) -> DepthView<'_> {

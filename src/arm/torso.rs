@@ -269,15 +269,15 @@ mod tests {
         use crate::camera::Intrinsics;
         use crate::pose::{Joint, Keypoint};
         let intr = Intrinsics::pinhole(200, 160, 190.0);
-        let mut body = Body25::default();
-        for (j, x, y) in [
-            (Joint::RShoulder, 70.0, 40.0),
-            (Joint::LShoulder, 130.0, 40.0),
-            (Joint::LHip, 120.0, 130.0),
-            (Joint::RHip, 80.0, 130.0),
-        ] {
-            body.keypoints[j as usize] = Keypoint::new(x, y, 0.9);
-        }
+        let mut body = Body25::from_pixels(
+            &[
+                (Joint::RShoulder, 70.0, 40.0),
+                (Joint::LShoulder, 130.0, 40.0),
+                (Joint::LHip, 120.0, 130.0),
+                (Joint::RHip, 80.0, 130.0),
+            ],
+            0.9,
+        );
         // All depth zero (no reading anywhere): no surface, no panic.
         let zero = vec![0u16; 200 * 160];
         assert!(TorsoSurface::fit(&DepthView::whole(200, 160, &zero, intr), &body).is_none());
@@ -305,19 +305,17 @@ mod tests {
 
     /// A torso keypoint set on a 200×160 image: shoulders, hips, neck and mid-hip.
     fn torso_body() -> Body25 {
-        use crate::pose::Keypoint;
-        let mut body = Body25::default();
-        for (j, x, y) in [
-            (Joint::RShoulder, 70.0, 30.0),
-            (Joint::LShoulder, 130.0, 30.0),
-            (Joint::LHip, 120.0, 135.0),
-            (Joint::RHip, 80.0, 135.0),
-            (Joint::Neck, 100.0, 30.0),
-            (Joint::MidHip, 100.0, 135.0),
-        ] {
-            body.keypoints[j as usize] = Keypoint::new(x, y, 0.9);
-        }
-        body
+        Body25::from_pixels(
+            &[
+                (Joint::RShoulder, 70.0, 30.0),
+                (Joint::LShoulder, 130.0, 30.0),
+                (Joint::LHip, 120.0, 135.0),
+                (Joint::RHip, 80.0, 135.0),
+                (Joint::Neck, 100.0, 30.0),
+                (Joint::MidHip, 100.0, 135.0),
+            ],
+            0.9,
+        )
     }
 
     /// Depth (mm) of the plane `z = a + c·y` seen through `intr`, per pixel.

@@ -402,7 +402,7 @@ mod tests {
     use super::*;
     use crate::assess::{AssessOptions, Lengths};
     use crate::camera::{Extrinsics, Intrinsics};
-    use crate::pose::{Joint, Keypoint};
+    use crate::pose::Joint;
     use crate::source::{DepthImage as DepthPixels, RgbImage};
     use crate::world_up::WorldUp;
 
@@ -474,19 +474,18 @@ mod tests {
 
     /// A frontal subject without its right elbow.
     fn body_without_right_elbow() -> Body25 {
-        let mut b = Body25::default();
-        for (j, x, y) in [
-            (Joint::Neck, 80.0, 30.0),
-            (Joint::RShoulder, 65.0, 32.0),
-            (Joint::LShoulder, 95.0, 32.0),
-            (Joint::RWrist, 60.0, 80.0),
-            (Joint::LElbow, 100.0, 55.0),
-            (Joint::LWrist, 102.0, 80.0),
-            (Joint::MidHip, 80.0, 90.0),
-        ] {
-            b.set(j, Keypoint::new(x, y, 0.9));
-        }
-        b
+        Body25::from_pixels(
+            &[
+                (Joint::Neck, 80.0, 30.0),
+                (Joint::RShoulder, 65.0, 32.0),
+                (Joint::LShoulder, 95.0, 32.0),
+                (Joint::RWrist, 60.0, 80.0),
+                (Joint::LElbow, 100.0, 55.0),
+                (Joint::LWrist, 102.0, 80.0),
+                (Joint::MidHip, 80.0, 90.0),
+            ],
+            0.9,
+        )
     }
 
     /// The frame's reason names the arm and the joint as the log spells them.

@@ -205,6 +205,16 @@ impl Default for Body25 {
 }
 
 impl Body25 {
+    /// A body with the given joints at their pixels, each with `confidence`, and the others
+    /// missing.
+    pub fn from_pixels(joints: &[(Joint, f32, f32)], confidence: f32) -> Self {
+        let mut body = Body25::default();
+        for &(j, x, y) in joints {
+            body.set(j, Keypoint::new(x, y, confidence));
+        }
+        body
+    }
+
     /// The keypoint of `joint`.
     pub fn get(&self, joint: Joint) -> &Keypoint {
         &self.keypoints[joint.index()]
