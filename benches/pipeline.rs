@@ -32,7 +32,11 @@ use manipulens::source;
 /// Process CPU time (user + system, s) from `/proc/self/stat`, in clock ticks of 1/100 s (the
 /// Linux `USER_HZ`); `None` off Linux.
 fn cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    stat_cpu_seconds(&std::fs::read_to_string("/proc/self/stat").ok()?)
+}
+
+/// User + system time (s) of a `/proc/…/stat` line, in clock ticks of 1/100 s.
+fn stat_cpu_seconds(stat: &str) -> Option<f64> {
     // Fields after the command name (which is in parentheses and may hold spaces).
     let rest = &stat[stat.rfind(')')? + 2..];
     let f: Vec<&str> = rest.split_whitespace().collect();
@@ -53,7 +57,7 @@ fn thread_cpu_seconds() -> f64 {
 }
 
 /// CPU time (s) of every live thread of this process but the calling one, from
-/// `/proc/self/task/*/stat` (clock ticks of 1/100 s); 0 off Linux.
+/// `/proc/self/task/*/stat`; 0 off Linux.
 fn other_threads_cpu_seconds() -> f64 {
     // SAFETY: gettid takes no arguments.
     let me = unsafe { libc::syscall(libc::SYS_gettid) }.to_string();
@@ -64,11 +68,7 @@ fn other_threads_cpu_seconds() -> f64 {
         .flatten()
         .filter(|t| t.file_name().to_str() != Some(me.as_str()))
         .filter_map(|t| std::fs::read_to_string(t.path().join("stat")).ok())
-        .filter_map(|stat| {
-            let rest = &stat[stat.rfind(')')? + 2..];
-            let f: Vec<&str> = rest.split_whitespace().collect();
-            Some((f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?) / 100.0)
-        })
+        .filter_map(|stat| stat_cpu_seconds(&stat))
         .sum()
 }
 

@@ -511,19 +511,7 @@ fn subject_lengths_come_with_their_source() {
 /// length the sample's renderer built the subject with (its ground truth, both arms alike).
 #[test]
 fn the_other_arms_forearm_stands_in_for_one_pointing_at_the_camera() {
-    let out = tmp("other-arm.mcap");
-    let o = assess(&[
-        SAMPLE,
-        "-o",
-        out.to_str().unwrap(),
-        "--frames",
-        "0:60",
-        "--images",
-        "none",
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let (summary, _) = assess_range("other-arm.mcap", "0:60");
     let arm = &summary["arms"][0];
     assert_eq!(arm["forearm_source"], "other_arm", "{arm}");
     let gt: serde_json::Value =

@@ -179,8 +179,8 @@ impl ArmStage {
     }
 
     /// Learns from this frame's lifted `skeleton`, before any arm is placed in it: each arm's
-    /// subject model takes the other arm's forearm where its shoulder, elbow and wrist were measured in
-    /// depth (see [`ArmSubject::observe_other_arm`]).
+    /// subject model takes the other arm's forearm where its shoulder, elbow and wrist were
+    /// measured in depth (see [`ArmSubject::observe_other_arm`]).
     pub fn observe(&mut self, skeleton: &Skeleton3d) {
         for slot in &mut self.arms {
             let other = ArmJoints::of(slot.side.other());

@@ -210,12 +210,25 @@ impl ArmSubject {
         }
     }
 
+    /// What the session learned of the upper arm, most trusted first.
+    fn upper_learned(&self) -> [(&SegmentLength, LengthSource); 1] {
+        [(&self.upper, LengthSource::SideOn)]
+    }
+
+    /// What the session learned of the forearm, most trusted first.
+    fn fore_learned(&self) -> [(&SegmentLength, LengthSource); 2] {
+        [
+            (&self.fore, LengthSource::SideOn),
+            (&self.other_fore, LengthSource::OtherArm),
+        ]
+    }
+
     /// The upper-arm length to use now.
     pub fn upper_arm(&self) -> Length {
         self.length(
             self.priors.upper_arm_m,
             UPPER_ARM_PER_HEIGHT,
-            [(&self.upper, LengthSource::SideOn)],
+            self.upper_learned(),
             DEFAULT_UPPER_ARM,
         )
     }
@@ -225,10 +238,7 @@ impl ArmSubject {
         self.length(
             self.priors.forearm_m,
             FOREARM_PER_HEIGHT,
-            [
-                (&self.fore, LengthSource::SideOn),
-                (&self.other_fore, LengthSource::OtherArm),
-            ],
+            self.fore_learned(),
             DEFAULT_FOREARM,
         )
     }
@@ -272,14 +282,8 @@ impl ArmSubject {
                 .unwrap_or((None, LengthSource::Default)),
         };
         [
-            summary(self.upper_arm(), &[(&self.upper, LengthSource::SideOn)]),
-            summary(
-                self.forearm(),
-                &[
-                    (&self.fore, LengthSource::SideOn),
-                    (&self.other_fore, LengthSource::OtherArm),
-                ],
-            ),
+            summary(self.upper_arm(), &self.upper_learned()),
+            summary(self.forearm(), &self.fore_learned()),
         ]
     }
 }

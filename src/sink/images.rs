@@ -89,22 +89,24 @@ fn tj_error(handle: *mut std::ffi::c_void) -> String {
         .into_owned()
 }
 
+/// RGB8 pixels → JPEG at quality 85 by OpenCV's `imencode` (BGR in): the encoder the log
+/// used before [`JpegEncoder`], which writes the same bytes; the reference of its test and of
+/// `cargo bench --bench jpeg`.
+pub fn opencv_jpeg(w: u32, h: u32, rgb: &[u8]) -> Result<Vec<u8>, opencv::Error> {
+    use opencv::core::{Mat, Vector};
+    use opencv::prelude::*;
+    let mat = Mat::new_rows_cols_with_bytes::<opencv::core::Vec3b>(h as i32, w as i32, rgb)?;
+    let mut bgr = Mat::default();
+    opencv::imgproc::cvt_color(&mat, &mut bgr, opencv::imgproc::COLOR_RGB2BGR, 0)?;
+    let mut buf = Vector::<u8>::new();
+    let params = Vector::<i32>::from_slice(&[opencv::imgcodecs::IMWRITE_JPEG_QUALITY, 85]);
+    opencv::imgcodecs::imencode(".jpg", &bgr, &mut buf, &params)?;
+    Ok(buf.to_vec())
+}
+
 #[cfg(test)]
 mod tests {
-    use super::{depth_to_mm_le, JpegEncoder};
-
-    /// RGB8 pixels → JPEG at quality 85 by OpenCV's encoder (what the log carried before).
-    fn opencv_jpeg(w: u32, h: u32, rgb: &[u8]) -> Result<Vec<u8>, opencv::Error> {
-        use opencv::core::{Mat, Vector};
-        use opencv::prelude::*;
-        let mat = Mat::new_rows_cols_with_bytes::<opencv::core::Vec3b>(h as i32, w as i32, rgb)?;
-        let mut bgr = Mat::default();
-        opencv::imgproc::cvt_color(&mat, &mut bgr, opencv::imgproc::COLOR_RGB2BGR, 0)?;
-        let mut buf = Vector::<u8>::new();
-        let params = Vector::<i32>::from_slice(&[opencv::imgcodecs::IMWRITE_JPEG_QUALITY, 85]);
-        opencv::imgcodecs::imencode(".jpg", &bgr, &mut buf, &params)?;
-        Ok(buf.to_vec())
-    }
+    use super::{depth_to_mm_le, opencv_jpeg, JpegEncoder};
 
     /// Photos of people: TurboJPEG with RGB in writes the very bytes OpenCV's encoder (BGR in,
     /// the same libjpeg-turbo, quality 85, 4:2:0, accurate DCT) writes, without the two

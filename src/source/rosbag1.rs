@@ -1567,6 +1567,21 @@ pub(crate) mod tests {
         )
     }
 
+    /// Length of the test bags' header record (its four fields and 64 bytes of padding): the
+    /// offsets of everything after it depend on it.
+    fn bag_header_len() -> usize {
+        record(
+            &[
+                ("op", &[3]),
+                ("index_pos", &[0; 8]),
+                ("conn_count", &[0; 4]),
+                ("chunk_count", &[0; 4]),
+            ],
+            &[b' '; 64],
+        )
+        .len()
+    }
+
     /// A chunk's records as stored with `compression` (LZ4 frames with their content
     /// checksum when `checksum`).
     fn compress(compression: &str, inner: &[u8], checksum: bool) -> Vec<u8> {
@@ -1604,17 +1619,7 @@ pub(crate) mod tests {
         );
         let mut bag = MAGIC.to_vec();
         // The index would start right after the chunk (this bag has no index records).
-        let hdr_len = record(
-            &[
-                ("op", &[3]),
-                ("index_pos", &[0; 8]),
-                ("conn_count", &[0; 4]),
-                ("chunk_count", &[0; 4]),
-            ],
-            &[b' '; 64],
-        )
-        .len();
-        let index_pos = (MAGIC.len() + hdr_len + chunk.len()) as u64;
+        let index_pos = (MAGIC.len() + bag_header_len() + chunk.len()) as u64;
         let hdr = record(
             &[
                 ("op", &[3]),
@@ -1759,17 +1764,7 @@ pub(crate) mod tests {
         let conn = connection_record;
         let mut body = Vec::new();
         let mut offsets = Vec::new();
-        let hdr_len = 13
-            + record(
-                &[
-                    ("op", &[3]),
-                    ("index_pos", &[0; 8]),
-                    ("conn_count", &[0; 4]),
-                    ("chunk_count", &[0; 4]),
-                ],
-                &[b' '; 64],
-            )
-            .len();
+        let hdr_len = MAGIC.len() + bag_header_len();
         for c in 0..chunks {
             let mut inner = if c == 0 { conn(7) } else { Vec::new() };
             let mut index = Vec::new();
