@@ -75,6 +75,7 @@ fn arm_fit(c: &mut Criterion) {
             m: dims.forearm,
             source: LengthSource::Height,
         },
+        shoulder_breadth: None,
         up: rig.up_color(),
     };
     let mut g = c.benchmark_group("arm_fit_640x480");

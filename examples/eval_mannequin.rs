@@ -315,7 +315,7 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         }
     }
     let frames = gt["frames"].as_array().unwrap();
-    let true_lengths = {
+    let (true_lengths, true_breadth) = {
         let k = &frames[0]["keypoints_3d_color_m"];
         let p = |n: &str| -> Vec<f64> {
             k[n].as_array()
@@ -326,7 +326,7 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         };
         let d = |a: &[f64], b: &[f64]| (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt();
         let (s, e, w) = (p("RShoulder"), p("RElbow"), p("RWrist"));
-        (d(&s, &e), d(&e, &w))
+        ((d(&s, &e), d(&e, &w)), d(&s, &p("LShoulder")))
     };
     let mut err: [Vec<f64>; 3] = Default::default();
     // 3-D position error of the lifted arm keypoints, split by how their depth was obtained.
@@ -399,8 +399,8 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
     );
     if let Some(a) = summary.arms.first() {
         println!(
-            "session lengths: upper arm {:?} m, forearm {:?} m (truth {:.3}, {:.3})",
-            a.upper_arm_m, a.forearm_m, true_lengths.0, true_lengths.1
+            "session lengths: upper arm {:?} m, forearm {:?} m (truth {:.3}, {:.3}), shoulder breadth {:?} m (truth {:.3})",
+            a.upper_arm_m, a.forearm_m, true_lengths.0, true_lengths.1, a.shoulder_breadth_m, true_breadth
         );
     }
     println!("joint-angle error [deg]   median    p95");

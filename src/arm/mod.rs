@@ -68,6 +68,8 @@ pub struct ArmInput<'a> {
     pub upper_arm: Length,
     /// The subject's forearm length now.
     pub forearm: Length,
+    /// The subject's shoulder breadth (m, joint centre to joint centre), once measured.
+    pub shoulder_breadth: Option<f64>,
     /// World up in the colour camera frame (the torso frame's z when the mid-hip is missing).
     pub up: Vector3<f64>,
 }

@@ -180,16 +180,21 @@ impl ArmStage {
 
     /// Learns from this frame's lifted `skeleton`, before any arm is placed in it: each arm's
     /// subject model takes the other arm's forearm where its shoulder, elbow and wrist were
-    /// measured in depth (see [`ArmSubject::observe_other_arm`]).
+    /// measured in depth (see [`ArmSubject::observe_other_arm`]), and the shoulder breadth
+    /// where both shoulders were.
     pub fn observe(&mut self, skeleton: &Skeleton3d) {
+        let measured = |j| match skeleton[j].source {
+            DepthSource::Measured => skeleton[j].vector(),
+            _ => None,
+        };
+        let shoulders = [Joint::RShoulder, Joint::LShoulder].map(measured);
         for slot in &mut self.arms {
             let other = ArmJoints::of(slot.side.other());
-            let measured = |j| match skeleton[j].source {
-                DepthSource::Measured => skeleton[j].vector(),
-                _ => None,
-            };
             if let [Some(s), Some(e), Some(w)] = other.all().map(measured) {
                 slot.subject.observe_other_arm(&s, &e, &w);
+            }
+            if let [Some(r), Some(l)] = shoulders {
+                slot.subject.observe_shoulders(&r, &l);
             }
         }
     }
@@ -231,6 +236,7 @@ impl ArmStage {
             torso,
             upper_arm: slot.subject.upper_arm(),
             forearm: slot.subject.forearm(),
+            shoulder_breadth: slot.subject.shoulder_breadth(),
             up: *up,
         };
         let estimate = estimator.estimate(&input)?;
@@ -313,5 +319,31 @@ mod tests {
             (right.m - (0.02f64.powi(2) + 0.25f64.powi(2) + 0.02f64.powi(2)).sqrt()).abs() < 1e-12
         );
         assert_eq!(stage.subject(1).forearm().source, LengthSource::Default);
+    }
+
+    /// Both arms learn the shoulder breadth where both shoulders were measured in depth, and
+    /// not from a shoulder whose depth was only constrained.
+    #[test]
+    fn both_arms_learn_the_shoulder_breadth_from_measured_shoulders() {
+        let mut stage = ArmStage::new(
+            &[Side::Right, Side::Left],
+            SubjectPriors::default(),
+            ArmFit::Dense,
+        );
+        let mut skeleton = Skeleton3d::from_fn(|_| Keypoint3d::MISSING);
+        skeleton[Joint::RShoulder] = at(-0.18, 0.0, 2.0, DepthSource::Measured);
+        skeleton[Joint::LShoulder] = at(0.18, 0.0, 2.0, DepthSource::Constrained);
+        for _ in 0..crate::arm::subject::MIN_CALIBRATION_SAMPLES {
+            stage.observe(&skeleton);
+        }
+        assert_eq!(stage.subject(0).shoulder_breadth(), None);
+        skeleton[Joint::LShoulder] = at(0.18, 0.0, 2.0, DepthSource::Measured);
+        for _ in 0..crate::arm::subject::MIN_CALIBRATION_SAMPLES {
+            stage.observe(&skeleton);
+        }
+        for k in 0..2 {
+            let b = stage.subject(k).shoulder_breadth().unwrap();
+            assert!((b - 0.36).abs() < 1e-12, "{b}");
+        }
     }
 }

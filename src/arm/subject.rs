@@ -24,6 +24,11 @@
 //! 5. typical adult lengths ([`DEFAULT_UPPER_ARM`], [`DEFAULT_FOREARM`]), held loosely by the
 //!    estimators.
 //!
+//! The shoulder breadth (joint centre to joint centre), which sizes the shoulder in the dense
+//! fit's shape ([`crate::arm::dense::shape`]), is the median distance between the two lifted
+//! shoulders over the frames where both were measured in depth: both are surface points seen
+//! from the front at about the same depth behind, so their distance is the joint centres'.
+//!
 //! Nothing here is fitted to a capture: shape and lengths come from the subject.
 
 use nalgebra::Vector3;
@@ -50,6 +55,11 @@ pub const FOREARM_PER_HEIGHT: f64 = 0.146;
 /// keypoint misplaced along the arm moves the ratio twice over (one segment longer, the other
 /// shorter): 15 px towards the shoulder at 640×480 and 2 m makes it about 1.15.
 pub const OTHER_FORE_PER_UPPER: (f64, f64) = (0.65, 1.05);
+/// Shoulder breadths (m, joint centre to joint centre) a frame may show to be learned: adult
+/// biacromial breadths span about 0.30–0.45 m (ANSUR II, 1st to 99th percentile of both
+/// sexes), the joint centres a few centimetres less; wider bounds keep a yawed or leaning
+/// subject's frames, narrower ones drop keypoints that slid onto the neck or the background.
+pub const SHOULDER_BREADTH_RANGE: (f64, f64) = (0.22, 0.50);
 /// Statures (m) `--subject-height` accepts.
 pub const HEIGHT_RANGE: (f64, f64) = (1.0, 2.3);
 
@@ -130,6 +140,8 @@ pub struct ArmSubject {
     fore: SegmentLength,
     /// The other arm's forearm, seen side-on.
     other_fore: SegmentLength,
+    /// The distance between the two shoulders.
+    shoulders: SegmentLength,
 }
 
 /// A segment length and where it came from.
@@ -208,6 +220,17 @@ impl ArmSubject {
         if side_on(elbow, wrist) && upper > 0.0 && (lo..=hi).contains(&(fore / upper)) {
             self.other_fore.add(fore, FOREARM_RANGE.0, FOREARM_RANGE.1);
         }
+    }
+
+    /// Learns from this frame's lifted shoulders (camera frame, both measured in depth).
+    pub fn observe_shoulders(&mut self, right: &Vector3<f64>, left: &Vector3<f64>) {
+        let (lo, hi) = SHOULDER_BREADTH_RANGE;
+        self.shoulders.add((right - left).norm(), lo, hi);
+    }
+
+    /// The session's shoulder breadth (m), once seen on enough frames.
+    pub fn shoulder_breadth(&self) -> Option<f64> {
+        self.shoulders.median(MIN_CALIBRATION_SAMPLES)
     }
 
     /// What the session learned of the upper arm, most trusted first.
@@ -347,6 +370,25 @@ impl SegmentLength {
 
 #[cfg(test)]
 mod tests {
+    /// The shoulder breadth is the median of the frames' lifted shoulder distances once five
+    /// agree, and distances outside an adult's range are not learned.
+    #[test]
+    fn shoulder_breadth_is_learned_from_the_lifted_shoulders() {
+        let mut s = ArmSubject::new(SubjectPriors::default());
+        let at = |x: f64| Vector3::new(x, -0.2, 2.0);
+        for k in 0..4 {
+            s.observe_shoulders(&at(-0.17), &at(0.17 + 0.002 * k as f64));
+        }
+        assert_eq!(s.shoulder_breadth(), None);
+        // Keypoints on the neck, or one on the background: not a breadth.
+        s.observe_shoulders(&at(-0.05), &at(0.05));
+        s.observe_shoulders(&at(-0.17), &at(0.60));
+        assert_eq!(s.shoulder_breadth(), None);
+        s.observe_shoulders(&at(-0.17), &at(0.19));
+        let b = s.shoulder_breadth().unwrap();
+        assert!((b - 0.344).abs() < 1e-9, "{b}");
+    }
+
     use super::*;
 
     /// Lengths are learned only side-on, and replace the defaults after five such views.

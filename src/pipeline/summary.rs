@@ -42,6 +42,9 @@ pub struct ArmSummary {
     pub forearm_m: Option<f64>,
     /// Where it came from.
     pub forearm_source: LengthSource,
+    /// The session's shoulder breadth (m, joint centre to joint centre, from the lifted
+    /// shoulders' depth), which sizes the dense fit's shoulder; `None` when never measured.
+    pub shoulder_breadth_m: Option<f64>,
     /// Elbows placed by constraints instead of measured depth.
     pub elbow_constrained: u64,
     /// Per direction.
@@ -139,6 +142,7 @@ impl ArmTally {
             upper_arm_source,
             forearm_m,
             forearm_source,
+            shoulder_breadth_m: subject.shoulder_breadth(),
             elbow_constrained: self.elbow_constrained,
             directions: directions
                 .iter()

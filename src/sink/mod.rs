@@ -61,6 +61,9 @@ pub struct ArmLengths {
     pub forearm_m: Option<f64>,
     /// Its source.
     pub forearm_source: LengthSource,
+    /// Shoulder breadth (m, joint centre to joint centre, from the lifted shoulders' depth),
+    /// `None` when never measured.
+    pub shoulder_breadth_m: Option<f64>,
 }
 
 impl ArmLengths {
@@ -74,6 +77,7 @@ impl ArmLengths {
             upper_arm_source,
             forearm_m,
             forearm_source,
+            shoulder_breadth_m: subject.shoulder_breadth(),
         }
     }
 }

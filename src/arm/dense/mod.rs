@@ -177,7 +177,9 @@ impl DenseEstimator {
     pub fn shape(&self, input: &ArmInput) -> ArmShape {
         let prior = ArmShape::of_lengths(input.upper_arm.m, input.forearm.m);
         let (upper, fore) = self.widths.radii(&prior);
-        prior.with_widths(upper, fore)
+        prior
+            .with_widths(upper, fore)
+            .with_shoulder_breadth(input.shoulder_breadth)
     }
 
     /// The fit of this frame's arm of `shape` to `points` (thinned arm points), from `starts`
@@ -250,11 +252,11 @@ impl DenseEstimator {
             hand: (hand, o.hand_sigma_share * input.forearm.m),
         };
         let limits = Limits::default();
-        // The keypoint sees the shoulder's surface: the joint centre lies one upper-arm radius
-        // behind it (the capsule's end sphere), not the lifting's typical offset.
+        // The keypoint sees the shoulder's surface: the joint centre lies one shoulder-sphere
+        // radius behind it, not the lifting's typical offset.
         let ray = lifted_shoulder.normalize();
         let shoulder = ShoulderAnchor {
-            centre: lifted_shoulder + ray * (shape.upper_radius.0 - surface_offset_m(j.shoulder)),
+            centre: lifted_shoulder + ray * (shape.shoulder_radius - surface_offset_m(j.shoulder)),
             across_sigma_m: o.shoulder_across_sigma_m,
             along_sigma_m: o.shoulder_along_sigma_m,
         };

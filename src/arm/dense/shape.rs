@@ -13,6 +13,16 @@
 //! forearm, about 0.4 forearm lengths long (the fit adjusts it), with the wrist's radius plus a
 //! third (the palm is about 3 cm thick and 8 cm wide). Where the depth shows the arm's width,
 //! the radii come from the silhouette instead ([`ArmShape::with_widths`]).
+//!
+//! The shoulder is a fourth primitive: a sphere around the shoulder's joint centre, the
+//! deltoid over the humeral head. The camera sees the front of the deltoid about 6 cm in front
+//! of the joint centre while the upper arm below it is much slimmer (3.5–5 cm), a bulge a
+//! linear taper cannot follow; a capsule end of the upper arm's radius there would pull the
+//! fitted shoulder that much towards the camera (and tilt the upper arm back: q2 5° low on a
+//! skinned human body). The sphere's radius scales with the subject's shoulder breadth (the
+//! distance between the two shoulder joint centres, measured in depth by
+//! [`crate::arm::subject::ArmSubject::shoulder_breadth`]), not with the upper arm's length:
+//! the shoulder girdle's depth follows its width ([`SHOULDER_RADIUS_PER_BREADTH`]).
 
 use nalgebra::Vector3;
 
@@ -23,6 +33,14 @@ use crate::arm::segment::ArmSegment;
 pub const UPPER_RADIUS_SHARE: (f64, f64) = (0.16, 0.13);
 /// Forearm radius at the elbow and at the wrist, as shares of its length.
 pub const FORE_RADIUS_SHARE: (f64, f64) = (0.17, 0.105);
+/// Radius of the shoulder's sphere (joint centre to the front of the deltoid) as a share of the
+/// shoulder breadth (joint centre to joint centre). Adult means: a shoulder about 12 cm deep
+/// from the front of the deltoid to its back at the humeral head, over a joint-centre breadth
+/// of about 35 cm (biacromial breadth, 36–40 cm in ANSUR II, less the acromia's 2 × 2 cm over
+/// the joint centres): 0.17. Measured on the developer captures' ground truth, the depth
+/// behind the shoulder's keypoint pixel over the true breadth is 0.167–0.173 for both of
+/// their body models (capsule mannequins and a skinned human mesh).
+pub const SHOULDER_RADIUS_PER_BREADTH: f64 = 0.17;
 /// Hand capsule radius as a share of the forearm's length.
 pub const HAND_RADIUS_SHARE: f64 = 0.14;
 /// Hand capsule axis as a share of the forearm's length: the prior of the fit's hand length
@@ -79,6 +97,9 @@ pub struct ArmShape {
     pub hand_radius: f64,
     /// Hand capsule axis as a share of the forearm (the fit's prior; the fit moves it).
     pub hand_share: f64,
+    /// Radius of the shoulder's sphere (m): the upper arm's radius there until the shoulder
+    /// breadth is known ([`ArmShape::with_shoulder_breadth`]).
+    pub shoulder_radius: f64,
 }
 
 impl ArmShape {
@@ -89,6 +110,17 @@ impl ArmShape {
             fore_radius: (FORE_RADIUS_SHARE.0 * fore, FORE_RADIUS_SHARE.1 * fore),
             hand_radius: HAND_RADIUS_SHARE * fore,
             hand_share: HAND_SHARE,
+            shoulder_radius: UPPER_RADIUS_SHARE.0 * upper,
+        }
+    }
+
+    /// The same shape with the shoulder's sphere sized from the subject's shoulder `breadth`
+    /// (m, joint centre to joint centre), where it is known.
+    pub fn with_shoulder_breadth(self, breadth: Option<f64>) -> Self {
+        ArmShape {
+            shoulder_radius: breadth
+                .map_or(self.shoulder_radius, |b| SHOULDER_RADIUS_PER_BREADTH * b),
+            ..self
         }
     }
 
@@ -103,8 +135,25 @@ impl ArmShape {
         }
     }
 
-    /// The three capsules.
-    pub fn capsules(&self) -> [Capsule; 3] {
+    /// The three segments' capsules and the shoulder's sphere (a capsule whose ends coincide),
+    /// last.
+    pub fn capsules(&self) -> [Capsule; 4] {
+        let [upper, fore, hand] = self.segments();
+        [
+            upper,
+            fore,
+            hand,
+            Capsule {
+                segment: ArmSegment::UpperArm,
+                a: SHOULDER,
+                b: SHOULDER,
+                radius: (self.shoulder_radius, self.shoulder_radius),
+            },
+        ]
+    }
+
+    /// The three segments' capsules: upper arm, forearm, hand.
+    pub fn segments(&self) -> [Capsule; 3] {
         [
             Capsule {
                 segment: ArmSegment::UpperArm,
@@ -150,6 +199,50 @@ impl ArmShape {
                 });
             }
         }
-        best.expect("three capsules")
+        best.expect("four primitives")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arm::dense::model::{ArmPose, NP};
+
+    fn pose() -> ArmPose {
+        // Shoulder at the origin's side, arm hanging down the camera's y, 2 m away.
+        let s = Vector3::new(0.0, 0.0, 2.0);
+        ArmPose {
+            x: [0.0; NP],
+            points: [
+                s,
+                s + Vector3::new(0.0, 0.3, 0.0),
+                s + Vector3::new(0.0, 0.3, -0.25),
+                s + Vector3::new(0.0, 0.3, -0.35),
+            ],
+            derivatives: None,
+        }
+    }
+
+    /// The shoulder's sphere has 0.17 of the breadth as its radius and explains a point in
+    /// front of the deltoid; without a breadth it coincides with the upper arm's end and
+    /// changes nothing.
+    #[test]
+    fn the_shoulder_sphere_is_sized_from_the_breadth() {
+        let prior = ArmShape::of_lengths(0.30, 0.25);
+        assert_eq!(prior.shoulder_radius, prior.upper_radius.0);
+        assert_eq!(prior.with_shoulder_breadth(None), prior);
+        let shape = prior.with_shoulder_breadth(Some(0.36));
+        assert!((shape.shoulder_radius - 0.0612).abs() < 1e-12);
+        // 6 cm in front of the joint centre, 1 cm down the arm: on the sphere, well outside
+        // the upper arm's 4.8 cm capsule.
+        let p = pose().points[SHOULDER] + Vector3::new(0.0, 0.01, -0.06);
+        let near = shape.nearest(&pose(), &p);
+        assert_eq!(near.capsule, 3);
+        assert!(near.distance.abs() < 0.002, "{}", near.distance);
+        let before = prior.nearest(&pose(), &p);
+        assert_eq!(before.capsule, 0);
+        assert!(before.distance > 0.01);
+        // The segments are the same with or without the sphere.
+        assert_eq!(shape.segments(), prior.segments());
     }
 }

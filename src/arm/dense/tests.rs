@@ -57,9 +57,13 @@ fn shape() -> ArmShape {
 
 /// Depth (mm) of the arm model at `x` in front of a wall at 2.2 m.
 fn render(x: &Params) -> Vec<u16> {
+    render_shape(x, &shape())
+}
+
+/// Depth (mm) of an arm of shape `s` at `x` in front of a wall at 2.2 m.
+fn render_shape(x: &Params, s: &ArmShape) -> Vec<u16> {
     let pose = ArmPose::new(&anchor(), x, false).unwrap();
     let intr = intrinsics();
-    let s = shape();
     let mut out = vec![0u16; (W * H) as usize];
     for v in 0..H {
         for u in 0..W {
@@ -517,4 +521,48 @@ fn covariance_carried_to_r_and_l_matches_the_spread_over_noise_draws() {
         ratio.push(sr / sl);
     }
     assert!(ratio[1] > ratio[0], "σ_r/σ_l {ratio:?} (elbow 80°, 25°)");
+}
+
+/// A shoulder whose deltoid stands out in front of a slim upper arm (the shoulder's sphere
+/// sized from the breadth, 6.1 cm, against the upper arm's 4.8 cm): with the breadth the fit
+/// puts the joint centre where it is; with a shape that only knows the upper arm's radius the
+/// deltoid's surface pulls the shoulder towards the camera, tilting the upper arm.
+#[test]
+fn the_shoulder_sphere_from_the_breadth_keeps_the_shoulder_at_its_depth() {
+    let a = anchor();
+    let breadth = (a.points.r_shoulder.unwrap() - a.points.l_shoulder.unwrap()).norm();
+    let deltoid = shape().with_shoulder_breadth(Some(breadth));
+    assert!(deltoid.shoulder_radius > shape().upper_radius.0 + 0.01);
+    let data = render_shape(&truth(), &deltoid);
+    let (_, points) = arm_pixels(&data);
+    let surface = Surface::new(points.into_iter().step_by(2).collect(), 0.01, 2.0, &[], 0.0);
+    let lengths = true_lengths(0.005);
+    let truth_s = a.points(&truth()).unwrap()[SHOULDER];
+    let fit = |shape: &ArmShape| {
+        // As the estimator anchors it: the surface seen at the shoulder's pixel, one sphere
+        // radius in front of the centre, placed back by that shape's radius.
+        let ray = truth_s.normalize();
+        let seen = truth_s - ray * deltoid.shoulder_radius;
+        let anchor_term = ShoulderAnchor {
+            centre: seen + ray * shape.shoulder_radius,
+            across_sigma_m: 0.01,
+            along_sigma_m: 0.05,
+        };
+        let terms: [&dyn Term; 3] = [&surface, &lengths, &anchor_term];
+        solve(&terms, &a, shape, &perturbed(), &SolverOptions::default()).unwrap()
+    };
+    let along = |x: &Params| (a.points(x).unwrap()[SHOULDER] - truth_s).dot(&truth_s.normalize());
+    let with = fit(&deltoid);
+    assert!(
+        along(&with.x).abs() < 0.005,
+        "with the breadth: shoulder {:+.3} m along its ray",
+        along(&with.x)
+    );
+    assert!((with.x[Q + 1] - truth()[Q + 1]).abs().to_degrees() < 1.5);
+    let without = fit(&shape());
+    assert!(
+        along(&without.x) < along(&with.x) - 0.004,
+        "without: shoulder {:+.3} m along its ray",
+        along(&without.x)
+    );
 }

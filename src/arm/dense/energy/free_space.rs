@@ -160,7 +160,9 @@ impl Term for FreeSpace<'_> {
     fn evaluate(&self, pose: &ArmPose, shape: &ArmShape, out: &mut Residuals) {
         let intr = &self.depth.intrinsics;
         let (fx, fy) = (intr.fx as f64, intr.fy as f64);
-        for c in shape.capsules() {
+        // The segments only: the shoulder's sphere lies against the torso, where what is seen
+        // past it is the torso's business.
+        for c in shape.segments() {
             let (a, b) = (pose.points[c.a], pose.points[c.b]);
             for k in 0..self.samples {
                 let t = (k as f64 + 0.5) / self.samples as f64;
