@@ -100,11 +100,13 @@ impl PoseModel for Recorder<'_> {
 /// flag.
 fn pixel_errors(recorded: &[Option<Body25>], gt: &serde_json::Value) {
     let image_h = gt["camera"]["color_intrinsics"]["height"].as_f64().unwrap();
-    println!("2-D keypoint error        median px  p95 px  median %H  p95 %H  detected");
+    println!("2-D keypoint error        median px  p95 px  median %H  p95 %H  detected   median du, dv %H");
     // Neck, both arms and the mid-hip: BODY-25 keypoints 1 to 8.
     for (i, occluded) in (1..=8).flat_map(|i| [(i, None), (i, Some(false)), (i, Some(true))]) {
         let name = BODY25_NAMES[i];
         let (mut px, mut pct, mut seen) = (Vec::new(), Vec::new(), 0);
+        // Signed offsets (right, down), to tell a model's convention from its noise.
+        let (mut du, mut dv) = (Vec::new(), Vec::new());
         for (f, body) in gt["frames"].as_array().unwrap().iter().zip(recorded) {
             let Some(t) = f["keypoints_2d_color_px"][name].as_array() else {
                 continue;
@@ -124,6 +126,8 @@ fn pixel_errors(recorded: &[Option<Body25>], gt: &serde_json::Value) {
                 (k.x as f64 - t[0].as_f64().unwrap()).hypot(k.y as f64 - t[1].as_f64().unwrap());
             px.push(e);
             pct.push(100.0 * e / image_h);
+            du.push(100.0 * (k.x as f64 - t[0].as_f64().unwrap()) / image_h);
+            dv.push(100.0 * (k.y as f64 - t[1].as_f64().unwrap()) / image_h);
         }
         // The split rows only where the joint is occluded in some frames but not all.
         if px.is_empty() || (occluded.is_some() && seen == recorded.len()) {
@@ -135,12 +139,14 @@ fn pixel_errors(recorded: &[Option<Body25>], gt: &serde_json::Value) {
             Some(false) => format!("{name} (visible)"),
         };
         println!(
-            "  {label:<22} {:>9.2} {:>7.2} {:>9.2} {:>7.2} {seen:>6}/{}",
+            "  {label:<22} {:>9.2} {:>7.2} {:>9.2} {:>7.2} {seen:>6}/{}   {:+.2}, {:+.2}",
             percentile(&mut px, 0.5),
             percentile(&mut px, 0.95),
             percentile(&mut pct, 0.5),
             percentile(&mut pct, 0.95),
-            recorded.len()
+            recorded.len(),
+            percentile(&mut du, 0.5),
+            percentile(&mut dv, 0.5),
         );
     }
 }
