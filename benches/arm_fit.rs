@@ -75,7 +75,8 @@ fn arm_fit(c: &mut Criterion) {
             m: dims.forearm,
             source: LengthSource::Height,
         },
-        shoulder_breadth: None,
+        // As the subject model learns it from the lifted shoulders.
+        shoulder_breadth: Some(2.0 * dims.shoulder_half_width),
         up: rig.up_color(),
     };
     let mut g = c.benchmark_group("arm_fit_640x480");
