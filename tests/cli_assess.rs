@@ -525,6 +525,36 @@ fn the_other_arms_forearm_stands_in_for_one_pointing_at_the_camera() {
     );
 }
 
+/// The shoulder breadth that sizes the dense fit's shoulder is learned from the lifted
+/// shoulders over the session and lands within 1.5 cm of the distance between the renderer's
+/// shoulder joint centres (its ground truth); it is in the summary and in the end record.
+#[test]
+fn the_shoulder_breadth_is_measured_from_the_subject() {
+    let (summary, _) = assess_range("breadth.mcap", "0:270");
+    let gt: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(SAMPLE.replace(".bag", ".gt.json")).unwrap())
+            .unwrap();
+    let truth = 2.0
+        * gt["spec"]["subject"]["shoulder_half_width_m"]
+            .as_f64()
+            .unwrap();
+    let got = summary["arms"][0]["shoulder_breadth_m"].as_f64().unwrap();
+    assert!(
+        (got - truth).abs() < 0.015,
+        "shoulder breadth {got} m, truth {truth} m"
+    );
+    let bytes = std::fs::read(tmp("breadth.mcap")).unwrap();
+    let index = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let end = index
+        .metadata_indexes
+        .iter()
+        .find(|m| m.name == "manipulens.end")
+        .expect("end record");
+    let end = mcap::read::metadata(&bytes, end).unwrap();
+    let lengths: serde_json::Value = serde_json::from_str(&end.metadata["arm_lengths"]).unwrap();
+    assert_eq!(lengths[0]["shoulder_breadth_m"].as_f64(), Some(got));
+}
+
 /// The dense fit logs what it saw: a point cloud per assessed arm, in the colour camera frame,
 /// with every point coloured as one of the three segments and lying in front of the camera near
 /// the arm's logged joints; and the first-order σ of r and l per direction.

@@ -1263,12 +1263,15 @@ fn print_summary(s: &pipeline::SessionSummary, config: &AssessConfig) {
     for arm in &s.arms {
         println!();
         println!(
-            "{:?} arm ({:?} model): {} frames assessed, upper arm {} m, forearm {} m, elbow constrained in {} frames",
+            "{:?} arm ({:?} model): {} frames assessed, upper arm {} m, forearm {} m{}, elbow constrained in {} frames",
             arm.side,
             config.assess.model,
             arm.assessed,
             length_text(arm.upper_arm_m, arm.upper_arm_source, DEFAULT_UPPER_ARM),
             length_text(arm.forearm_m, arm.forearm_source, DEFAULT_FOREARM),
+            arm.shoulder_breadth_m
+                .map(|b| format!(", shoulders {b:.3} m apart"))
+                .unwrap_or_default(),
             arm.elbow_constrained
         );
         println!(

@@ -54,7 +54,8 @@ pub fn direction_name(label: &str, hour: Option<f64>) -> String {
 }
 
 /// The end record's `arm_lengths` (each length and where it came from: `measured`, `height`,
-/// `side_on`, `other_arm`, `default`); "–" for a log without them.
+/// `side_on`, `other_arm`, `default`; the shoulder breadth, measured in depth, where the log has
+/// it); "–" for a log without them.
 fn arm_lengths(json: Option<String>) -> String {
     let Some(Value::Array(arms)) = json.and_then(|j| serde_json::from_str(&j).ok()) else {
         return "–".into();
@@ -70,7 +71,11 @@ fn arm_lengths(json: Option<String>) -> String {
         .map(|a| {
             let side = a["side"].as_str().unwrap_or("?");
             let (u, f) = (one(a, "upper_arm"), one(a, "forearm"));
-            format!("{side}: upper arm {u}, forearm {f}")
+            let breadth = a["shoulder_breadth_m"]
+                .as_f64()
+                .map(|b| format!(", shoulders {b:.3} m apart (depth)"))
+                .unwrap_or_default();
+            format!("{side}: upper arm {u}, forearm {f}{breadth}")
         })
         .collect::<Vec<_>>()
         .join("; ")
@@ -444,3 +449,27 @@ pub fn compare_directions(reports: &[SessionReport], names: &[String], side: &st
 
 /// The short explanation at the top of every report.
 pub const HOW_TO_READ: &str = "For each arm and each direction of hand motion the report gives two estimates of how easily the hand moves that way. r is the radius of the classical manipulability ellipsoid along the direction, l the radius of the pseudo-ellipsoid (Shahriari et al., IROS 2024), which is robust to small errors in the measured arm configuration; both are in metres of hand motion per radian of joint motion (larger = easier). δr = d/r and δl = d/l turn them into the joint motion, in degrees, needed to move the hand by d (10 cm unless the session says otherwise): larger δ = harder direction. Directions are clock hours in the horizontal plane seen from above: 12 = forward, 3 = the subject's right, 6 = towards the body, 9 = left. Where r jumps from frame to frame while l stays put, the jump comes from the configuration estimate, not from the subject.";
+
+#[cfg(test)]
+mod tests {
+    use super::arm_lengths;
+
+    /// Each arm's lengths with their sources, and the shoulder breadth where the log has it
+    /// (layout 5 on); a log of layout 4 reads as before.
+    #[test]
+    fn arm_lengths_read_with_and_without_the_shoulder_breadth() {
+        let v5 = r#"[{"side":"right","upper_arm_m":null,"upper_arm_source":"default",
+            "forearm_m":0.2536,"forearm_source":"other_arm","shoulder_breadth_m":0.3542}]"#;
+        assert_eq!(
+            arm_lengths(Some(v5.into())),
+            "right: upper arm – (default), forearm 0.254 m (other_arm), shoulders 0.354 m apart (depth)"
+        );
+        let v4 = r#"[{"side":"left","upper_arm_m":0.31,"upper_arm_source":"height",
+            "forearm_m":0.25,"forearm_source":"measured"}]"#;
+        assert_eq!(
+            arm_lengths(Some(v4.into())),
+            "left: upper arm 0.310 m (height), forearm 0.250 m (measured)"
+        );
+        assert_eq!(arm_lengths(None), "–");
+    }
+}
