@@ -65,6 +65,24 @@ fn json(data: &[u8]) -> serde_json::Value {
     serde_json::from_slice(data).unwrap()
 }
 
+/// The `arm_lengths` of the log's `manipulens.end` record.
+fn end_arm_lengths(path: &Path) -> serde_json::Value {
+    let bytes = std::fs::read(path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let end = summary
+        .metadata_indexes
+        .iter()
+        .find(|m| m.name == "manipulens.end")
+        .expect("end record");
+    let end = mcap::read::metadata(&bytes, end).unwrap();
+    serde_json::from_str(&end.metadata["arm_lengths"]).unwrap()
+}
+
+/// The sample capture's ground truth, written by its renderer.
+fn sample_truth() -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(SAMPLE.replace(".bag", ".gt.json")).unwrap()).unwrap()
+}
+
 /// `assess --frames <range> --json` on the sample into `name`: the summary, and the log read
 /// back (which must be complete) with every input frame accounted for in the summary.
 fn assess_range(name: &str, range: &str) -> (serde_json::Value, Log) {
@@ -482,15 +500,7 @@ fn subject_lengths_come_with_their_source() {
     assert_eq!(arm["upper_arm_source"], "measured");
     assert_eq!(arm["forearm_source"], "height");
     assert!((arm["forearm_m"].as_f64().unwrap() - 0.146 * 1.70).abs() < 1e-12);
-    let bytes = std::fs::read(&out).unwrap();
-    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
-    let end = summary
-        .metadata_indexes
-        .iter()
-        .find(|m| m.name == "manipulens.end")
-        .expect("end record");
-    let end = mcap::read::metadata(&bytes, end).unwrap();
-    let lengths: serde_json::Value = serde_json::from_str(&end.metadata["arm_lengths"]).unwrap();
+    let lengths = end_arm_lengths(&out);
     assert_eq!(lengths[0]["upper_arm_source"], "measured");
     assert_eq!(lengths[0]["side"], "right");
 
@@ -514,9 +524,7 @@ fn the_other_arms_forearm_stands_in_for_one_pointing_at_the_camera() {
     let (summary, _) = assess_range("other-arm.mcap", "0:60");
     let arm = &summary["arms"][0];
     assert_eq!(arm["forearm_source"], "other_arm", "{arm}");
-    let gt: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(SAMPLE.replace(".bag", ".gt.json")).unwrap())
-            .unwrap();
+    let gt = sample_truth();
     let truth = gt["spec"]["subject"]["forearm_m"].as_f64().unwrap();
     let got = arm["forearm_m"].as_f64().unwrap();
     assert!(
@@ -531,9 +539,7 @@ fn the_other_arms_forearm_stands_in_for_one_pointing_at_the_camera() {
 #[test]
 fn the_shoulder_breadth_is_measured_from_the_subject() {
     let (summary, _) = assess_range("breadth.mcap", "0:270");
-    let gt: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(SAMPLE.replace(".bag", ".gt.json")).unwrap())
-            .unwrap();
+    let gt = sample_truth();
     let truth = 2.0
         * gt["spec"]["subject"]["shoulder_half_width_m"]
             .as_f64()
@@ -543,15 +549,7 @@ fn the_shoulder_breadth_is_measured_from_the_subject() {
         (got - truth).abs() < 0.015,
         "shoulder breadth {got} m, truth {truth} m"
     );
-    let bytes = std::fs::read(tmp("breadth.mcap")).unwrap();
-    let index = mcap::Summary::read(&bytes).unwrap().unwrap();
-    let end = index
-        .metadata_indexes
-        .iter()
-        .find(|m| m.name == "manipulens.end")
-        .expect("end record");
-    let end = mcap::read::metadata(&bytes, end).unwrap();
-    let lengths: serde_json::Value = serde_json::from_str(&end.metadata["arm_lengths"]).unwrap();
+    let lengths = end_arm_lengths(&tmp("breadth.mcap"));
     assert_eq!(lengths[0]["shoulder_breadth_m"].as_f64(), Some(got));
 }
 

@@ -293,16 +293,21 @@ mod tests {
         }
     }
 
-    /// Each assessed arm learns the other arm's forearm from the lifted skeleton, and only
-    /// where its shoulder, elbow and wrist were measured in depth.
-    #[test]
-    fn each_arm_learns_the_other_arms_measured_forearm() {
-        let mut stage = ArmStage::new(
+    /// A dense stage for both arms, and a skeleton with nothing lifted yet.
+    fn both_arms() -> (ArmStage, Skeleton3d) {
+        let stage = ArmStage::new(
             &[Side::Right, Side::Left],
             SubjectPriors::default(),
             ArmFit::Dense,
         );
-        let mut skeleton = Skeleton3d::from_fn(|_| Keypoint3d::MISSING);
+        (stage, Skeleton3d::from_fn(|_| Keypoint3d::MISSING))
+    }
+
+    /// Each assessed arm learns the other arm's forearm from the lifted skeleton, and only
+    /// where its shoulder, elbow and wrist were measured in depth.
+    #[test]
+    fn each_arm_learns_the_other_arms_measured_forearm() {
+        let (mut stage, mut skeleton) = both_arms();
         skeleton[Joint::LShoulder] = at(0.2, 0.0, 2.0, DepthSource::Measured);
         skeleton[Joint::RShoulder] = at(-0.2, 0.0, 2.0, DepthSource::Measured);
         skeleton[Joint::LElbow] = at(0.2, 0.3, 2.0, DepthSource::Measured);
@@ -325,12 +330,7 @@ mod tests {
     /// not from a shoulder whose depth was only constrained.
     #[test]
     fn both_arms_learn_the_shoulder_breadth_from_measured_shoulders() {
-        let mut stage = ArmStage::new(
-            &[Side::Right, Side::Left],
-            SubjectPriors::default(),
-            ArmFit::Dense,
-        );
-        let mut skeleton = Skeleton3d::from_fn(|_| Keypoint3d::MISSING);
+        let (mut stage, mut skeleton) = both_arms();
         skeleton[Joint::RShoulder] = at(-0.18, 0.0, 2.0, DepthSource::Measured);
         skeleton[Joint::LShoulder] = at(0.18, 0.0, 2.0, DepthSource::Constrained);
         for _ in 0..crate::arm::subject::MIN_CALIBRATION_SAMPLES {
