@@ -23,6 +23,7 @@ mod openpose_json;
 mod planar_cli;
 mod pose_blazepose;
 mod report;
+mod sigma;
 mod smoke;
 mod source_faults;
 mod source_image_folder;

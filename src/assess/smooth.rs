@@ -167,7 +167,7 @@ impl<T> SessionSmoother<T> {
                     // Only angles with the fit's own variance are smoothed: without a noise
                     // model (the rays placement, 3-D keypoints given by the backend) a frame's
                     // angles are kept as they are.
-                    let var = n.q_variance?[i];
+                    let var = n.q_covariance?[i][i];
                     (!held && var.is_finite() && var > 0.0).then_some((n.q_rad[i], var))
                 });
                 s[i] = j.step(t, z, &self.options);
@@ -249,15 +249,12 @@ impl<T> SessionSmoother<T> {
                 hold: w.hold,
             }),
         };
-        let mut variance = n.q_variance;
         for (i, s) in q.iter().enumerate() {
-            if let Some((m, v)) = s {
+            if let Some((m, _)) = s {
                 angles.q[i] = *m;
-                if let Some(var) = variance.as_mut() {
-                    var[i] = *v;
-                }
             }
         }
+        let covariance = n.q_covariance.map(|c| smoothed_covariance(&c, q));
         let torso = TorsoFrame {
             rotation: g.torso_rotation,
             origin: g.shoulder_c,
@@ -289,11 +286,8 @@ impl<T> SessionSmoother<T> {
             assessment,
             hand: None,
         };
-        let sigmas = variance.and_then(|v| {
-            let cov =
-                std::array::from_fn(|i| std::array::from_fn(|j| if i == j { v[i] } else { 0.0 }));
-            direction_sigmas(&assessed, side, &self.assess, &cov)
-        });
+        let sigmas =
+            covariance.and_then(|cov| direction_sigmas(&assessed, side, &self.assess, &cov));
         let mut smoothed = ArmNumbers::new(
             &assessed.assessment,
             &angles,
@@ -302,10 +296,27 @@ impl<T> SessionSmoother<T> {
             n.joints,
             sigmas.as_deref(),
         );
-        smoothed.q_variance = variance;
+        smoothed.q_covariance = covariance;
         smoothed.wrist = n.wrist;
         *n = smoothed;
     }
+}
+
+/// The fit's covariance `fit` of q1…q4 with each smoothed joint's variance (`smoothed[i]`:
+/// mean and variance) in place of the fit's, and the fit's correlations kept.
+///
+/// Each joint is smoothed on its own, so the smoother knows no cross-covariances; but the
+/// correlations are the fit's geometry (in config 2 the shoulder's abduction and the elbow's
+/// flexion trade against each other along the camera's rays), and a diagonal covariance
+/// would misstate σ_r and σ_l along every direction that mixes them. So `Σ_s = D·Σ·D` with
+/// `Dᵢ = sqrt(var_smoothedᵢ / var_fitᵢ)`: the smoothed variances on the diagonal, the fit's
+/// correlation coefficients off it.
+fn smoothed_covariance(fit: &[[f64; 4]; 4], smoothed: &[Option<(f64, f64)>; 4]) -> [[f64; 4]; 4] {
+    let d: [f64; 4] = std::array::from_fn(|i| match smoothed[i] {
+        Some((_, v)) if fit[i][i] > 0.0 => (v / fit[i][i]).sqrt(),
+        _ => 1.0,
+    });
+    std::array::from_fn(|i| std::array::from_fn(|j| d[i] * fit[i][j] * d[j]))
 }
 
 #[cfg(test)]
@@ -324,7 +335,9 @@ mod tests {
         numbers.q_rad = [0.2, q2, 0.0, 1.4];
         numbers.upper_arm_m = 0.3;
         numbers.forearm_m = 0.25;
-        numbers.q_variance = Some([NOISE * NOISE; 4]);
+        numbers.q_covariance = Some(std::array::from_fn(|i| {
+            std::array::from_fn(|j| if i == j { NOISE * NOISE } else { 0.0 })
+        }));
         FrameRecord {
             time_ns: i * 33_333_333,
             status: FrameStatusRecord {
@@ -447,5 +460,24 @@ mod tests {
                 assert!((n.q_rad[1] - 0.3).abs() < 1e-9, "{}", n.q_rad[1]);
             }
         }
+    }
+
+    #[test]
+    fn the_smoothed_covariance_keeps_the_fits_correlations() {
+        // q1 and q4 correlated at −0.6 in the fit; the smoother quarters q1's variance.
+        let mut fit = [[0.0; 4]; 4];
+        fit[0][0] = 4e-4;
+        fit[3][3] = 9e-4;
+        fit[0][3] = -0.6 * (4e-4f64 * 9e-4).sqrt();
+        fit[3][0] = fit[0][3];
+        fit[1][1] = 1e-4;
+        let smoothed = [Some((0.2, 1e-4)), None, None, Some((1.4, 9e-4))];
+        let c = smoothed_covariance(&fit, &smoothed);
+        assert!((c[0][0] - 1e-4).abs() < 1e-15 && (c[3][3] - 9e-4).abs() < 1e-15);
+        // Unsmoothed joints keep the fit's variance.
+        assert_eq!(c[1][1], 1e-4);
+        let rho = c[0][3] / (c[0][0] * c[3][3]).sqrt();
+        assert!((rho + 0.6).abs() < 1e-12, "{rho}");
+        assert_eq!(c[0][3], c[3][0]);
     }
 }

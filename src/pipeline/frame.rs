@@ -355,10 +355,7 @@ impl<'c> FrameStages<'c> {
             }),
             _ => None,
         };
-        numbers.q_variance = staged
-            .estimate
-            .covariance
-            .map(|c| [c[0][0], c[1][1], c[2][2], c[3][3]]);
+        numbers.q_covariance = staged.estimate.covariance;
         ArmOutcome {
             record: ArmRecord {
                 frame: index,

@@ -209,9 +209,10 @@ pub struct ArmNumbers {
     pub jacobian_b: Vec<f64>,
     /// Per direction, in the order of the session's directions.
     pub directions: Vec<DirectionRecord>,
-    /// Variances of q1…q4 (rad²) from the arm fit, when it gave them: what the smoother
-    /// weighs the frame by (not logged; the σ of r and l are).
-    pub q_variance: Option<[f64; 4]>,
+    /// Covariance of q1…q4 (rad²) from the arm fit, when it gave one: what the smoother
+    /// weighs the frame by, and what the smoothed σ of r and l keep the correlations of (not
+    /// logged; the σ of r and l are).
+    pub q_covariance: Option<[[f64; 4]; 4]>,
     /// The mobility ellipsoid (`Υ = M⁻¹`), in sessions that ask for it.
     pub mobility: Option<MobilityAssessment>,
     /// The 7-DoF arm's forearm and wrist (`--model arm7` only).
@@ -318,7 +319,7 @@ impl ArmNumbers {
                     }
                 })
                 .collect(),
-            q_variance: None,
+            q_covariance: None,
             mobility: a.mobility.clone(),
             wrist: None,
         }
@@ -362,7 +363,7 @@ impl ArmNumbers {
                     sigma_l: None,
                 })
                 .collect(),
-            q_variance: None,
+            q_covariance: None,
             mobility: mobility.then(|| MobilityAssessment {
                 radii: [0.0; 3],
                 determinant_root: 0.0,

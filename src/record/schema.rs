@@ -147,7 +147,7 @@ mod tests {
                         sigma_l: Some(0.002),
                     })
                     .collect(),
-                q_variance: None,
+                q_covariance: None,
                 mobility: mobility.then(|| crate::assess::MobilityAssessment {
                     radii: [0.9, 0.7, 0.6],
                     determinant_root: 0.4,

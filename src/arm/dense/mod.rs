@@ -19,7 +19,9 @@
 //!    while tracking, and — every 10th frame or without a previous frame —
 //!    also from the rays estimator's placement and from the lifted keypoints (the lowest cost
 //!    wins); when the solution hides other joints than its start, once more with the keypoints
-//!    re-weighted.
+//!    re-weighted; its covariance is scaled by the residuals' variance factor;
+//! 6. [`torso_noise`] adds what the torso points' noise (the other shoulder, the neck, the
+//!    mid-hip that B is built from, held fixed by the fit) adds to the angles' covariance.
 //!
 //! **Where q2 comes from**: [`DenseEstimator::estimate`] → the winning [`solver::Solution`]'s
 //! parameters place the joints ([`model::TorsoAnchor::points`]); the assessment then computes
@@ -34,6 +36,7 @@ pub mod model;
 pub mod points;
 pub mod shape;
 pub mod solver;
+pub mod torso_noise;
 
 #[cfg(test)]
 mod tests;
@@ -310,6 +313,32 @@ impl DenseEstimator {
 }
 
 impl DenseEstimator {
+    /// How noisy the torso points that B is built from are, this frame: each measured one's
+    /// pixel jitter and depth window; the neck and mid-hip on the fitted torso surface (when
+    /// there is one) have no depth noise of their own.
+    fn torso_noise(&self, input: &ArmInput) -> torso_noise::TorsoNoise {
+        use crate::pose::Joint;
+        let camera = &input.depth.intrinsics;
+        let noise = |joint: Joint, on_surface: bool| {
+            let k = input.skeleton[joint];
+            let z = k.position?[2];
+            (k.source == DepthSource::Measured).then(|| {
+                let samples = if on_surface { 0 } else { k.samples as usize };
+                torso_noise::TorsoPointNoise::of(camera, z, samples)
+            })
+        };
+        let other = match input.side {
+            crate::kinematics::Side::Right => Joint::LShoulder,
+            crate::kinematics::Side::Left => Joint::RShoulder,
+        };
+        let line = input.torso.is_some();
+        torso_noise::TorsoNoise {
+            other_shoulder: noise(other, false),
+            neck: noise(Joint::Neck, line),
+            mid_hip: noise(Joint::MidHip, line),
+        }
+    }
+
     /// The rays placement (computed now if it was not yet), when the fit cannot run; the next
     /// frame starts afresh.
     fn fallback(
@@ -415,9 +444,19 @@ impl ArmEstimator for DenseEstimator {
                 samples: k.samples,
             };
         }
-        let covariance = solution
-            .covariance
-            .map(|c| std::array::from_fn(|a| std::array::from_fn(|b| c[(Q + a, Q + b)])));
+        // The fit's own covariance, plus what the torso points' noise adds through B.
+        let torso_cov = torso_noise::angle_covariance(
+            &TorsoAnchor {
+                points: input.skeleton.body_points(),
+                side: input.side,
+                up: input.up,
+            },
+            &[p[SHOULDER], p[ELBOW], p[WRIST]],
+            &self.torso_noise(input),
+        );
+        let covariance = solution.covariance.map(|c| {
+            std::array::from_fn(|a| std::array::from_fn(|b| c[(Q + a, Q + b)] + torso_cov[a][b]))
+        });
         let capsules = shape.capsules();
         let cloud = super::ArmCloud {
             points: points

@@ -1,6 +1,16 @@
 //! Levenberg–Marquardt over the energy's terms (the `levenberg-marquardt` crate, MINPACK's
 //! trust-region algorithm) and the covariance of the solution.
 //!
+//! The terms' standard deviations are tolerances for how far a real arm departs from capsules
+//! (1.5 cm for the surface), not the sensor's noise, so `(JᵀJ)⁻¹` alone is the covariance of a
+//! sensor as bad as those tolerances. The covariance is therefore scaled by the a-posteriori
+//! variance factor `s² = Σ rᵢ² / (m − n)` over the residuals that constrain the fit (rows not
+//! all zero: a free-space sample the model keeps clear of, or a point the torso took, carries
+//! no information): a frame whose points scatter less than the tolerances say gets a smaller
+//! σ, one the model explains badly a larger one. On rendered captures with RealSense-like
+//! noise `s²` is 0.13–0.37, and without it the logged σ of r and l were 1.5–2.5 times their
+//! spread over repeated noise draws (`tests/sigma.rs` holds them to that spread).
+//!
 //! The crate is built on nalgebra 0.34, the project on 0.35: the residuals and the Jacobian are
 //! assembled here in plain arrays and copied into the solver's types, and nothing of 0.34
 //! leaves this file.
@@ -42,9 +52,12 @@ pub struct Solution {
     pub cost: f64,
     /// Each term's share of the cost.
     pub term_costs: Vec<(&'static str, f64)>,
-    /// `(JᵀJ)⁻¹` of the normalised residuals: the parameters' covariance (Gauss–Newton), when
-    /// the fit constrains every parameter.
+    /// `s²·(JᵀJ)⁻¹` of the normalised residuals: the parameters' covariance (Gauss–Newton,
+    /// scaled by the variance factor), when the fit constrains every parameter.
     pub covariance: Option<SMatrix<f64, NP, NP>>,
+    /// The a-posteriori variance factor `s²` (see the module docs), when the fit had more
+    /// informative residuals than parameters.
+    pub variance_factor: Option<f64>,
     /// Residual evaluations the solver used.
     pub evaluations: usize,
 }
@@ -144,22 +157,37 @@ pub fn solve(
         term_costs.push((t.name(), r.cost_from(start) - r.cost_from(end)));
         start = end;
     }
-    let mut jtj = SMatrix::<f64, NP, NP>::zeros();
-    for row in &r.rows {
-        for i in 0..NP {
-            for j in 0..NP {
-                jtj[(i, j)] += row[i] * row[j];
-            }
-        }
-    }
+    let (covariance, variance_factor) = covariance(&r);
     Some(Solution {
         x,
         pose,
         cost: r.cost_from(0),
         term_costs,
-        covariance: jtj
-            .try_inverse()
-            .filter(|c| c.iter().all(|v| v.is_finite())),
+        covariance,
+        variance_factor,
         evaluations: report.number_of_evaluations,
     })
+}
+
+/// The parameters' covariance `s²·(JᵀJ)⁻¹` from the residuals `r` at the solution, and the
+/// variance factor `s²` (see the module docs). Rows that are all zero carry no information
+/// and do not count; with no redundancy the residuals say nothing about the noise, and there
+/// is no covariance.
+fn covariance(r: &Residuals) -> (Option<SMatrix<f64, NP, NP>>, Option<f64>) {
+    let mut jtj = SMatrix::<f64, NP, NP>::zeros();
+    let (mut squares, mut informative) = (0.0, 0usize);
+    for (v, row) in r.values.iter().zip(&r.rows) {
+        if row.iter().all(|d| *d == 0.0) {
+            continue;
+        }
+        squares += v * v;
+        informative += 1;
+        let row = SMatrix::<f64, 1, NP>::from_row_slice(row);
+        jtj += row.transpose() * row;
+    }
+    let factor = (informative > NP).then(|| squares / (informative - NP) as f64);
+    let covariance = factor
+        .and_then(|f| jtj.try_inverse().map(|c| c * f))
+        .filter(|c| c.iter().all(|v| v.is_finite()));
+    (covariance, factor)
 }

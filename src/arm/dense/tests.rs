@@ -445,19 +445,32 @@ fn lengths_limits_temporal_and_shoulder_terms_pull_to_their_targets() {
     );
 }
 
+/// The covariance is scaled by the residuals' variance factor: it follows how far the points
+/// actually scatter about the model, not the surface term's assumed tolerance.
 #[test]
-fn the_covariance_shrinks_with_tighter_noise() {
-    let data = render(&truth());
-    let mut surface = surface_of(&data);
+fn the_covariance_follows_the_points_scatter_not_the_assumed_sigma() {
+    use crate::synth::noise::Rng;
+    let clean = render(&truth());
     let lengths = true_lengths(0.01);
-    let var = |s: &Surface| {
-        let sol = solve_from(&[s, &lengths], &truth());
+    let var = |noise_m: f64, sigma_m: f64| {
+        let mut surface = surface_of(&clean);
+        let mut rng = Rng::new(3);
+        for p in surface.points.iter_mut() {
+            *p += Vector3::new(rng.normal(), rng.normal(), rng.normal()) * noise_m;
+        }
+        surface.sigma_m = sigma_m;
+        surface.kernel = 100.0; // Gaussian noise: no outliers to discount
+        let sol = solve_from(&[&surface, &lengths], &truth());
         sol.covariance.unwrap()[(Q + 1, Q + 1)]
     };
-    let loose = var(&surface);
-    surface.sigma_m /= 2.0;
-    let tight = var(&surface);
-    assert!(tight < 0.5 * loose, "{tight} vs {loose}");
+    let (base, noisier, tighter) = (var(0.004, 0.015), var(0.008, 0.015), var(0.004, 0.0075));
+    // Twice the scatter: four times the variance (the lengths' prior takes a little).
+    assert!(
+        (3.0..5.0).contains(&(noisier / base)),
+        "{noisier} vs {base}"
+    );
+    // Half the assumed σ, same points: the same variance.
+    assert!((tighter / base - 1.0).abs() < 0.25, "{tighter} vs {base}");
 }
 
 /// The fit's covariance, carried to r and l (`assess::uncertainty`), against the spread of r
