@@ -314,28 +314,58 @@ impl DenseEstimator {
 
 impl DenseEstimator {
     /// How noisy the torso points that B is built from are, this frame: each measured one's
-    /// pixel jitter and depth window; the neck and mid-hip on the fitted torso surface (when
-    /// there is one) have no depth noise of their own.
+    /// pixel jitter as its lifting turns it into 3-D, and its depth window's stereo noise; the
+    /// neck and mid-hip on the torso's line behind its fitted surface (when there is one) have
+    /// no depth noise of their own.
     fn torso_noise(&self, input: &ArmInput) -> torso_noise::TorsoNoise {
         use crate::pose::Joint;
-        let camera = &input.depth.intrinsics;
-        let noise = |joint: Joint, on_surface: bool| {
-            let k = input.skeleton[joint];
-            let z = k.position?[2];
-            (k.source == DepthSource::Measured).then(|| {
-                let samples = if on_surface { 0 } else { k.samples as usize };
-                torso_noise::TorsoPointNoise::of(camera, z, samples)
+        let view = input.depth;
+        // The lifting again at a shifted pixel: the window's depth behind it, or the torso's
+        // line behind its fitted surface.
+        let from_window = |px: [f64; 2]| {
+            super::depth::depth_at(&view.aligned, px[0], px[1], &view.window)
+                .map(|(d, _)| Vector3::from(view.deproject(px, d)))
+        };
+        let noise = |joint: Joint| {
+            let (k, p) = (&input.body[joint], input.skeleton[joint]);
+            let point = Vector3::from(p.position?);
+            if !k.is_present() || p.source != DepthSource::Measured {
+                return None;
+            }
+            let px = [k.x as f64, k.y as f64];
+            let on_line = matches!(joint, Joint::Neck | Joint::MidHip);
+            Some(match (on_line, input.torso) {
+                (true, Some(t)) => {
+                    let line = |px: [f64; 2]| {
+                        let ray = view.ray(px);
+                        t.intersect(&ray)
+                            .map(|f| f + ray * super::torso::LINE_DEPTH_M)
+                    };
+                    torso_noise::TorsoPointNoise::from_lifting(
+                        &view.intrinsics,
+                        px,
+                        &point,
+                        0,
+                        line,
+                    )
+                }
+                _ => torso_noise::TorsoPointNoise::from_lifting(
+                    &view.intrinsics,
+                    px,
+                    &point,
+                    p.samples as usize,
+                    from_window,
+                ),
             })
         };
         let other = match input.side {
             crate::kinematics::Side::Right => Joint::LShoulder,
             crate::kinematics::Side::Left => Joint::RShoulder,
         };
-        let line = input.torso.is_some();
         torso_noise::TorsoNoise {
-            other_shoulder: noise(other, false),
-            neck: noise(Joint::Neck, line),
-            mid_hip: noise(Joint::MidHip, line),
+            other_shoulder: noise(other),
+            neck: noise(Joint::Neck),
+            mid_hip: noise(Joint::MidHip),
         }
     }
 

@@ -9,13 +9,15 @@
 //!
 //! So `Σ_q` gains `G·Σ_t·Gᵀ`, with `G = ∂q/∂t` at the fitted joints: central differences
 //! through the same frame and angle code the assessment uses ([`TorsoAnchor::params_of`]).
-//! `Σ_t` is each point's noise, independent between points:
-//! * across its viewing ray, a 2-D pose model's frame-to-frame jitter,
-//!   [`KEYPOINT_JITTER_SHARE`] of the image height, at the point's depth;
-//! * along it, for a point lifted from its own depth window (the other shoulder), the stereo
-//!   depth noise `σ_z = z²·s/(f·b)` of the window's median. The neck and the mid-hip lie on
-//!   the torso's surface fitted to hundreds of pixels ([`crate::arm::torso`]), whose depth
-//!   noise is negligible against their pixels' jitter.
+//! `Σ_t` is each point's noise, independent between points, as three independent one-σ
+//! displacements:
+//! * its pixel jitters by a 2-D pose model's frame-to-frame spread ([`KEYPOINT_JITTER_SHARE`]
+//!   of the image height) along u and along v, and each shift moves the point as the lifting
+//!   moves it — measured by lifting the point again one σ to either side: on the sloping edge
+//!   of a shoulder a pixel's shift changes the depth read there by more than the shift itself;
+//! * its depth has the stereo noise `σ_z = z²·s/(f·b)` of its depth window's median, along the
+//!   ray (the other shoulder). The neck and the mid-hip lie on the torso's surface fitted to
+//!   hundreds of pixels ([`crate::arm::torso`]), whose own depth noise is negligible.
 
 use nalgebra::Vector3;
 
@@ -41,27 +43,48 @@ const MAX_STEP_CHANGE_RAD: f64 = 0.2;
 /// One torso point and how noisy it is.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TorsoPointNoise {
-    /// Across its viewing ray (m, each of two axes).
-    pub across_m: f64,
-    /// Along it (m).
-    pub along_m: f64,
+    /// Independent one-σ displacements of the point (m, camera frame).
+    pub axes: [Vector3<f64>; 3],
 }
 
 impl TorsoPointNoise {
-    /// A point at `z` (m) whose pixel jitters like a pose model's keypoint in `camera`, and
-    /// whose depth is the median of `depth_samples` stereo pixels (0: depth from a fitted
-    /// surface, no noise of its own along the ray).
-    pub fn of(camera: &Intrinsics, z: f64, depth_samples: usize) -> Self {
+    /// The noise of a point lifted at colour pixel `pixel` by `lift` (pixel → point; `None`
+    /// where it cannot), seen by `camera`: its pixel's jitter as `lift` turns it into 3-D
+    /// (a constant-depth shift where a shifted pixel cannot be lifted), and `depth_samples`
+    /// stereo pixels' median along its ray (0: no depth noise of its own).
+    pub fn from_lifting(
+        camera: &Intrinsics,
+        pixel: [f64; 2],
+        point: &Vector3<f64>,
+        depth_samples: usize,
+        lift: impl Fn([f64; 2]) -> Option<Vector3<f64>>,
+    ) -> Self {
         let f = camera.fy as f64;
-        let across_m = KEYPOINT_JITTER_SHARE * camera.height as f64 * z / f;
-        let along_m = match depth_samples {
+        let jitter_px = KEYPOINT_JITTER_SHARE * camera.height as f64;
+        // The pinhole's shift of a point at constant depth, for one σ of pixel jitter.
+        let flat = jitter_px * point.z / f;
+        let shifted = |axis: usize| {
+            let step = |sign: f64| {
+                let mut px = pixel;
+                px[axis] += sign * jitter_px;
+                lift(px)
+            };
+            match (step(1.0), step(-1.0)) {
+                (Some(hi), Some(lo)) => (hi - lo) / 2.0,
+                _ => [Vector3::x(), Vector3::y()][axis] * flat,
+            }
+        };
+        let ray = point.try_normalize(1e-9).unwrap_or(Vector3::z());
+        let along = match depth_samples {
             0 => 0.0,
             n => {
-                z * z * STEREO_SUBPIXEL_PX / (f * STEREO_BASELINE_M) * MEDIAN_EFFICIENCY
+                point.z * point.z * STEREO_SUBPIXEL_PX / (f * STEREO_BASELINE_M) * MEDIAN_EFFICIENCY
                     / (n as f64).sqrt()
             }
         };
-        TorsoPointNoise { across_m, along_m }
+        TorsoPointNoise {
+            axes: [shifted(0), shifted(1), ray * along],
+        }
     }
 }
 
@@ -107,26 +130,14 @@ pub fn angle_covariance(
         let (Some(n), Some(p)) = (point_noise, *slot(&mut points)) else {
             continue;
         };
-        let Some(ray) = p.try_normalize(1e-9) else {
-            continue;
-        };
-        let across = ray
-            .cross(&Vector3::y())
-            .try_normalize(1e-9)
-            .unwrap_or(Vector3::x());
-        let across2 = ray.cross(&across);
-        for (axis, sigma) in [
-            (across, n.across_m),
-            (across2, n.across_m),
-            (ray, n.along_m),
-        ] {
-            if sigma <= 0.0 {
+        for axis in n.axes {
+            if axis.norm() <= 0.0 {
                 continue;
             }
             // One standard deviation each way: the column is already in units of σ.
             let moved = |sign: f64| {
                 let mut a = *anchor;
-                *slot(&mut a.points) = Some(p + axis * (sign * sigma));
+                *slot(&mut a.points) = Some(p + axis * sign);
                 angles(&a)
             };
             let (Some(hi), Some(lo)) = (moved(1.0), moved(-1.0)) else {
@@ -219,14 +230,27 @@ mod tests {
     }
 
     #[test]
-    fn the_noise_of_a_point_follows_its_pixel_jitter_and_the_stereo_model() {
-        let n = TorsoPointNoise::of(&camera(), 2.0, 0);
-        // 0.4 % of 480 px = 1.92 px at f = 600 px and 2 m: 6.4 mm.
-        assert!((n.across_m - 0.0064).abs() < 1e-9, "{}", n.across_m);
-        assert_eq!(n.along_m, 0.0);
+    fn a_points_noise_follows_its_pixel_jitter_through_the_lifting_and_the_stereo_model() {
+        let cam = camera();
+        // A surface sloping away to the right: z = 2 + 0.5·x (m).
+        let lift = |px: [f64; 2]| {
+            let (x, y) = ((px[0] - 320.0) / 600.0, (px[1] - 240.0) / 600.0);
+            let z = 2.0 / (1.0 - 0.5 * x);
+            Some(Vector3::new(x * z, y * z, z))
+        };
+        let p = lift([320.0, 240.0]).unwrap();
+        let n = TorsoPointNoise::from_lifting(&cam, [320.0, 240.0], &p, 25, lift);
+        // 0.4 % of 480 px = 1.92 px at f = 600 px and 2 m: 6.4 mm across, and along u the
+        // slope adds half of it in depth.
+        assert!((n.axes[0].x - 0.0064).abs() < 1e-4, "{:?}", n.axes[0]);
+        assert!((n.axes[0].z - 0.0032).abs() < 1e-4, "{:?}", n.axes[0]);
+        assert!((n.axes[1].y - 0.0064).abs() < 1e-4 && n.axes[1].z.abs() < 1e-9);
         // 4·0.08/(600·0.05) = 10.7 mm per pixel; the median of 25 pixels: 2.7 mm.
-        let n = TorsoPointNoise::of(&camera(), 2.0, 25);
-        assert!((n.along_m - 4.0 * 0.08 / 30.0 * 1.2533 / 5.0).abs() < 1e-9);
+        assert!((n.axes[2].z - 4.0 * 0.08 / 30.0 * 1.2533 / 5.0).abs() < 1e-9);
+        // Where the shifted pixels cannot be lifted: the shift at constant depth.
+        let n = TorsoPointNoise::from_lifting(&cam, [320.0, 240.0], &p, 0, |_| None);
+        assert!((n.axes[0] - Vector3::new(0.0064, 0.0, 0.0)).norm() < 1e-9);
+        assert_eq!(n.axes[2], Vector3::zeros());
     }
 
     /// Against the spread of the angles over random draws of the torso points' noise
@@ -234,17 +258,18 @@ mod tests {
     #[test]
     fn the_added_covariance_matches_the_spread_over_noise_draws() {
         let (anchor, joints) = subject();
-        let point = TorsoPointNoise {
-            across_m: 0.006,
-            along_m: 0.01,
+        // Each point moved 6 mm sideways and up, the shoulders also 10 mm in depth.
+        let point = |along: f64| TorsoPointNoise {
+            axes: [
+                Vector3::new(0.006, 0.0, 0.0),
+                Vector3::new(0.0, 0.006, 0.0),
+                Vector3::new(0.0, 0.0, along),
+            ],
         };
         let noise = TorsoNoise {
-            other_shoulder: Some(point),
-            neck: Some(point),
-            mid_hip: Some(TorsoPointNoise {
-                across_m: 0.006,
-                along_m: 0.0,
-            }),
+            other_shoulder: Some(point(0.01)),
+            neck: Some(point(0.01)),
+            mid_hip: Some(point(0.0)),
         };
         let cov = angle_covariance(&anchor, &joints, &noise);
         let mut rng = crate::synth::noise::Rng::new(5);
@@ -254,19 +279,8 @@ mod tests {
         for _ in 0..draws {
             let mut dt = [Vector3::zeros(); 3];
             for (k, d) in dt.iter_mut().enumerate() {
-                let p = [
-                    anchor.points.l_shoulder,
-                    anchor.points.neck,
-                    anchor.points.mid_hip,
-                ][k]
-                    .unwrap();
-                let ray = p.normalize();
-                let a1 = ray.cross(&Vector3::y()).normalize();
-                let a2 = ray.cross(&a1);
                 let n = [noise.other_shoulder, noise.neck, noise.mid_hip][k].unwrap();
-                *d = a1 * (rng.normal() * n.across_m)
-                    + a2 * (rng.normal() * n.across_m)
-                    + ray * (rng.normal() * n.along_m);
+                *d = n.axes.iter().map(|a| a * rng.normal()).sum();
             }
             let q = angles_with(&anchor, &joints, &dt);
             for i in 0..4 {
@@ -307,8 +321,7 @@ mod tests {
         a.points.l_shoulder = None;
         let noise = TorsoNoise {
             other_shoulder: Some(TorsoPointNoise {
-                across_m: 0.01,
-                along_m: 0.01,
+                axes: [Vector3::new(0.01, 0.01, 0.01); 3],
             }),
             ..Default::default()
         };
