@@ -15,6 +15,7 @@
 //!   algebra (quaternion → matrix, inverse, composition) used to derive stream-to-stream
 //!   extrinsics from a recording's `tf` topics.
 //! * [`projection`]: project / deproject / transform for every distortion model.
+//! * [`stereo`]: the stereo depth noise model of D4xx cameras.
 //! * [`align`]: depth → colour alignment of a whole frame (like `rs2::align` to colour, in the
 //!   generic and in both x86 SDK flavours) and a per-pixel lookup that returns exactly what the
 //!   aligned frame would hold at one colour pixel without aligning the whole frame.
@@ -25,6 +26,7 @@
 pub mod align;
 pub mod intrinsics;
 pub mod projection;
+pub mod stereo;
 
 pub use align::{align_depth_to_color, AlignContext, AlignMethod, AlignOnDemand, PixelRect};
 pub use intrinsics::{DistortionModel, Extrinsics, Intrinsics};

@@ -145,19 +145,9 @@ impl PoseModel for NoisyTruthPose {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::DistortionModel;
 
     fn intr() -> Intrinsics {
-        Intrinsics {
-            width: 640,
-            height: 480,
-            fx: 600.0,
-            fy: 600.0,
-            ppx: 320.0,
-            ppy: 240.0,
-            model: DistortionModel::None,
-            coeffs: [0.0; 5],
-        }
+        Intrinsics::pinhole(640, 480, 600.0)
     }
 
     #[test]

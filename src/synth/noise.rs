@@ -16,6 +16,8 @@
 
 use serde::Serialize;
 
+use crate::camera::stereo;
+
 /// SplitMix64: tiny, fast, and good enough for image noise.
 #[derive(Debug, Clone)]
 pub struct Rng(u64);
@@ -93,8 +95,8 @@ impl Degradations {
     /// Values typical of a D435 indoors.
     pub fn realsense() -> Self {
         Degradations {
-            disparity_subpixel: 0.08,
-            baseline_m: 0.05,
+            disparity_subpixel: stereo::D4XX_SUBPIXEL_PX,
+            baseline_m: stereo::D4XX_BASELINE_M,
             edge_dropout: 0.5,
             occlusion_shadow: true,
             holes_per_frame: 3.0,
@@ -150,7 +152,7 @@ pub fn degrade_depth(z: &mut [f32], width: usize, fx: f64, d: &Degradations, see
             for v in out.iter_mut() {
                 if *v > 0.0 {
                     let zz = f64::from(*v);
-                    let sigma = zz * zz * d.disparity_subpixel / fb;
+                    let sigma = stereo::depth_sigma_m(zz, fx, d.disparity_subpixel, d.baseline_m);
                     *v = (zz + sigma * rng.normal_fast()).max(0.0) as f32;
                 }
             }

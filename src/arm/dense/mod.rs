@@ -200,11 +200,7 @@ impl DenseEstimator {
         let o = &self.options;
         let j = input.joints;
         let lifted_shoulder = input.skeleton[j.shoulder].vector()?;
-        let anchor = TorsoAnchor {
-            points: input.skeleton.body_points(),
-            side: input.side,
-            up: input.up,
-        };
+        let anchor = TorsoAnchor::of(input);
         // Around the shoulder the deltoid continues the chest's surface: those points are the
         // arm's depth there (the chest beside and above was dropped in `points`), not the torso's.
         let own = SHOULDER_OWN_RADII * shape.upper_radius.0;
@@ -326,44 +322,36 @@ impl DenseEstimator {
             super::depth::depth_at(&view.aligned, px[0], px[1], &view.window)
                 .map(|(d, _)| Vector3::from(view.deproject(px, d)))
         };
+        let line = |px: [f64; 2]| {
+            let ray = view.ray(px);
+            input
+                .torso?
+                .intersect(&ray)
+                .map(|f| f + ray * super::torso::LINE_DEPTH_M)
+        };
         let noise = |joint: Joint| {
             let (k, p) = (&input.body[joint], input.skeleton[joint]);
             let point = Vector3::from(p.position?);
             if !k.is_present() || p.source != DepthSource::Measured {
                 return None;
             }
-            let px = [k.x as f64, k.y as f64];
-            let on_line = matches!(joint, Joint::Neck | Joint::MidHip);
-            Some(match (on_line, input.torso) {
-                (true, Some(t)) => {
-                    let line = |px: [f64; 2]| {
-                        let ray = view.ray(px);
-                        t.intersect(&ray)
-                            .map(|f| f + ray * super::torso::LINE_DEPTH_M)
-                    };
-                    torso_noise::TorsoPointNoise::from_lifting(
-                        &view.intrinsics,
-                        px,
-                        &point,
-                        0,
-                        line,
-                    )
-                }
-                _ => torso_noise::TorsoPointNoise::from_lifting(
-                    &view.intrinsics,
-                    px,
-                    &point,
-                    p.samples as usize,
-                    from_window,
-                ),
-            })
-        };
-        let other = match input.side {
-            crate::kinematics::Side::Right => Joint::LShoulder,
-            crate::kinematics::Side::Left => Joint::RShoulder,
+            let on_line = matches!(joint, Joint::Neck | Joint::MidHip) && input.torso.is_some();
+            let lift: &dyn Fn([f64; 2]) -> Option<Vector3<f64>> = match on_line {
+                true => &line,
+                false => &from_window,
+            };
+            // On the torso's line the depth has no noise of its own.
+            let samples = if on_line { 0 } else { p.samples as usize };
+            Some(torso_noise::TorsoPointNoise::from_lifting(
+                &view.intrinsics,
+                [k.x as f64, k.y as f64],
+                &point,
+                samples,
+                lift,
+            ))
         };
         torso_noise::TorsoNoise {
-            other_shoulder: noise(other),
+            other_shoulder: noise(super::ArmJoints::of(input.side.other()).shoulder),
             neck: noise(Joint::Neck),
             mid_hip: noise(Joint::MidHip),
         }
@@ -436,10 +424,7 @@ impl ArmEstimator for DenseEstimator {
         // One shape for the whole frame: the one the fit uses labels its points and judges
         // what it hides (the silhouette learns from this frame only afterwards).
         let shape = self.shape(input);
-        let other = match input.side {
-            crate::kinematics::Side::Right => crate::pose::Joint::LShoulder,
-            crate::kinematics::Side::Left => crate::pose::Joint::RShoulder,
-        };
+        let other = super::ArmJoints::of(input.side.other()).shoulder;
         let points = points::fit_points(
             &arm.points,
             &guide[0],
@@ -476,11 +461,7 @@ impl ArmEstimator for DenseEstimator {
         }
         // The fit's own covariance, plus what the torso points' noise adds through B.
         let torso_cov = torso_noise::angle_covariance(
-            &TorsoAnchor {
-                points: input.skeleton.body_points(),
-                side: input.side,
-                up: input.up,
-            },
+            &TorsoAnchor::of(input),
             &[p[SHOULDER], p[ELBOW], p[WRIST]],
             &self.torso_noise(input),
         );

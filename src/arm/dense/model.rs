@@ -57,6 +57,15 @@ pub struct TorsoAnchor {
 }
 
 impl TorsoAnchor {
+    /// The frame's torso points, as lifted, for `input`'s arm.
+    pub fn of(input: &crate::arm::ArmInput) -> Self {
+        TorsoAnchor {
+            points: input.skeleton.body_points(),
+            side: input.side,
+            up: input.up,
+        }
+    }
+
     /// B with the fitted arm's shoulder at `shoulder`.
     pub fn frame(&self, shoulder: &Vector3<f64>) -> Option<TorsoFrame> {
         let mut p = self.points;

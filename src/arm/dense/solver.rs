@@ -55,9 +55,6 @@ pub struct Solution {
     /// `s²·(JᵀJ)⁻¹` of the normalised residuals: the parameters' covariance (Gauss–Newton,
     /// scaled by the variance factor), when the fit constrains every parameter.
     pub covariance: Option<SMatrix<f64, NP, NP>>,
-    /// The a-posteriori variance factor `s²` (see the module docs), when the fit had more
-    /// informative residuals than parameters.
-    pub variance_factor: Option<f64>,
     /// Residual evaluations the solver used.
     pub evaluations: usize,
 }
@@ -157,23 +154,22 @@ pub fn solve(
         term_costs.push((t.name(), r.cost_from(start) - r.cost_from(end)));
         start = end;
     }
-    let (covariance, variance_factor) = covariance(&r);
+    let covariance = covariance(&r);
     Some(Solution {
         x,
         pose,
         cost: r.cost_from(0),
         term_costs,
         covariance,
-        variance_factor,
         evaluations: report.number_of_evaluations,
     })
 }
 
-/// The parameters' covariance `s²·(JᵀJ)⁻¹` from the residuals `r` at the solution, and the
-/// variance factor `s²` (see the module docs). Rows that are all zero carry no information
-/// and do not count; with no redundancy the residuals say nothing about the noise, and there
-/// is no covariance.
-fn covariance(r: &Residuals) -> (Option<SMatrix<f64, NP, NP>>, Option<f64>) {
+/// The parameters' covariance `s²·(JᵀJ)⁻¹` from the residuals `r` at the solution, with the
+/// variance factor `s²` of the module docs. Rows that are all zero carry no information and
+/// do not count; with no redundancy the residuals say nothing about the noise, and there is
+/// no covariance.
+fn covariance(r: &Residuals) -> Option<SMatrix<f64, NP, NP>> {
     let mut jtj = SMatrix::<f64, NP, NP>::zeros();
     let (mut squares, mut informative) = (0.0, 0usize);
     for (v, row) in r.values.iter().zip(&r.rows) {
@@ -185,9 +181,8 @@ fn covariance(r: &Residuals) -> (Option<SMatrix<f64, NP, NP>>, Option<f64>) {
         let row = SMatrix::<f64, 1, NP>::from_row_slice(row);
         jtj += row.transpose() * row;
     }
-    let factor = (informative > NP).then(|| squares / (informative - NP) as f64);
-    let covariance = factor
-        .and_then(|f| jtj.try_inverse().map(|c| c * f))
-        .filter(|c| c.iter().all(|v| v.is_finite()));
-    (covariance, factor)
+    let factor = (informative > NP).then(|| squares / (informative - NP) as f64)?;
+    jtj.try_inverse()
+        .map(|c| c * factor)
+        .filter(|c| c.iter().all(|v| v.is_finite()))
 }

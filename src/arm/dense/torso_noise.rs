@@ -15,25 +15,20 @@
 //!   of the image height) along u and along v, and each shift moves the point as the lifting
 //!   moves it — measured by lifting the point again one σ to either side: on the sloping edge
 //!   of a shoulder a pixel's shift changes the depth read there by more than the shift itself;
-//! * its depth has the stereo noise `σ_z = z²·s/(f·b)` of its depth window's median, along the
-//!   ray (the other shoulder). The neck and the mid-hip lie on the torso's surface fitted to
+//! * its depth has the stereo noise ([`crate::camera::stereo`], D4xx values) of its depth
+//!   window's median, along the ray (the other shoulder). The neck and the mid-hip lie on the torso's surface fitted to
 //!   hundreds of pixels ([`crate::arm::torso`]), whose own depth noise is negligible.
 
 use nalgebra::Vector3;
 
 use super::model::{TorsoAnchor, Q};
-use crate::camera::Intrinsics;
+use crate::camera::{stereo, Intrinsics};
 use crate::kinematics::{BodyPoints, Side};
 
 /// A pose model's frame-to-frame jitter of a torso keypoint, as a share of the image height
 /// (one standard deviation per image axis): about 2 px at 480 px, the spread of BlazePose's
 /// and OpenPose's keypoints on a still subject.
 pub const KEYPOINT_JITTER_SHARE: f64 = 0.004;
-/// Stereo matching's subpixel disparity error (px), D4xx cameras' typical RMS (Intel's depth
-/// RMS error model `z²·s/(f·b)`).
-pub const STEREO_SUBPIXEL_PX: f64 = 0.08;
-/// Stereo baseline (m) of the D415/D435 class.
-pub const STEREO_BASELINE_M: f64 = 0.05;
 /// Median of n samples: its standard deviation over one sample's, for large n (√(π/2)/√n).
 const MEDIAN_EFFICIENCY: f64 = 1.2533;
 /// A finite-difference step that moves an angle by more than this (rad) crossed an
@@ -78,7 +73,12 @@ impl TorsoPointNoise {
         let along = match depth_samples {
             0 => 0.0,
             n => {
-                point.z * point.z * STEREO_SUBPIXEL_PX / (f * STEREO_BASELINE_M) * MEDIAN_EFFICIENCY
+                stereo::depth_sigma_m(
+                    point.z,
+                    f,
+                    stereo::D4XX_SUBPIXEL_PX,
+                    stereo::D4XX_BASELINE_M,
+                ) * MEDIAN_EFFICIENCY
                     / (n as f64).sqrt()
             }
         };
@@ -162,20 +162,10 @@ pub fn angle_covariance(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::DistortionModel;
     use crate::kinematics::{ArmAngles, TorsoFrame};
 
     fn camera() -> Intrinsics {
-        Intrinsics {
-            width: 640,
-            height: 480,
-            fx: 600.0,
-            fy: 600.0,
-            ppx: 320.0,
-            ppy: 240.0,
-            model: DistortionModel::None,
-            coeffs: [0.0; 5],
-        }
+        Intrinsics::pinhole(640, 480, 600.0)
     }
 
     /// A subject 2 m in front of the camera, facing it, right arm abducted 30°, flexed 20°,
