@@ -162,12 +162,16 @@ fn percentile(v: &mut [f64], p: f64) -> f64 {
 /// share of the error. Also the signed
 /// median error of each keypoint along its viewing ray (+ = placed too far from the camera).
 fn error_budget(per_frame: &BTreeMap<u64, serde_json::Value>, gt: &serde_json::Value) {
-    let r = &gt["torso"]["R_color_B"];
-    if !r.is_array() {
-        println!("error budget: the ground truth has no torso frame (R_color_B)");
+    // The mannequin captures give the torso frame; a synth capture's upright subject has B
+    // equal to its world axes, so B's axes in colour are the rows of its camera-to-world `r_wc`.
+    let r_cb = if let Some(r) = gt["torso"]["R_color_B"].as_array() {
+        Matrix3::from_fn(|i, j| r[i][j].as_f64().unwrap_or(f64::NAN))
+    } else if let Some(r) = gt["camera"]["r_wc"].as_array() {
+        Matrix3::from_fn(|i, j| r[j][i].as_f64().unwrap_or(f64::NAN))
+    } else {
+        println!("error budget: the ground truth has no torso frame (R_color_B or r_wc)");
         return;
-    }
-    let r_cb = Matrix3::from_fn(|i, j| r[i][j].as_f64().unwrap());
+    };
     let vec3 = |v: &serde_json::Value| -> Option<Vector3<f64>> {
         let a = v.as_array()?;
         Some(Vector3::new(a[0].as_f64()?, a[1].as_f64()?, a[2].as_f64()?))

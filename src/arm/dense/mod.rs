@@ -14,7 +14,7 @@
 //!    the width of the arm's silhouette once the session has measured it;
 //! 3. [`model`] maps the parameters (shoulder centre, q1…q4, lengths, hand) to the joints;
 //! 4. [`energy`] holds the terms — surface, free space, keypoints, lengths, limits, temporal,
-//!    shoulder — each its own file;
+//!    shoulder, symmetry — each its own file;
 //! 5. [`solver`] minimises them with Levenberg–Marquardt: from the previous frame's solution
 //!    while tracking, and — every 10th frame or without a previous frame —
 //!    also from the rays estimator's placement and from the lifted keypoints (the lowest cost
@@ -46,8 +46,8 @@ use tracing::debug;
 
 use self::calibrate::WidthCalibration;
 use self::energy::{
-    DistanceMap, FreeSpace, KeypointTarget, Keypoints, Lengths, Limits, ShoulderAnchor, Surface,
-    Temporal, Term,
+    covered, DistanceMap, FreeSpace, KeypointTarget, Keypoints, Lengths, Limits, ShoulderAnchor,
+    ShoulderSymmetry, Surface, Temporal, Term,
 };
 use self::model::{ArmPose, Params, TorsoAnchor, ELBOW, FORE, Q, SHOULDER, UPPER, WRIST};
 use self::shape::ArmShape;
@@ -96,8 +96,13 @@ pub struct DenseOptions {
     pub temporal_sigma_m: f64,
     /// Shoulder: how far across its viewing ray from the centre behind its keypoint (m).
     pub shoulder_across_sigma_m: f64,
+    /// Shoulder: how far across its viewing ray when the arm hides the shoulder (m): the upper
+    /// arm pointing at the camera covers it, and its 2-D keypoint is a guess like any other.
+    pub hidden_shoulder_across_sigma_m: f64,
     /// Shoulder: how far along its viewing ray (m).
     pub shoulder_along_sigma_m: f64,
+    /// Symmetry: how far the two shoulders' heights along the torso's line differ (m).
+    pub symmetry_height_sigma_m: f64,
     /// Hand: standard deviation of its extent, as a share of the forearm.
     pub hand_sigma_share: f64,
     /// The solver's limits.
@@ -123,7 +128,9 @@ impl Default for DenseOptions {
             default_length_sigma_m: 0.03,
             temporal_sigma_m: 0.05,
             shoulder_across_sigma_m: 0.01,
+            hidden_shoulder_across_sigma_m: 0.04,
             shoulder_along_sigma_m: 0.05,
+            symmetry_height_sigma_m: 0.01,
             hand_sigma_share: 0.15,
             solver: SolverOptions::default(),
         }
@@ -259,6 +266,7 @@ impl DenseEstimator {
             across_sigma_m: o.shoulder_across_sigma_m,
             along_sigma_m: o.shoulder_along_sigma_m,
         };
+        let symmetry = self.symmetry(input);
         let temporal = self.previous.map(|p| Temporal {
             previous: p.joints,
             sigma_m: o.temporal_sigma_m,
@@ -286,9 +294,21 @@ impl DenseEstimator {
                     break; // the solution hides the same joints as its start
                 }
                 last = Some(weighted);
+                // Under an upper arm pointing at the camera the shoulder's keypoint is a guess:
+                // covered by more than the depth's noise, it is held no tighter than the others.
+                let shoulder = ShoulderAnchor {
+                    across_sigma_m: match covered(&pose, shape, SHOULDER, o.surface_sigma_m) {
+                        true => o.hidden_shoulder_across_sigma_m,
+                        false => o.shoulder_across_sigma_m,
+                    },
+                    ..shoulder
+                };
                 let mut terms: Vec<&dyn Term> =
                     vec![&surface, &free, &weighted, &lengths, &limits, &shoulder];
                 if let Some(t) = &temporal {
+                    terms.push(t);
+                }
+                if let Some(t) = &symmetry {
                     terms.push(t);
                 }
                 let Some(s) = solve(&terms, &anchor, shape, &x, &o.solver) else {
@@ -309,6 +329,28 @@ impl DenseEstimator {
 }
 
 impl DenseEstimator {
+    /// The symmetry term of this frame: when the other shoulder was measured (the torso's line
+    /// from the mid-hip to the neck, else the world up).
+    fn symmetry(&self, input: &ArmInput) -> Option<ShoulderSymmetry> {
+        use crate::pose::Joint;
+        let other = &input.skeleton[super::ArmJoints::of(input.side.other()).shoulder];
+        if other.source != DepthSource::Measured {
+            return None;
+        }
+        let line = match (
+            input.skeleton[Joint::Neck].vector(),
+            input.skeleton[Joint::MidHip].vector(),
+        ) {
+            (Some(n), Some(h)) if (n - h).norm() > 0.1 => (n - h).normalize(),
+            _ => input.up,
+        };
+        Some(ShoulderSymmetry {
+            other: other.vector()?,
+            up: line,
+            height_sigma_m: self.options.symmetry_height_sigma_m,
+        })
+    }
+
     /// How noisy the torso points that B is built from are, this frame: each measured one's
     /// pixel jitter as its lifting turns it into 3-D, and its depth window's stereo noise; the
     /// neck and mid-hip on the torso's line behind its fitted surface (when there is one) have

@@ -579,3 +579,119 @@ fn the_shoulder_sphere_from_the_breadth_keeps_the_shoulder_at_its_depth() {
         along(&without.x)
     );
 }
+
+/// Upper arm flexed 70° towards the camera, elbow bent 20° (config 1).
+fn reaching() -> Params {
+    let r = f64::to_radians;
+    [
+        -0.18,
+        -0.23,
+        1.6,
+        r(5.0),
+        r(70.0),
+        0.0,
+        r(20.0),
+        0.30,
+        0.25,
+        0.10,
+    ]
+}
+
+#[test]
+fn an_upper_arm_pointing_at_the_camera_covers_the_shoulder() {
+    let a = anchor();
+    let s = shape();
+    let pose = ArmPose::new(&a, &reaching(), false).unwrap();
+    assert!(pose.points[ELBOW].z < pose.points[SHOULDER].z - 0.2);
+    assert!(covered(&pose, &s, SHOULDER, 0.015));
+    // A forearm at the camera under a hanging upper arm leaves the shoulder in view.
+    let r = f64::to_radians;
+    let config2 = [-0.18, -0.23, 1.6, 0.0, 0.0, 0.0, r(90.0), 0.30, 0.25, 0.10];
+    let pose = ArmPose::new(&a, &config2, false).unwrap();
+    assert!(!covered(&pose, &s, SHOULDER, 0.015));
+}
+
+/// The symmetry term alone: its row against finite differences, and the shoulder brought to
+/// the other shoulder's height along the torso's line (and nothing else moved by it).
+#[test]
+fn symmetry_term_brings_the_shoulder_to_the_other_shoulders_height() {
+    let a = anchor();
+    let up = Vector3::new(0.0, -1.0, 0.0);
+    let other = a.points.l_shoulder.unwrap() + up * 0.02;
+    let symmetry = ShoulderSymmetry {
+        other,
+        up,
+        height_sigma_m: 0.01,
+    };
+    check_jacobian(&symmetry, &perturbed());
+    let prior = ArmPose::new(&a, &truth(), false).unwrap();
+    let loose = Temporal {
+        previous: [prior.points[0], prior.points[1], prior.points[2]],
+        sigma_m: 0.5,
+    };
+    let s = solve_from(&[&symmetry, &loose], &perturbed());
+    let height = (s.pose.points[SHOULDER] - other).dot(&up);
+    assert!(height.abs() < 1e-3, "height {height:+.4} m");
+}
+
+/// With the upper arm pointing at the camera, a shoulder keypoint 1.7 cm low and held to its
+/// ray slides the shoulder forward and down along the upper arm (the depth cannot say where
+/// along it the joint is). Held only as loosely as any covered keypoint, with the other
+/// shoulder's height, the fit puts it back.
+#[test]
+fn a_covered_shoulder_is_placed_by_the_other_shoulders_height_not_its_keypoint() {
+    let a = anchor();
+    let breadth = (a.points.r_shoulder.unwrap() - a.points.l_shoulder.unwrap()).norm();
+    let s = shape().with_shoulder_breadth(Some(breadth));
+    let x = reaching();
+    let data = render_shape(&x, &s);
+    let truth_s = a.points(&x).unwrap()[SHOULDER];
+    // On a body the shoulder's sphere continues into the chest and the trapezius, and the
+    // segmentation leaves those to the torso: the arm's points begin past the sphere.
+    let (_, points) = arm_pixels(&data);
+    let points: Vec<_> = points
+        .into_iter()
+        .filter(|p| (p - truth_s).norm() > s.shoulder_radius + 0.03)
+        .step_by(2)
+        .collect();
+    let surface = Surface::new(points, 0.01, 2.0, &[], 0.0);
+    let lengths = Lengths {
+        upper: (0.30, 0.025),
+        fore: (0.25, 0.025),
+        hand: (0.10, 0.02),
+    };
+    // The keypoint 1.7 cm low (image down is +y here), at the depth seen along its ray.
+    let low = truth_s + Vector3::new(0.0, 0.017, 0.0);
+    let anchor_at = |across: f64| ShoulderAnchor {
+        centre: low,
+        across_sigma_m: across,
+        along_sigma_m: 0.05,
+    };
+    let symmetry = ShoulderSymmetry {
+        other: a.points.l_shoulder.unwrap(),
+        up: Vector3::new(0.0, -1.0, 0.0),
+        height_sigma_m: 0.01,
+    };
+    let mut start = x;
+    start[Q + 1] -= 0.1;
+    let fit = |terms: &[&dyn Term]| solve(terms, &a, &s, &start, &SolverOptions::default());
+    let err = |sol: &super::solver::Solution| (sol.pose.points[SHOULDER] - truth_s).norm();
+    let tight = anchor_at(0.01);
+    let held = fit(&[&surface, &lengths, &tight]).unwrap();
+    let loose = anchor_at(0.04);
+    let placed = fit(&[&surface, &lengths, &loose, &symmetry]).unwrap();
+    let q1_error = |sol: &super::solver::Solution| (sol.x[Q] - x[Q]).abs().to_degrees();
+    // Measured: held 1.6 cm off with 7.3° of q1; placed 0.9 mm off with 0.4°.
+    assert!(
+        err(&held) > 0.01 && q1_error(&held) > 4.0,
+        "held: {:.3} m, q1 {:.1}° off (the slide this test is about did not happen)",
+        err(&held),
+        q1_error(&held)
+    );
+    assert!(
+        err(&placed) < 0.005 && q1_error(&placed) < 1.0,
+        "placed: {:.3} m, q1 {:.1}° off",
+        err(&placed),
+        q1_error(&placed)
+    );
+}

@@ -43,6 +43,12 @@ pub struct Keypoints {
 /// Whether model joint `k` (shoulder, elbow or wrist) is hidden by another part of the arm:
 /// the viewing ray to it enters a capsule clearly in front of the joint's own surface.
 pub fn hidden(pose: &ArmPose, shape: &ArmShape, k: usize) -> bool {
+    covered(pose, shape, k, HIDDEN_BY_M)
+}
+
+/// Whether the viewing ray to model joint `k` enters a capsule more than `margin_m` in front
+/// of the joint's own surface.
+pub fn covered(pose: &ArmPose, shape: &ArmShape, k: usize, margin_m: f64) -> bool {
     let p = pose.points[k];
     let range = p.norm();
     if range <= 0.0 {
@@ -57,7 +63,7 @@ pub fn hidden(pose: &ArmPose, shape: &ArmShape, k: usize) -> bool {
         .fold(0.0, f64::max);
     capsules.iter().any(|c| {
         ray_capsule(&ray, &pose.points[c.a], &pose.points[c.b], c.max_radius())
-            .is_some_and(|t| t < range - own - HIDDEN_BY_M)
+            .is_some_and(|t| t < range - own - margin_m)
     })
 }
 

@@ -8,7 +8,8 @@
 //! * [`lengths`]: the segment lengths of the subject calibration;
 //! * [`limits`]: anatomical joint limits;
 //! * [`temporal`]: the previous frame's joints;
-//! * [`shoulder`]: the shoulder's own lifted centre.
+//! * [`shoulder`]: the shoulder's own lifted centre;
+//! * [`symmetry`]: the fitted shoulder against the other one, on the torso's surface.
 
 pub mod free_space;
 pub mod keypoints;
@@ -16,14 +17,16 @@ pub mod lengths;
 pub mod limits;
 pub mod shoulder;
 pub mod surface;
+pub mod symmetry;
 pub mod temporal;
 
 pub use free_space::{DistanceMap, FreeSpace};
-pub use keypoints::{hidden, KeypointTarget, Keypoints};
+pub use keypoints::{covered, hidden, KeypointTarget, Keypoints};
 pub use lengths::Lengths;
 pub use limits::Limits;
 pub use shoulder::ShoulderAnchor;
 pub use surface::Surface;
+pub use symmetry::ShoulderSymmetry;
 pub use temporal::Temporal;
 
 use super::model::{ArmPose, Row, NP};
