@@ -22,10 +22,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use manipulens::assess::{AssessOptions, Direction};
-use manipulens::kinematics::Side;
-use manipulens::pipeline::{
-    self, AssessConfig, DepthImage, ImageLogging, Lengths, StopFlag, WorldUp,
-};
+use manipulens::pipeline::{self, AssessConfig, ImageLogging, StopFlag};
 use manipulens::pose::{BlazePose, Person, PoseError, PoseModel, RgbImage};
 use manipulens::source;
 
@@ -149,30 +146,18 @@ fn main() {
     let (mut best_bare, mut best_whole) = (0.0f64, 0.0f64);
     let out = std::env::temp_dir().join("manipulens-bench-pipeline.mcap");
     let config = AssessConfig {
-        input: capture.clone(),
-        output: out.clone(),
-        arms: vec![Side::Right],
         assess: AssessOptions {
             directions: (3..=9).map(|h| Direction::hour(h as f64)).collect(),
             ..Default::default()
         },
-        frames: None,
-        world_up: WorldUp::Auto,
         images: ImageLogging::Jpeg,
-        depth_image: DepthImage::Raw,
-        lengths: Lengths::Session,
         crash_safe: true,
-        pose_backend: "blazepose-full".into(),
-        smoothing: None,
-        subject: Default::default(),
         // MANIPULENS_BENCH_ARM_FIT=rays: the first arm estimator, for comparison.
         arm_fit: match std::env::var("MANIPULENS_BENCH_ARM_FIT").as_deref() {
             Ok("rays") => manipulens::arm::ArmFit::Rays,
             _ => manipulens::arm::ArmFit::Dense,
         },
-        causal: false,
-        write_json: None,
-        live: None,
+        ..AssessConfig::new(capture.clone(), out.clone(), "blazepose-full")
     };
     let n = frames.len() as f64;
     for round in 1..=rounds {

@@ -17,9 +17,7 @@ use std::path::PathBuf;
 
 use manipulens::assess::{AssessOptions, Direction};
 use manipulens::kinematics::{ArmAngles, Side};
-use manipulens::pipeline::{
-    self, AssessConfig, DepthImage, ImageLogging, Lengths, StopFlag, WorldUp,
-};
+use manipulens::pipeline::{self, AssessConfig, StopFlag};
 use manipulens::pose::{
     BlazePose, BlazePoseConfig, Body25, Joint, Keypoint, Person, PoseError, PoseModel, RgbImage,
     BODY25_NAMES,
@@ -261,9 +259,6 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         .unwrap_or("capture");
     let out = std::env::temp_dir().join(format!("eval-{stem}-{label}.mcap"));
     let config = AssessConfig {
-        input: bag.to_path_buf(),
-        output: out.clone(),
-        arms: vec![Side::Right],
         // The paper's hours plus every stroke's own direction (12 for the return from hour 6,
         // 10 and 2 for the returns from 4 and 8).
         assess: AssessOptions {
@@ -280,14 +275,6 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
             },
             ..Default::default()
         },
-        frames: None,
-        world_up: WorldUp::Auto,
-        images: ImageLogging::None,
-        depth_image: DepthImage::Raw,
-        lengths: Lengths::Session,
-        crash_safe: false,
-        pose_backend: label.into(),
-        smoothing: None,
         // EVAL_SUBJECT_HEIGHT=1.70: the subject's height as the lengths' prior.
         subject: manipulens::arm::SubjectPriors {
             height_m: std::env::var("EVAL_SUBJECT_HEIGHT")
@@ -308,8 +295,7 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         },
         // EVAL_CAUSAL=1: frame-by-frame results, no smoothing over the recording.
         causal: std::env::var_os("EVAL_CAUSAL").is_some(),
-        write_json: None,
-        live: None,
+        ..AssessConfig::new(bag.to_path_buf(), out.clone(), label)
     };
     let summary =
         pipeline::run_assess(&config, pose, &StopFlag::default(), &mut |_| {}).expect("assess");

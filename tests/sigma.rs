@@ -10,10 +10,9 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use manipulens::arm::dense::torso_noise::KEYPOINT_JITTER_SHARE;
-use manipulens::assess::{AssessOptions, Direction, DEFAULT_HOURS};
+use manipulens::assess::{Direction, DEFAULT_HOURS};
 use manipulens::experiment::{KeypointNoise, NoisyTruthPose, Truth};
-use manipulens::kinematics::Side;
-use manipulens::pipeline::{self, AssessConfig, ImageLogging, Lengths, StopFlag, WorldUp};
+use manipulens::pipeline::{self, AssessConfig, StopFlag, WorldUp};
 use manipulens::record::field;
 use manipulens::report::read::{read_session, ArmLog};
 use manipulens::synth::{write_bag, Degradations, Protocol, StartConfig, SynthOptions};
@@ -54,23 +53,8 @@ fn assess_draws(dir: &Path, config: StartConfig) -> Draws {
         let mut pose = NoisyTruthPose::new(truth.color, truth.keypoints.clone(), noise, seed, true);
         let log = dir.join(format!("c{}_{seed}.mcap", config.number()));
         let run = AssessConfig {
-            input: bag.clone(),
-            output: log.clone(),
-            arms: vec![Side::Right],
-            assess: AssessOptions::default(),
-            frames: None,
             world_up: WorldUp::Vector(truth.up_color),
-            images: ImageLogging::None,
-            depth_image: pipeline::DepthImage::Raw,
-            lengths: Lengths::Session,
-            crash_safe: false,
-            pose_backend: "truth".into(),
-            smoothing: None,
-            subject: Default::default(),
-            arm_fit: Default::default(),
-            causal: false,
-            write_json: None,
-            live: None,
+            ..AssessConfig::new(bag.clone(), log.clone(), "truth")
         };
         pipeline::run_assess(&run, &mut pose, &StopFlag::default(), &mut |_| {}).unwrap();
         let session = read_session(&log).unwrap();

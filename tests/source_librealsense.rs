@@ -291,24 +291,12 @@ fn a_slowed_pose_model_drops_at_the_source_and_logs_every_delivered_frame() {
         path: PathBuf::from(SAMPLE),
         lockstep: false,
     };
+    let input = spec.display_path();
     let config = AssessConfig {
-        input: spec.display_path(),
-        output: out.clone(),
-        arms: vec![manipulens::kinematics::Side::Right],
-        assess: Default::default(),
-        frames: None,
-        world_up: manipulens::pipeline::WorldUp::Auto,
-        images: manipulens::pipeline::ImageLogging::None,
-        depth_image: manipulens::pipeline::DepthImage::Raw,
-        lengths: manipulens::pipeline::Lengths::Session,
         crash_safe: true,
-        pose_backend: "blazepose (slowed)".into(),
-        smoothing: None,
-        subject: Default::default(),
-        arm_fit: Default::default(),
         causal: true,
-        write_json: None,
         live: Some(spec),
+        ..AssessConfig::new(input, out.clone(), "blazepose (slowed)")
     };
     let mut model = BlazePose::new(BlazePoseConfig {
         faults: Faults {

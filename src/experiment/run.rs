@@ -9,7 +9,7 @@ use serde::Serialize;
 use crate::assess::{AssessOptions, Direction};
 use crate::kinematics::anthropometry::Subject;
 use crate::kinematics::{ArmModelKind, Side};
-use crate::pipeline::{self, AssessConfig, ImageLogging, Lengths, StopFlag, WorldUp};
+use crate::pipeline::{self, AssessConfig, Lengths, StopFlag, WorldUp};
 use crate::pose::PoseModel;
 use crate::report::read::{ArmLog, ArmRow};
 
@@ -225,28 +225,15 @@ pub fn run_capture(
         ),
     };
     let config = AssessConfig {
-        input: capture.to_path_buf(),
-        output: log.to_path_buf(),
-        arms: vec![Side::Right],
         assess: AssessOptions {
             model,
             directions: hours.iter().map(|&h| Direction::hour(h)).collect(),
             mobility: mobility.copied(),
             ..Default::default()
         },
-        frames: None,
         world_up,
-        images: ImageLogging::None,
-        depth_image: crate::pipeline::DepthImage::Raw,
         lengths,
-        crash_safe: false,
-        pose_backend: pose.name().to_string(),
-        smoothing: None,
-        subject: Default::default(),
-        arm_fit: Default::default(),
-        causal: false,
-        write_json: None,
-        live: None,
+        ..AssessConfig::new(capture.to_path_buf(), log.to_path_buf(), pose.name())
     };
     let summary = pipeline::run_assess(&config, pose.as_mut(), &StopFlag::default(), &mut |_| {})
         .map_err(ExperimentError::Assess)?;

@@ -397,7 +397,7 @@ mod tests {
     use std::sync::Arc;
 
     use super::*;
-    use crate::assess::{AssessOptions, Lengths};
+
     use crate::camera::{Extrinsics, Intrinsics};
     use crate::pose::Joint;
     use crate::source::{DepthImage as DepthPixels, RgbImage};
@@ -421,23 +421,10 @@ mod tests {
 
     fn config(arms: Vec<Side>) -> AssessConfig {
         AssessConfig {
-            input: "in.bag".into(),
-            output: "out.mcap".into(),
             arms,
-            assess: AssessOptions::default(),
-            frames: None,
             world_up: WorldUp::CameraUpright,
-            images: ImageLogging::None,
-            depth_image: DepthImage::Raw,
-            lengths: Lengths::Session,
             crash_safe: true,
-            pose_backend: "test".into(),
-            smoothing: None,
-            subject: Default::default(),
-            arm_fit: Default::default(),
-            causal: false,
-            write_json: None,
-            live: None,
+            ..AssessConfig::new("in.bag".into(), "out.mcap".into(), "test")
         }
     }
 

@@ -124,6 +124,34 @@ pub struct AssessConfig {
     pub live: Option<LiveSpec>,
 }
 
+impl AssessConfig {
+    /// An offline run of the right arm of `input` into `output` with `assess`'s defaults: the
+    /// directions and model of [`AssessOptions::default`], the world up found automatically,
+    /// no images logged, session lengths, the dense fit with two passes, no crash-safe chunking.
+    /// Callers set what differs with struct-update syntax.
+    pub fn new(input: PathBuf, output: PathBuf, pose_backend: impl Into<String>) -> Self {
+        AssessConfig {
+            input,
+            output,
+            arms: vec![Side::Right],
+            assess: AssessOptions::default(),
+            frames: None,
+            world_up: WorldUp::Auto,
+            images: ImageLogging::None,
+            depth_image: DepthImage::Raw,
+            lengths: Lengths::Session,
+            crash_safe: false,
+            pose_backend: pose_backend.into(),
+            smoothing: None,
+            subject: SubjectPriors::default(),
+            arm_fit: ArmFit::default(),
+            causal: false,
+            write_json: None,
+            live: None,
+        }
+    }
+}
+
 /// Set from a signal handler to stop reading and finish the log.
 #[derive(Debug, Clone, Default)]
 pub struct StopFlag(Arc<AtomicBool>);
