@@ -555,9 +555,10 @@ fn the_shoulder_breadth_is_measured_from_the_subject() {
 
 /// The dense fit logs what it saw: a point cloud per assessed arm, in the colour camera frame,
 /// with every point coloured as one of the three segments and lying in front of the camera near
-/// the arm's logged joints; and the first-order σ of r and l per direction.
+/// the arm's logged joints; the first-order σ of r and l per direction; and how far the depth
+/// departed from the fitted model.
 #[test]
-fn the_dense_fit_logs_its_points_by_segment_and_the_sigmas_of_r_and_l() {
+fn the_dense_fit_logs_its_points_by_segment_the_sigmas_of_r_and_l_and_its_residual() {
     use manipulens::arm::segment::ArmSegment;
     use manipulens::sink::foxglove_msgs::segment_color;
     let (_, log) = assess_range("cloud.mcap", "0:12");
@@ -583,6 +584,13 @@ fn the_dense_fit_logs_its_points_by_segment_and_the_sigmas_of_r_and_l() {
     }
     for a in &assessed {
         assert_eq!(a["elbow_depth"], "fitted");
+        // Real depth departs from capsules by less than the energy's tolerances, but not by
+        // nothing (the sample's 270 frames: 0.41–0.71, median 0.52).
+        let s = a["fit_residual"].as_f64();
+        assert!(
+            s.is_some_and(|s| (0.05..2.0).contains(&s)),
+            "fit_residual {s:?}"
+        );
         for h in [3, 6, 9] {
             let (sr, sl) = (&a[format!("sigma_r_h{h}")], &a[format!("sigma_l_h{h}")]);
             assert!(

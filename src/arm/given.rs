@@ -14,7 +14,7 @@ impl ArmEstimator for GivenEstimator {
     fn estimate(&mut self, input: &ArmInput) -> Result<ArmEstimate, ArmFailure> {
         Ok(ArmEstimate {
             joints: input.joints.all().map(|j| input.skeleton[j]),
-            residual: None,
+            fit_residual: None,
             covariance: None,
             elbow_visible: None,
             cloud: None,

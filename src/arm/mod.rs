@@ -89,8 +89,10 @@ pub struct ArmCloud {
 pub struct ArmEstimate {
     /// Shoulder, elbow and wrist (colour camera frame).
     pub joints: [Keypoint3d; 3],
-    /// The fit's final cost (sum of squared normalised residuals), when a fit ran.
-    pub residual: Option<f64>,
+    /// How far the data departed from the fitted model, when the dense fit ran: the root mean
+    /// square of its normalised residuals (`s`, the square root of its variance factor). 1: as
+    /// far as the energy's standard deviations allow; 0.3: a third as far.
+    pub fit_residual: Option<f64>,
     /// Covariance of q1…q4 (rad²) from the fit's normal matrix, when the fit constrained them.
     pub covariance: Option<[[f64; 4]; 4]>,
     /// Whether the camera sees the elbow, when the estimator judged it (the fitted arm does

@@ -298,6 +298,8 @@ impl<T> SessionSmoother<T> {
         );
         smoothed.q_covariance = covariance;
         smoothed.wrist = n.wrist;
+        // How well the frame's own fit explained its depth: the smoother does not change it.
+        smoothed.fit_residual = n.fit_residual;
         *n = smoothed;
     }
 }

@@ -356,6 +356,7 @@ impl<'c> FrameStages<'c> {
             _ => None,
         };
         numbers.q_covariance = staged.estimate.covariance;
+        numbers.fit_residual = staged.estimate.fit_residual;
         ArmOutcome {
             record: ArmRecord {
                 frame: index,

@@ -41,6 +41,9 @@ pub const MODEL: &str = "model";
 pub const UPPER_ARM_M: &str = "upper_arm_m";
 /// Forearm length in the Jacobian (m).
 pub const FOREARM_M: &str = "forearm_m";
+/// The dense fit's root mean square normalised residual (1: the depth departs from the model as
+/// far as the energy's standard deviations allow).
+pub const FIT_RESIDUAL: &str = "fit_residual";
 /// Numerical rank.
 pub const RANK: &str = "rank";
 /// Rank below 3.

@@ -213,6 +213,9 @@ pub struct ArmNumbers {
     /// weighs the frame by, and what the smoothed σ of r and l keep the correlations of (not
     /// logged; the σ of r and l are).
     pub q_covariance: Option<[[f64; 4]; 4]>,
+    /// The dense fit's root mean square normalised residual ([`crate::arm::ArmEstimate`]),
+    /// logged as `fit_residual`: how well the arm model explained this frame's depth.
+    pub fit_residual: Option<f64>,
     /// The mobility ellipsoid (`Υ = M⁻¹`), in sessions that ask for it.
     pub mobility: Option<MobilityAssessment>,
     /// The 7-DoF arm's forearm and wrist (`--model arm7` only).
@@ -320,6 +323,7 @@ impl ArmNumbers {
                 })
                 .collect(),
             q_covariance: None,
+            fit_residual: None,
             mobility: a.mobility.clone(),
             wrist: None,
         }
@@ -364,6 +368,7 @@ impl ArmNumbers {
                 })
                 .collect(),
             q_covariance: None,
+            fit_residual: None,
             mobility: mobility.then(|| MobilityAssessment {
                 radii: [0.0; 3],
                 determinant_root: 0.0,
@@ -449,6 +454,11 @@ impl ArmNumbers {
             Some(json!(self.upper_arm_m)),
         );
         out.put(field::FOREARM_M, Kind::Number, Some(json!(self.forearm_m)));
+        out.put(
+            field::FIT_RESIDUAL,
+            Kind::Number,
+            self.fit_residual.map(|v| json!(v)),
+        );
         for (name, j) in ARM_JOINTS.iter().zip(&self.joints) {
             out.put(
                 &field::joint_camera_m(name),

@@ -148,6 +148,7 @@ mod tests {
                     })
                     .collect(),
                 q_covariance: None,
+                fit_residual: Some(0.4),
                 mobility: mobility.then(|| crate::assess::MobilityAssessment {
                     radii: [0.9, 0.7, 0.6],
                     determinant_root: 0.4,

@@ -218,6 +218,7 @@ pub fn describe(col: &str) -> String {
         "hand_source" => "7-DoF arm: where the hand length came from (height, measured, default)",
         "upper_arm_m" => "upper-arm length used in the Jacobian (m)",
         "forearm_m" => "forearm length used in the Jacobian (m)",
+        "fit_residual" => "dense fit: root mean square of its normalised residuals (1 = the depth departs from the fitted arm as far as the energy's standard deviations allow)",
         "rank" => "rank of the Jacobian",
         "singular" => "rank < 3",
         "yoshikawa" => "Yoshikawa manipulability sqrt(det(J Jᵀ)) (m³/rad³)",
@@ -240,7 +241,7 @@ pub fn describe(col: &str) -> String {
         return format!("joint angle q{i} (rad)");
     }
     if let Some(j) = num("", "_depth") {
-        return format!("where the {j}'s depth came from: measured, constrained (placed on its viewing ray by the arm-model fit, > 4 cm from its own depth), given (3-D pose backend)");
+        return format!("where the {j}'s depth came from: fitted (the dense fit), measured, constrained (placed on its viewing ray by the arm-model fit, > 4 cm from its own depth), given (3-D pose backend)");
     }
     for a in ["x", "y", "z"] {
         if let Some(j) = num("", &format!("_camera_m_{a}")) {

@@ -523,7 +523,7 @@ impl ArmEstimator for DenseEstimator {
         };
         Ok(ArmEstimate {
             joints,
-            residual: Some(solution.cost),
+            fit_residual: solution.variance_factor.map(f64::sqrt),
             covariance,
             elbow_visible: Some(!energy::hidden(&solution.pose, &shape, ELBOW)),
             cloud: Some(std::sync::Arc::new(cloud)),

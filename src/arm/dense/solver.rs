@@ -55,6 +55,10 @@ pub struct Solution {
     /// `s²·(JᵀJ)⁻¹` of the normalised residuals: the parameters' covariance (Gauss–Newton,
     /// scaled by the variance factor), when the fit constrains every parameter.
     pub covariance: Option<SMatrix<f64, NP, NP>>,
+    /// The variance factor `s² = Σr²/(m − n)` over the informative residuals, when there are
+    /// more of them than parameters: 1 when the data depart from the model as far as the
+    /// terms' standard deviations say, 0.1 when a tenth as far.
+    pub variance_factor: Option<f64>,
     /// Residual evaluations the solver used.
     pub evaluations: usize,
 }
@@ -154,35 +158,49 @@ pub fn solve(
         term_costs.push((t.name(), r.cost_from(start) - r.cost_from(end)));
         start = end;
     }
-    let covariance = covariance(&r);
+    let factor = variance_factor(&r);
+    let covariance = factor.and_then(|f| covariance(&r, f));
     Some(Solution {
         x,
         pose,
         cost: r.cost_from(0),
         term_costs,
         covariance,
+        variance_factor: factor,
         evaluations: report.number_of_evaluations,
     })
 }
 
 /// The parameters' covariance `s²·(JᵀJ)⁻¹` from the residuals `r` at the solution, with the
-/// variance factor `s²` of the module docs. Rows that are all zero carry no information and
-/// do not count; with no redundancy the residuals say nothing about the noise, and there is
-/// no covariance.
-fn covariance(r: &Residuals) -> Option<SMatrix<f64, NP, NP>> {
+/// variance factor `s²` ([`variance_factor`]). Rows that are all zero carry no information and
+/// do not count.
+fn covariance(r: &Residuals, factor: f64) -> Option<SMatrix<f64, NP, NP>> {
     let mut jtj = SMatrix::<f64, NP, NP>::zeros();
-    let (mut squares, mut informative) = (0.0, 0usize);
-    for (v, row) in r.values.iter().zip(&r.rows) {
-        if row.iter().all(|d| *d == 0.0) {
-            continue;
-        }
-        squares += v * v;
-        informative += 1;
+    for row in informative(r).map(|(_, row)| row) {
         let row = SMatrix::<f64, 1, NP>::from_row_slice(row);
         jtj += row.transpose() * row;
     }
-    let factor = (informative > NP).then(|| squares / (informative - NP) as f64)?;
     jtj.try_inverse()
         .map(|c| c * factor)
         .filter(|c| c.iter().all(|v| v.is_finite()))
+}
+
+/// `s² = Σr²/(m − n)` over the informative residuals; `None` without redundancy (then the
+/// residuals say nothing about the noise, and there is no covariance either).
+fn variance_factor(r: &Residuals) -> Option<f64> {
+    let (mut squares, mut m) = (0.0, 0usize);
+    for (v, _) in informative(r) {
+        squares += v * v;
+        m += 1;
+    }
+    (m > NP).then(|| squares / (m - NP) as f64)
+}
+
+/// The residuals whose rows are not all zero, with their rows.
+fn informative(r: &Residuals) -> impl Iterator<Item = (f64, &[f64; NP])> {
+    r.values
+        .iter()
+        .zip(&r.rows)
+        .filter(|(_, row)| row.iter().any(|d| *d != 0.0))
+        .map(|(v, row)| (*v, row))
 }

@@ -473,6 +473,35 @@ fn the_covariance_follows_the_points_scatter_not_the_assumed_sigma() {
     assert!((tighter / base - 1.0).abs() < 0.25, "{tighter} vs {base}");
 }
 
+/// The variance factor is the points' actual scatter over the surface term's assumed σ: the
+/// logged `fit_residual` (its square root) reads 0.5 when the depth scatters half as far as the
+/// energy allows.
+#[test]
+fn the_variance_factor_is_the_scatter_over_the_assumed_sigma() {
+    use crate::synth::noise::Rng;
+    let clean = render(&truth());
+    let lengths = true_lengths(0.01);
+    for noise_m in [0.003, 0.0075] {
+        let mut surface = surface_of(&clean);
+        let mut rng = Rng::new(5);
+        for p in surface.points.iter_mut() {
+            *p += Vector3::new(rng.normal(), rng.normal(), rng.normal()) * noise_m;
+        }
+        surface.sigma_m = 0.015;
+        surface.kernel = 100.0; // Gaussian noise: no outliers to discount
+        let s = solve_from(&[&surface, &lengths], &truth())
+            .variance_factor
+            .unwrap()
+            .sqrt();
+        // Isotropic noise moves a point off the surface by its normal component: σ per axis.
+        let expected = noise_m / 0.015;
+        assert!(
+            (s / expected - 1.0).abs() < 0.15,
+            "noise {noise_m}: s {s:.3}, expected {expected:.3}"
+        );
+    }
+}
+
 /// The fit's covariance, carried to r and l (`assess::uncertainty`), against the spread of r
 /// and l over repeated noise draws of the same pose's points (isotropic, the surface term's
 /// noise model; depth noise along the viewing rays moves a point off an oblique surface by

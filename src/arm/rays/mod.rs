@@ -228,17 +228,17 @@ impl ArmEstimator for RaysEstimator {
                 .map(|p| (p, self.priors.previous_sigma)),
             depth_sigma: self.priors.depth_sigma,
         };
-        let (joints, residual) = match fit_arm(&obs, &priors, &self.shape) {
+        let joints = match fit_arm(&obs, &priors, &self.shape) {
             Some(fit) => {
                 self.previous_ranges = Some((fit.elbow_range, fit.wrist_range));
-                (Self::fitted_joints(input, &obs, &fit), Some(fit.cost))
+                Self::fitted_joints(input, &obs, &fit)
             }
-            None => (self.resolved_joints(input, s, wr)?, None),
+            None => self.resolved_joints(input, s, wr)?,
         };
         self.previous_elbow_range = joints[1].vector().map(|e| e.norm());
         Ok(ArmEstimate {
             joints,
-            residual,
+            fit_residual: None,
             covariance: None,
             elbow_visible: None,
             cloud: None,
