@@ -207,17 +207,17 @@ impl<'c> FrameStages<'c> {
         self.arms.observe(&skeleton);
         let mut first_failure: Option<(Side, ArmFailure)> = None;
         let mut assessed_any = false;
+        let view = SubjectView {
+            index: frame.index,
+            body: &body,
+            hands,
+            depth: &depth,
+            torso: torso.as_ref(),
+            up,
+        };
         for k in 0..self.config.arms.len() {
             let side = self.config.arms[k];
-            let outcome = self.arm(
-                k,
-                frame.index,
-                &body,
-                hands,
-                &mut skeleton,
-                (&depth, torso.as_ref()),
-                up,
-            );
+            let outcome = self.arm(k, &view, &mut skeleton);
             match &outcome.geometry {
                 Some(_) => assessed_any = true,
                 None if first_failure.is_none() => {
@@ -290,18 +290,17 @@ impl<'c> FrameStages<'c> {
         ))
     }
 
-    /// Arm `k`: placed by the arm stage, then assessed.
-    #[allow(clippy::too_many_arguments)]
-    fn arm(
-        &mut self,
-        k: usize,
-        index: u64,
-        body: &Body25,
-        hands: &Hands,
-        skeleton: &mut Skeleton3d,
-        (depth, torso): (&DepthView, Option<&TorsoSurface>),
-        up: &nalgebra::Vector3<f64>,
-    ) -> ArmOutcome {
+    /// Arm `k` of the frame's subject `view`: placed by the arm stage, then assessed; its
+    /// joints are written into `skeleton`, which the next arm's torso frame reads.
+    fn arm(&mut self, k: usize, view: &SubjectView, skeleton: &mut Skeleton3d) -> ArmOutcome {
+        let SubjectView {
+            index,
+            body,
+            hands,
+            depth,
+            torso,
+            up,
+        } = *view;
         let side = self.config.arms[k];
         let failed = |f: ArmFailure| ArmOutcome {
             record: ArmRecord::failed(index, side, f.status, f.reason),
@@ -374,6 +373,24 @@ impl<'c> FrameStages<'c> {
             cloud: staged.estimate.cloud,
         }
     }
+}
+
+/// What every arm of one frame's subject is placed and assessed from (the skeleton aside,
+/// which each arm updates in turn).
+#[derive(Clone, Copy)]
+struct SubjectView<'a> {
+    /// The frame's index.
+    index: u64,
+    /// The 2-D keypoints.
+    body: &'a Body25,
+    /// The hands' landmarks (the 7-DoF arm).
+    hands: &'a Hands,
+    /// The depth in colour.
+    depth: &'a DepthView<'a>,
+    /// The torso's fitted surface, where it could be fitted.
+    torso: Option<&'a TorsoSurface>,
+    /// World up in the colour camera frame.
+    up: &'a nalgebra::Vector3<f64>,
 }
 
 /// The frame's depth in colour as the arm stage reads it.
