@@ -724,3 +724,55 @@ fn a_covered_shoulder_is_placed_by_the_other_shoulders_height_not_its_keypoint()
         q1_error(&placed)
     );
 }
+
+/// The symmetry term compares with the other shoulder only where it was measured in depth: not
+/// one the arm assessed before fitted (`--arm both`: measured to pass that fit's error on),
+/// placed by constraints, or missing.
+#[test]
+fn the_symmetry_term_takes_only_a_measured_other_shoulder() {
+    use crate::arm::{ArmInput, ArmJoints, DepthSource, Keypoint3d, Length, LengthSource};
+    use crate::pose::{Body25, Joint};
+    let depth = vec![2000u16; (W * H) as usize];
+    let view = view(&depth);
+    let body = Body25::default();
+    let at = |x: f64, y: f64, z: f64, source| Keypoint3d {
+        position: Some([x, y, z]),
+        source,
+        samples: 9,
+    };
+    let length = |m| Length {
+        m,
+        source: LengthSource::Default,
+    };
+    let estimator = super::DenseEstimator::default();
+    for (source, expected) in [
+        (DepthSource::Measured, true),
+        (DepthSource::Fitted, false),
+        (DepthSource::Constrained, false),
+        (DepthSource::Missing, false),
+    ] {
+        let mut skeleton = crate::arm::Skeleton3d::from_fn(|_| Keypoint3d::MISSING);
+        skeleton[Joint::Neck] = at(0.0, -0.25, 1.6, DepthSource::Measured);
+        skeleton[Joint::MidHip] = at(0.0, 0.25, 1.6, DepthSource::Measured);
+        skeleton[Joint::RShoulder] = at(-0.18, -0.23, 1.6, source);
+        let input = ArmInput {
+            side: Side::Left,
+            joints: ArmJoints::of(Side::Left),
+            body: &body,
+            skeleton: &skeleton,
+            depth: &view,
+            torso: None,
+            upper_arm: length(0.30),
+            forearm: length(0.25),
+            shoulder_breadth: None,
+            up: Vector3::new(0.0, -1.0, 0.0),
+        };
+        let term = estimator.symmetry(&input);
+        assert_eq!(term.is_some(), expected, "{source:?}");
+        if let Some(t) = term {
+            assert_eq!(t.other, Vector3::new(-0.18, -0.23, 1.6));
+            // Mid-hip to neck: up the image.
+            assert!((t.up - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-12);
+        }
+    }
+}
