@@ -86,6 +86,19 @@ pub struct TorsoFrame {
     pub z_from_world_up: bool,
 }
 
+/// B's z axis in C: `normalize(Neck − MidHip)`, or the world up when MidHip is missing (then
+/// `true`).
+pub fn spine_axis(
+    points: &BodyPoints,
+    world_up_c: &Vector3<f64>,
+) -> Result<(Vector3<f64>, bool), KinematicsError> {
+    let neck = need(points.neck, "Neck")?;
+    match points.mid_hip {
+        Some(mid_hip) => Ok((unit(neck - mid_hip, "Neck − MidHip")?, false)),
+        None => Ok((unit(*world_up_c, "world up")?, true)),
+    }
+}
+
 impl TorsoFrame {
     /// Builds B from the keypoints: `z_B = normalize(Neck − MidHip)` (the world up when MidHip
     /// is missing), `y_B = LShoulder − RShoulder` made orthogonal to `z_B`, `x_B = y_B × z_B`.
@@ -96,14 +109,7 @@ impl TorsoFrame {
     ) -> Result<Self, KinematicsError> {
         let r_sh = need(points.r_shoulder, "RShoulder")?;
         let l_sh = need(points.l_shoulder, "LShoulder")?;
-        let neck = need(points.neck, "Neck")?;
-        let (z, from_up) = match points.mid_hip {
-            Some(_) => (
-                unit(neck - need(points.mid_hip, "MidHip")?, "Neck − MidHip")?,
-                false,
-            ),
-            None => (unit(*world_up_c, "world up")?, true),
-        };
+        let (z, from_up) = spine_axis(points, world_up_c)?;
         let y = orthonormal_to(l_sh - r_sh, &z, "shoulder line parallel to the spine")?;
         let x = y.cross(&z);
         let origin = match side {

@@ -20,7 +20,7 @@ pub mod frames;
 pub mod wrist;
 
 pub use arm::{ArmAngles, ArmModel, ArmModelKind, Side};
-pub use frames::{AssessmentFrame, BodyPoints, TorsoFrame};
+pub use frames::{spine_axis, AssessmentFrame, BodyPoints, TorsoFrame};
 pub use wrist::{HandLandmarks, WristAngles, WristHold};
 
 use thiserror::Error;

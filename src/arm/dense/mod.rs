@@ -330,26 +330,20 @@ impl DenseEstimator {
 
 impl DenseEstimator {
     /// The symmetry term of this frame: when the other shoulder was measured in depth, along
-    /// the torso's line from the mid-hip to the neck, else the world up. With `--arm both` the
-    /// arm assessed second finds the first one's shoulder fitted and goes without: tied to it,
-    /// the resting left arm of the config-1 and config-2 synth captures lost 0.3–0.6° of q4
-    /// (s3 2.13 → 2.41°, s1 1.69 → 2.28°), the first fit's error passed on.
+    /// B's z axis (the torso's line from the mid-hip to the neck, else the world up). With
+    /// `--arm both` the arm assessed second finds the first one's shoulder fitted and goes
+    /// without: tied to it, the resting left arm of the config-1 and config-2 synth captures
+    /// lost 0.3–0.6° of q4 (s3 2.13 → 2.41°, s1 1.69 → 2.28°), the first fit's error passed on.
     fn symmetry(&self, input: &ArmInput) -> Option<ShoulderSymmetry> {
-        use crate::pose::Joint;
         let other = &input.skeleton[super::ArmJoints::of(input.side.other()).shoulder];
         if other.source != DepthSource::Measured {
             return None;
         }
-        let line = match (
-            input.skeleton[Joint::Neck].vector(),
-            input.skeleton[Joint::MidHip].vector(),
-        ) {
-            (Some(n), Some(h)) if (n - h).norm() > 0.1 => (n - h).normalize(),
-            _ => input.up,
-        };
+        let (up, _) =
+            crate::kinematics::spine_axis(&input.skeleton.body_points(), &input.up).ok()?;
         Some(ShoulderSymmetry {
             other: other.vector()?,
-            up: line,
+            up,
             height_sigma_m: self.options.symmetry_height_sigma_m,
         })
     }
