@@ -84,7 +84,7 @@ pub struct ArmPriors {
     pub depth_sigma: f64,
 }
 
-/// The fitted shoulder, the ranges along the elbow and wrist rays, and the cost reached.
+/// The fitted shoulder and the ranges along the elbow and wrist rays.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ArmFit {
     /// Shoulder centre (m): the observation's, or moved along its ray.
@@ -93,8 +93,6 @@ pub struct ArmFit {
     pub elbow_range: f64,
     /// Wrist range (m).
     pub wrist_range: f64,
-    /// Final cost (sum of squared normalised residuals).
-    pub cost: f64,
 }
 
 /// First range `t > 0` at which the ray `t·d` (unit `d`) enters the capsule of radius `rho`
@@ -267,7 +265,6 @@ pub fn fit_arm(obs: &ArmObservation, priors: &ArmPriors, shape: &ArmShape) -> Op
         shoulder: s0,
         elbow_range: te,
         wrist_range: tw,
-        cost: c,
     };
     let Some(surface) = obs.shoulder_surface else {
         return Some(fit);
@@ -326,7 +323,6 @@ pub fn fit_arm(obs: &ArmObservation, priors: &ArmPriors, shape: &ArmShape) -> Op
             shoulder: s,
             elbow_range: te,
             wrist_range: tw,
-            cost: c,
         };
     }
     Some(fit)
