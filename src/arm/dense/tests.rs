@@ -445,21 +445,33 @@ fn lengths_limits_temporal_and_shoulder_terms_pull_to_their_targets() {
     );
 }
 
+/// The surface term of `clean`'s points, each moved by isotropic Gaussian noise of `noise_m`
+/// per axis (drawn from `rng`), assuming `sigma_m`; Gaussian noise has no outliers to
+/// discount, so the kernel is made wide enough to be quadratic.
+fn noisy_surface(
+    clean: &[u16],
+    noise_m: f64,
+    rng: &mut crate::synth::noise::Rng,
+    sigma_m: f64,
+) -> Surface {
+    let mut surface = surface_of(clean);
+    for p in surface.points.iter_mut() {
+        *p += Vector3::new(rng.normal(), rng.normal(), rng.normal()) * noise_m;
+    }
+    surface.sigma_m = sigma_m;
+    surface.kernel = 100.0;
+    surface
+}
+
 /// The covariance is scaled by the residuals' variance factor: it follows how far the points
 /// actually scatter about the model, not the surface term's assumed tolerance.
 #[test]
 fn the_covariance_follows_the_points_scatter_not_the_assumed_sigma() {
-    use crate::synth::noise::Rng;
     let clean = render(&truth());
     let lengths = true_lengths(0.01);
     let var = |noise_m: f64, sigma_m: f64| {
-        let mut surface = surface_of(&clean);
-        let mut rng = Rng::new(3);
-        for p in surface.points.iter_mut() {
-            *p += Vector3::new(rng.normal(), rng.normal(), rng.normal()) * noise_m;
-        }
-        surface.sigma_m = sigma_m;
-        surface.kernel = 100.0; // Gaussian noise: no outliers to discount
+        let mut rng = crate::synth::noise::Rng::new(3);
+        let surface = noisy_surface(&clean, noise_m, &mut rng, sigma_m);
         let sol = solve_from(&[&surface, &lengths], &truth());
         sol.covariance.unwrap()[(Q + 1, Q + 1)]
     };
@@ -478,17 +490,11 @@ fn the_covariance_follows_the_points_scatter_not_the_assumed_sigma() {
 /// energy allows.
 #[test]
 fn the_variance_factor_is_the_scatter_over_the_assumed_sigma() {
-    use crate::synth::noise::Rng;
     let clean = render(&truth());
     let lengths = true_lengths(0.01);
     for noise_m in [0.003, 0.0075] {
-        let mut surface = surface_of(&clean);
-        let mut rng = Rng::new(5);
-        for p in surface.points.iter_mut() {
-            *p += Vector3::new(rng.normal(), rng.normal(), rng.normal()) * noise_m;
-        }
-        surface.sigma_m = 0.015;
-        surface.kernel = 100.0; // Gaussian noise: no outliers to discount
+        let mut rng = crate::synth::noise::Rng::new(5);
+        let surface = noisy_surface(&clean, noise_m, &mut rng, 0.015);
         let s = solve_from(&[&surface, &lengths], &truth())
             .variance_factor
             .unwrap()
@@ -531,12 +537,7 @@ fn covariance_carried_to_r_and_l_matches_the_spread_over_noise_draws() {
         let mut predicted = None;
         let mut rng = Rng::new(11);
         for draw in 0..40 {
-            let mut surface = surface_of(&clean);
-            for p in surface.points.iter_mut() {
-                *p += Vector3::new(rng.normal(), rng.normal(), rng.normal()) * noise_m;
-            }
-            surface.sigma_m = noise_m;
-            surface.kernel = 100.0; // Gaussian noise: no outliers to discount
+            let surface = noisy_surface(&clean, noise_m, &mut rng, noise_m);
             let s = solve_from(&[&surface, &lengths], &x_true);
             let q = [s.x[Q], s.x[Q + 1], s.x[Q + 2], s.x[Q + 3]];
             let (r, l) = radii_at(&arm, ArmModelKind::Full, &q, &nu).unwrap();
