@@ -43,6 +43,34 @@ fn from_row(row: &mut [f32], prev: &[f32], a: f32, b: f32) {
     }
 }
 
+/// `row[x] = min(row[x], row[x − 1] + a)` from left to right, written as a running minimum of
+/// `row[k] − a·k` (then `+ a·x`), so that only a `min` is on the loop's dependency chain instead
+/// of an add and a `min`: about three times faster. The same values bit for bit: every distance
+/// is a sum of chamfer steps (integers far below 2²⁴, exact in f32) or the initial `big`, which
+/// absorbs any `± a·k` unchanged.
+fn run_forward(row: &mut [f32], a: f32) {
+    let mut m = f32::INFINITY;
+    for (x, r) in row.iter_mut().enumerate() {
+        let ax = x as f32 * a;
+        let t = *r - ax;
+        // Not `f32::min`: its NaN handling lengthens the chain, and no value here is NaN.
+        m = if t < m { t } else { m };
+        *r = m + ax;
+    }
+}
+
+/// [`run_forward`] from right to left: `row[x] = min(row[x], row[x + 1] + a)`, as the running
+/// minimum of `row[k] + a·k` (then `− a·x`).
+fn run_backward(row: &mut [f32], a: f32) {
+    let mut m = f32::INFINITY;
+    for (x, r) in row.iter_mut().enumerate().rev() {
+        let ax = x as f32 * a;
+        let t = *r + ax;
+        m = if t < m { t } else { m };
+        *r = m - ax;
+    }
+}
+
 impl DistanceMap {
     /// The map of `pixels` (column, row), over their bounding box grown by `margin` pixels.
     /// `None` when there are no pixels.
@@ -74,9 +102,7 @@ impl DistanceMap {
             if y > 0 {
                 from_row(row, &prev, a, b);
             }
-            for x in 1..width {
-                row[x] = row[x].min(row[x - 1] + a);
-            }
+            run_forward(row, a);
             prev.copy_from_slice(row);
         }
         for y in (0..height).rev() {
@@ -84,9 +110,7 @@ impl DistanceMap {
             if y + 1 < height {
                 from_row(row, &prev, a, b);
             }
-            for x in (0..width.saturating_sub(1)).rev() {
-                row[x] = row[x].min(row[x + 1] + a);
-            }
+            run_backward(row, a);
             prev.copy_from_slice(row);
         }
         for d in v.iter_mut() {
@@ -204,6 +228,102 @@ impl Term for FreeSpace<'_> {
                     add_scaled(&mut row, &pose.row(c.b, &grad), t);
                     row
                 });
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::noise::Rng;
+
+    /// The textbook two-pass 3-4 chamfer transform, pixel by pixel (Borgefors 1986), as the
+    /// independent reference: forward over the left, upper-left, upper and upper-right
+    /// neighbours, backward over the mirrored ones, then ÷ 3 and capped.
+    fn textbook(pixels: &[(u32, u32)], margin: u32) -> Vec<f32> {
+        let x0 = pixels.iter().map(|p| p.0).min().unwrap() as i64 - margin as i64;
+        let y0 = pixels.iter().map(|p| p.1).min().unwrap() as i64 - margin as i64;
+        let w = pixels.iter().map(|p| p.0).max().unwrap() as i64 + margin as i64 - x0 + 1;
+        let h = pixels.iter().map(|p| p.1).max().unwrap() as i64 + margin as i64 - y0 + 1;
+        let big = f32::MAX / 4.0;
+        let mut v = vec![big; (w * h) as usize];
+        for &(x, y) in pixels {
+            v[((y as i64 - y0) * w + x as i64 - x0) as usize] = 0.0;
+        }
+        let at = |v: &[f32], x: i64, y: i64| {
+            if x < 0 || y < 0 || x >= w || y >= h {
+                big
+            } else {
+                v[(y * w + x) as usize]
+            }
+        };
+        let forward = [(-1, 0, 3.0), (-1, -1, 4.0), (0, -1, 3.0), (1, -1, 4.0)];
+        for y in 0..h {
+            for x in 0..w {
+                let mut d = at(&v, x, y);
+                for (dx, dy, c) in forward {
+                    d = d.min(at(&v, x + dx, y + dy) + c);
+                }
+                v[(y * w + x) as usize] = d;
+            }
+        }
+        for y in (0..h).rev() {
+            for x in (0..w).rev() {
+                let mut d = at(&v, x, y);
+                for (dx, dy, c) in forward {
+                    d = d.min(at(&v, x - dx, y - dy) + c);
+                }
+                v[(y * w + x) as usize] = d;
+            }
+        }
+        v.iter().map(|d| (d / 3.0).min(margin as f32)).collect()
+    }
+
+    #[test]
+    fn one_pixel_gives_the_closed_form_chamfer_distance() {
+        // To a single pixel the 3-4 chamfer distance is (3·(max − min) + 4·min) / 3 of the
+        // offsets (dx, dy), capped at the margin.
+        let margin = 12;
+        let map = DistanceMap::new(&[(50, 40)], margin).unwrap();
+        for dy in -12i64..=12 {
+            for dx in -12i64..=12 {
+                let (hi, lo) = (dx.abs().max(dy.abs()), dx.abs().min(dy.abs()));
+                let want = ((3 * (hi - lo) + 4 * lo) as f64 / 3.0).min(margin as f64);
+                let got = map.at_pixel(50 + dx, 40 + dy);
+                assert!((got - want).abs() < 1e-6, "({dx}, {dy}): {got} vs {want}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_map_equals_the_textbook_transform_bit_for_bit() {
+        let mut rng = Rng::new(3);
+        for case in 0..40 {
+            // Blobs, strokes and scattered pixels of varying extent.
+            let n = 1 + (rng.uniform() * 400.0) as usize;
+            let (w, h) = (
+                1 + (rng.uniform() * 120.0) as u32,
+                1 + (rng.uniform() * 90.0) as u32,
+            );
+            let pixels: Vec<(u32, u32)> = (0..n)
+                .map(|_| {
+                    (
+                        100 + (rng.uniform() * w as f64) as u32,
+                        100 + (rng.uniform() * h as f64) as u32,
+                    )
+                })
+                .collect();
+            let margin = 4 + case % 40;
+            let map = DistanceMap::new(&pixels, margin).unwrap();
+            let want = textbook(&pixels, margin);
+            assert_eq!(map.values.len(), want.len(), "case {case}");
+            for (i, (g, t)) in map.values.iter().zip(&want).enumerate() {
+                assert_eq!(
+                    g.to_bits(),
+                    t.to_bits(),
+                    "case {case}, cell {i}: {g} vs {t}"
+                );
             }
         }
     }
