@@ -245,7 +245,18 @@ pub fn arm_points(
     // Per grid cell: depth, nearest bone, and whether it lies on the skeleton's core.
     let mut cells: Vec<Option<(f64, ArmSegment, bool)>> = vec![None; (gw * gh) as usize];
     for gy in 0..gh {
-        for gx in 0..gw {
+        let y = (y0 + gy * st) as f64;
+        // Only the cells of the row that can lie within `outer` of a bone (the test below
+        // would skip the others).
+        let Some((lo, hi)) = row_reach(&bones, y, outer) else {
+            continue;
+        };
+        let gx_lo = ((lo - x0 as f64) / st as f64).ceil().max(0.0) as u32;
+        let gx_hi = ((hi - x0 as f64) / st as f64).floor().min((gw - 1) as f64);
+        if gx_hi < 0.0 {
+            continue;
+        }
+        for gx in gx_lo..=gx_hi as u32 {
             let (x, y) = (x0 + gx * st, y0 + gy * st);
             let p = [x as f64, y as f64];
             let (dist, seg) = bones
@@ -281,6 +292,39 @@ pub fn arm_points(
         }
     }
     Ok(out)
+}
+
+/// The columns `[lo, hi]` of image row `y` that can lie within `reach` of any of the bones
+/// (`None`: none can): conservative, so that [`to_segment`]'s test decides every cell it could
+/// keep. The point of a bone nearest a pixel within `reach` is within `reach` of the row in y
+/// and of the pixel in x; the bone's points that near the row are a parameter interval, whose
+/// x extent is that of its end points. One pixel of slack covers rounding.
+fn row_reach(
+    bones: &[([f64; 2], [f64; 2], ArmSegment); 3],
+    y: f64,
+    reach: f64,
+) -> Option<(f64, f64)> {
+    let r = reach + 1.0;
+    let mut out: Option<(f64, f64)> = None;
+    for &(a, b, _) in bones {
+        let dy = b[1] - a[1];
+        let (t0, t1) = if dy.abs() < 1e-12 {
+            if (a[1] - y).abs() > r {
+                continue;
+            }
+            (0.0, 1.0)
+        } else {
+            let (u, v) = ((y - r - a[1]) / dy, (y + r - a[1]) / dy);
+            (u.min(v).max(0.0), u.max(v).min(1.0))
+        };
+        if t0 > t1 {
+            continue;
+        }
+        let (xa, xb) = (a[0] + t0 * (b[0] - a[0]), a[0] + t1 * (b[0] - a[0]));
+        let (lo, hi) = (xa.min(xb) - r, xa.max(xb) + r);
+        out = Some(out.map_or((lo, hi), |(l, h)| (l.min(lo), h.max(hi))));
+    }
+    out
 }
 
 /// The cells of the depth-continuous pieces that reach the core (flood fill, 4-neighbours).
@@ -338,6 +382,60 @@ mod tests {
     use super::*;
     use crate::camera::Intrinsics;
     use crate::pose::Keypoint;
+
+    #[test]
+    fn row_reach_holds_every_pixel_within_reach_of_a_bone() {
+        let mut rng = crate::synth::noise::Rng::new(5);
+        let mut pt = || [rng.uniform() * 200.0, rng.uniform() * 200.0];
+        let mut rows_seen = 0;
+        for case in 0..300 {
+            let (s, e, w) = (pt(), pt(), pt());
+            // Some bones horizontal or of zero length.
+            let h = match case % 3 {
+                0 => [w[0] + 30.0, w[1]],
+                1 => w,
+                _ => pt(),
+            };
+            let bones = [
+                (s, e, ArmSegment::UpperArm),
+                (e, w, ArmSegment::Forearm),
+                (w, h, ArmSegment::Hand),
+            ];
+            let reach = 3.0 + (case % 25) as f64;
+            for y in -30..230 {
+                let y = y as f64;
+                let near: Vec<f64> = (-30..230)
+                    .map(|x| x as f64)
+                    .filter(|&x| {
+                        bones
+                            .iter()
+                            .any(|&(a, b, _)| to_segment([x, y], a, b) <= reach)
+                    })
+                    .collect();
+                let ys = [s[1], e[1], w[1], h[1]];
+                let xs = [s[0], e[0], w[0], h[0]];
+                let far = ys.iter().all(|&b| (b - y).abs() > reach + 1.0);
+                let span = xs.iter().copied().fold(f64::MIN, f64::max)
+                    - xs.iter().copied().fold(f64::MAX, f64::min);
+                match row_reach(&bones, y, reach) {
+                    Some((lo, hi)) => {
+                        // Not the whole row: never wider than the bones plus the reach.
+                        assert!(!far || ys.iter().any(|&b| b < y) && ys.iter().any(|&b| b > y));
+                        assert!(hi - lo <= span + 2.0 * (reach + 1.0) + 1e-9, "case {case}");
+                        for x in &near {
+                            assert!(
+                                lo <= *x && *x <= hi,
+                                "case {case}, row {y}: {x} outside [{lo}, {hi}]"
+                            );
+                        }
+                        rows_seen += !near.is_empty() as usize;
+                    }
+                    None => assert!(near.is_empty(), "case {case}, row {y}: {near:?} missed"),
+                }
+            }
+        }
+        assert!(rows_seen > 10_000, "{rows_seen}");
+    }
 
     const W: u32 = 200;
     const H: u32 = 160;
