@@ -17,14 +17,65 @@
 //!
 //! Peak memory of the command itself: `/usr/bin/time -v manipulens assess …` (this process also
 //! holds the decoded frames of the bare run).
+//!
+//! `MANIPULENS_BENCH_ALLOCS=1` also counts the whole run's heap allocations (all, and those of
+//! 64 KiB or more, with their bytes) per frame; counting costs a little CPU, so the timings of
+//! such a run are not the ones to report.
 
+use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
 use std::time::Instant;
 
 use manipulens::assess::{AssessOptions, Direction};
 use manipulens::pipeline::{self, AssessConfig, ImageLogging, StopFlag};
 use manipulens::pose::{BlazePose, Person, PoseError, PoseModel, RgbImage};
 use manipulens::source;
+
+/// The system allocator, counting allocations while [`COUNTING`] is set.
+struct Counting;
+
+static COUNTING: AtomicBool = AtomicBool::new(false);
+/// Allocations (and reallocations), all sizes.
+static ALLOCS: AtomicU64 = AtomicU64::new(0);
+/// Allocations of [`LARGE`] bytes or more, and their bytes.
+static LARGE_ALLOCS: AtomicU64 = AtomicU64::new(0);
+static LARGE_BYTES: AtomicU64 = AtomicU64::new(0);
+const LARGE: usize = 64 << 10;
+
+impl Counting {
+    fn count(size: usize) {
+        if COUNTING.load(Relaxed) {
+            ALLOCS.fetch_add(1, Relaxed);
+            if size >= LARGE {
+                LARGE_ALLOCS.fetch_add(1, Relaxed);
+                LARGE_BYTES.fetch_add(size as u64, Relaxed);
+            }
+        }
+    }
+}
+
+// SAFETY: every call is passed to the system allocator unchanged.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        Counting::count(layout.size());
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        Counting::count(layout.size());
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        Counting::count(new_size);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
 
 /// Process CPU time (user + system, s) from `/proc/self/stat`, in clock ticks of 1/100 s (the
 /// Linux `USER_HZ`); `None` off Linux.
@@ -185,12 +236,18 @@ fn main() {
         };
         let mut frames_in = 0;
         let workers_before = other_threads_cpu_seconds();
+        let count_allocs = std::env::var("MANIPULENS_BENCH_ALLOCS").is_ok_and(|v| v == "1");
+        for c in [&ALLOCS, &LARGE_ALLOCS, &LARGE_BYTES] {
+            c.store(0, Relaxed);
+        }
+        COUNTING.store(count_allocs, Relaxed);
         let (wall, cpu_whole, steal_whole) = measure(|| {
             let summary =
                 pipeline::run_assess(&config, &mut model, &StopFlag::default(), &mut |_| {})
                     .expect("assess");
             frames_in = summary.frames_in;
         });
+        COUNTING.store(false, Relaxed);
         let whole = frames_in as f64 / wall;
         let pose_cpu = model.cpu_s + (other_threads_cpu_seconds() - workers_before);
         let log_mb = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0) as f64 / 1e6;
@@ -211,6 +268,16 @@ fn main() {
             per(cpu_whole - pose_cpu),
             per(pose_cpu),
         );
+        if count_allocs {
+            let per_frame = |c: &AtomicU64| c.load(Relaxed) as f64 / frames_in as f64;
+            println!(
+                "round {round}: heap allocations per frame: {:.0} in all, {:.1} of ≥ 64 KiB \
+                 ({:.2} MB)",
+                per_frame(&ALLOCS),
+                per_frame(&LARGE_ALLOCS),
+                per_frame(&LARGE_BYTES) / 1e6
+            );
+        }
         best_bare = best_bare.max(bare);
         best_whole = best_whole.max(whole);
     }
