@@ -158,7 +158,9 @@ fn percentile(v: &mut [f64], p: f64) -> f64 {
 /// frame, then with one lifted arm keypoint at a time (and last the shoulder and elbow together)
 /// replaced by its true position. The drop from the first row to a later one is that keypoint's
 /// share of the error. Also the signed
-/// median error of each keypoint along its viewing ray (+ = placed too far from the camera).
+/// median error of each keypoint along its viewing ray (+ = placed too far from the camera) and
+/// along the true torso frame's axes (where a systematic shape mismatch pushes a joint: the
+/// skinned body D4's open hand pulls the fitted wrist about 3 cm medially).
 fn error_budget(per_frame: &BTreeMap<u64, serde_json::Value>, gt: &serde_json::Value) {
     // The mannequin captures give the torso frame; a synth capture's upright subject has B
     // equal to its world axes, so B's axes in colour are the rows of its camera-to-world `r_wc`.
@@ -183,6 +185,8 @@ fn error_budget(per_frame: &BTreeMap<u64, serde_json::Value>, gt: &serde_json::V
     ];
     let mut err: Vec<[Vec<f64>; 3]> = vec![Default::default(); rows.len()];
     let mut along: [Vec<f64>; 3] = Default::default();
+    // Each joint's error in the true torso frame B (x forward, y left, z up), per axis.
+    let mut in_b: [[Vec<f64>; 3]; 3] = Default::default();
     for (i, f) in gt["frames"].as_array().unwrap().iter().enumerate() {
         let Some(v) = per_frame.get(&(i as u64)) else {
             continue;
@@ -208,6 +212,10 @@ fn error_budget(per_frame: &BTreeMap<u64, serde_json::Value>, gt: &serde_json::V
         for j in 0..3 {
             let ray = lifted[j].normalize();
             along[j].push((lifted[j] - truth[j]).dot(&ray) * 100.0);
+            let d = r_cb.transpose() * (lifted[j] - truth[j]) * 100.0;
+            for (axis, slot) in in_b[j].iter_mut().enumerate() {
+                slot.push(d[axis]);
+            }
         }
         let q_true = &f["q_right_rad"];
         for (row, slot) in err.iter_mut().enumerate() {
@@ -246,6 +254,21 @@ fn error_budget(per_frame: &BTreeMap<u64, serde_json::Value>, gt: &serde_json::V
             percentile(s, 0.5),
             percentile(e, 0.5),
             percentile(w, 0.5)
+        );
+        let mut axes = |j: usize| -> String {
+            let [x, y, z] = &mut in_b[j];
+            format!(
+                "({:+.2}, {:+.2}, {:+.2})",
+                percentile(x, 0.5),
+                percentile(y, 0.5),
+                percentile(z, 0.5)
+            )
+        };
+        println!(
+            "  error in the true B [cm, median x fwd, y left, z up]: shoulder {}, elbow {}, wrist {}",
+            axes(0),
+            axes(1),
+            axes(2)
         );
     }
 }
