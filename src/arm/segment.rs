@@ -245,10 +245,10 @@ pub fn arm_points(
     // Per grid cell: depth, nearest bone, and whether it lies on the skeleton's core.
     let mut cells: Vec<Option<(f64, ArmSegment, bool)>> = vec![None; (gw * gh) as usize];
     for gy in 0..gh {
-        let y = (y0 + gy * st) as f64;
+        let y = y0 + gy * st;
         // Only the cells of the row that can lie within `outer` of a bone (the test below
         // would skip the others).
-        let Some((lo, hi)) = row_reach(&bones, y, outer) else {
+        let Some((lo, hi)) = row_reach(&bones, y as f64, outer) else {
             continue;
         };
         let gx_lo = ((lo - x0 as f64) / st as f64).ceil().max(0.0) as u32;
@@ -257,7 +257,7 @@ pub fn arm_points(
             continue;
         }
         for gx in gx_lo..=gx_hi as u32 {
-            let (x, y) = (x0 + gx * st, y0 + gy * st);
+            let x = x0 + gx * st;
             let p = [x as f64, y as f64];
             let (dist, seg) = bones
                 .iter()

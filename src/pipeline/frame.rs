@@ -415,7 +415,6 @@ mod tests {
     use std::sync::Arc;
 
     use super::*;
-
     use crate::camera::{Extrinsics, Intrinsics};
     use crate::pose::Joint;
     use crate::source::{DepthImage as DepthPixels, RgbImage};
