@@ -15,6 +15,8 @@ use manipulens::record::field;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
+use foxglove::messages::FrameTransforms;
+use foxglove::Decode;
 use manipulens::assess::{AssessOptions, Direction};
 use manipulens::kinematics::{ArmAngles, Side};
 use manipulens::pipeline::{self, AssessConfig, StopFlag};
@@ -22,7 +24,7 @@ use manipulens::pose::{
     BlazePose, BlazePoseConfig, Body25, Joint, Keypoint, Person, PoseError, PoseModel, RgbImage,
     BODY25_NAMES,
 };
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 
 /// Serves the ground truth's 2-D keypoints, frame by frame.
 struct GroundTruthPose {
@@ -154,6 +156,55 @@ fn percentile(v: &mut [f64], p: f64) -> f64 {
     v[((v.len() - 1) as f64 * p).round() as usize]
 }
 
+/// The true torso frame B in the colour camera (columns: B's axes). The mannequin captures give
+/// it; a synth capture's upright subject has B equal to its world axes, so B's axes in colour
+/// are the rows of its camera-to-world `r_wc`.
+fn true_torso_rotation(gt: &serde_json::Value) -> Option<Matrix3<f64>> {
+    if let Some(r) = gt["torso"]["R_color_B"].as_array() {
+        Some(Matrix3::from_fn(|i, j| {
+            r[i][j].as_f64().unwrap_or(f64::NAN)
+        }))
+    } else {
+        let r = gt["camera"]["r_wc"].as_array()?;
+        Some(Matrix3::from_fn(|i, j| {
+            r[j][i].as_f64().unwrap_or(f64::NAN)
+        }))
+    }
+}
+
+/// How far the logged torso frames B (`/tf`, `torso_right`) are turned from the true one, median
+/// over the frames: the tilt of B's z axis (the mid-hip → neck line) forwards (+, towards the
+/// chest's front) and to the subject's left (+), and the turn of its y axis (the shoulder line)
+/// about z (+ = the left shoulder forwards). q2 (flexion) moves with the forward tilt one for
+/// one and q1 (abduction) with the sideways one: a torso line tilted back by 2° reads an arm
+/// hanging straight down as extended by 2°. The torso's line is placed from the depth of the
+/// front of the torso, so a body whose front is not parallel to its joint line (a belly, a
+/// flat chest) tilts it.
+fn torso_frame_error(torso: &[Matrix3<f64>], gt: &serde_json::Value) {
+    let Some(r_cb) = true_torso_rotation(gt) else {
+        return;
+    };
+    let mut tilt: [Vec<f64>; 3] = Default::default();
+    for r in torso {
+        // Our B's axes expressed in the true B.
+        let m = r_cb.transpose() * r;
+        let (z, y) = (m.column(2), m.column(1));
+        tilt[0].push(z.x.atan2(z.z).to_degrees());
+        tilt[1].push(z.y.atan2(z.z).to_degrees());
+        tilt[2].push((-y.x).atan2(y.y).to_degrees());
+    }
+    if torso.is_empty() {
+        println!("torso frame: none logged");
+        return;
+    }
+    let [f, l, t] = tilt.each_mut().map(|v| percentile(v, 0.5));
+    println!(
+        "torso frame B against the truth [deg, median of {} frames]: z tilted {f:+.2} forwards, \
+         {l:+.2} to the left; y turned {t:+.2} about z",
+        torso.len()
+    );
+}
+
 /// Where the joint-angle error comes from: the angles recomputed with the ground truth's torso
 /// frame, then with one lifted arm keypoint at a time (and last the shoulder and elbow together)
 /// replaced by its true position. The drop from the first row to a later one is that keypoint's
@@ -162,13 +213,7 @@ fn percentile(v: &mut [f64], p: f64) -> f64 {
 /// along the true torso frame's axes (where a systematic shape mismatch pushes a joint: the
 /// skinned body D4's open hand pulls the fitted wrist about 3 cm medially).
 fn error_budget(per_frame: &BTreeMap<u64, serde_json::Value>, gt: &serde_json::Value) {
-    // The mannequin captures give the torso frame; a synth capture's upright subject has B
-    // equal to its world axes, so B's axes in colour are the rows of its camera-to-world `r_wc`.
-    let r_cb = if let Some(r) = gt["torso"]["R_color_B"].as_array() {
-        Matrix3::from_fn(|i, j| r[i][j].as_f64().unwrap_or(f64::NAN))
-    } else if let Some(r) = gt["camera"]["r_wc"].as_array() {
-        Matrix3::from_fn(|i, j| r[j][i].as_f64().unwrap_or(f64::NAN))
-    } else {
+    let Some(r_cb) = true_torso_rotation(gt) else {
         println!("error budget: the ground truth has no torso frame (R_color_B or r_wc)");
         return;
     };
@@ -324,8 +369,23 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         pipeline::run_assess(&config, pose, &StopFlag::default(), &mut |_| {}).expect("assess");
     let bytes = std::fs::read(&out).unwrap();
     let mut per_frame: BTreeMap<u64, serde_json::Value> = BTreeMap::new();
+    // The right arm's torso frame B of every frame, as logged (colour ← B).
+    let mut torso: Vec<Matrix3<f64>> = Vec::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
+        if m.channel.topic == "/tf" {
+            let tf = FrameTransforms::decode(&m.data[..]).expect("/tf decodes");
+            for t in tf
+                .transforms
+                .iter()
+                .filter(|t| t.child_frame_id == "torso_right")
+            {
+                if let Some(q) = &t.rotation {
+                    let q = UnitQuaternion::from_quaternion(Quaternion::new(q.w, q.x, q.y, q.z));
+                    torso.push(q.to_rotation_matrix().into_inner());
+                }
+            }
+        }
         if m.channel.topic == "/arm/right/assessment" {
             let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
             if v["status"] == "assessed" {
@@ -452,6 +512,7 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
         );
     }
     error_budget(&per_frame, gt);
+    torso_frame_error(&torso, gt);
     println!("segment (hour, phase)   true‖Δq‖   δr      δl    [deg]");
     let (mut er, mut el, mut n) = (0.0, 0.0, 0);
     for s in gt["segments"].as_array().unwrap() {
