@@ -12,6 +12,7 @@
 //! `$TMPDIR/eval-<capture>-<pose model>.mcap` for review (e.g. its `/tf` torso frames).
 
 use manipulens::record::field;
+use manipulens::sink::topics;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -184,6 +185,10 @@ fn torso_frame_error(torso: &[Matrix3<f64>], gt: &serde_json::Value) {
     let Some(r_cb) = true_torso_rotation(gt) else {
         return;
     };
+    if torso.is_empty() {
+        println!("torso frame: none logged");
+        return;
+    }
     let mut tilt: [Vec<f64>; 3] = Default::default();
     for r in torso {
         // Our B's axes expressed in the true B.
@@ -192,10 +197,6 @@ fn torso_frame_error(torso: &[Matrix3<f64>], gt: &serde_json::Value) {
         tilt[0].push(z.x.atan2(z.z).to_degrees());
         tilt[1].push(z.y.atan2(z.z).to_degrees());
         tilt[2].push((-y.x).atan2(y.y).to_degrees());
-    }
-    if torso.is_empty() {
-        println!("torso frame: none logged");
-        return;
     }
     let [f, l, t] = tilt.each_mut().map(|v| percentile(v, 0.5));
     println!(
@@ -371,14 +372,15 @@ fn run(label: &str, pose: &mut dyn PoseModel, bag: &std::path::Path, gt: &serde_
     let mut per_frame: BTreeMap<u64, serde_json::Value> = BTreeMap::new();
     // The right arm's torso frame B of every frame, as logged (colour ← B).
     let mut torso: Vec<Matrix3<f64>> = Vec::new();
+    let torso_right = topics::torso_frame(Side::Right.as_str());
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
-        if m.channel.topic == "/tf" {
+        if m.channel.topic == topics::TRANSFORMS {
             let tf = FrameTransforms::decode(&m.data[..]).expect("/tf decodes");
             for t in tf
                 .transforms
                 .iter()
-                .filter(|t| t.child_frame_id == "torso_right")
+                .filter(|t| t.child_frame_id == torso_right)
             {
                 if let Some(q) = &t.rotation {
                     let q = UnitQuaternion::from_quaternion(Quaternion::new(q.w, q.x, q.y, q.z));
