@@ -20,8 +20,8 @@ use super::keypoint::{DepthSource, Keypoint3d};
 use crate::camera::{AlignOnDemand, PixelRect};
 use crate::pose::Joint;
 
-/// The raw depth pixels of an [`AlignedDepth`]: an image at hand (the camera aligned it, or
-/// the whole frame was aligned for the log), or aligned where it is read.
+/// The raw depth pixels of an [`AlignedDepth`]: an image at hand (the camera aligned it), or
+/// aligned where it is read.
 #[derive(Debug, Clone, Copy)]
 pub enum DepthPixels<'a> {
     /// Row-major raw depth, 0 = invalid.

@@ -25,6 +25,16 @@
 //! reproduce that quirk in the SDK modes because the goal is "what the SDK gives", and keep the
 //! correct formula in [`AlignMethod::Generic`].
 //!
+//! **Measuring on the aligned depth.** Keeping the nearest of the overlapping footprints is
+//! what the SDK does, and what the logged aligned image reproduces. It is not what a fit should
+//! measure on: where 2–4 depth pixels cover a colour pixel (the depth camera's wider field of
+//! view spreads each over about two colour pixels across), the minimum of their values lies in
+//! front of the surface — on a slope by part of a pixel's depth step, under stereo noise by
+//! about half a standard deviation (a D4xx's 1.7 cm at 2 m). [`Combine::SurfaceMean`] keeps
+//! the SDK's choice of surface (the nearest) but averages the samples on it, those within
+//! [`SURFACE_GAP_M`] of the nearest; farther samples are the background behind an edge and lose
+//! as they do in the SDK. [`AlignOnDemand`] aligns either way.
+//!
 //! [`AlignContext::depth_at_color_pixel`] answers "which depth does the aligned frame hold at
 //! colour pixel (u, v)" by evaluating only the depth pixels near the epipolar segment of (u, v)
 //! for the given depth range (a few hundred instead of the whole frame); it calls the same
@@ -280,7 +290,8 @@ impl AlignContext {
         let mut out = vec![0u16; self.color.pixel_count()];
         let all = PixelRect::whole(self.color.width, self.color.height);
         let depth_all = PixelRect::whole(self.depth.width, self.depth.height);
-        self.align_into(depth, &mut out, depth_all, all);
+        let cw = self.color.width as usize;
+        self.align_into(depth, &mut Nearest { out: &mut out, cw }, depth_all, all);
         Ok(out)
     }
 
@@ -300,7 +311,8 @@ impl AlignContext {
             return Ok(out);
         };
         if let Some(range) = self.depth_range_m(depth) {
-            self.align_region_into(depth, &mut out, region, range);
+            let cw = self.color.width as usize;
+            self.align_region_into(depth, &mut Nearest { out: &mut out, cw }, region, range);
         }
         Ok(out)
     }
@@ -322,7 +334,7 @@ impl AlignContext {
     fn align_region_into(
         &self,
         depth: &[u16],
-        out: &mut [u16],
+        out: &mut impl Splat,
         region: PixelRect,
         range: (f32, f32),
     ) {
@@ -395,9 +407,9 @@ impl AlignContext {
         .or(Some(PixelRect::EMPTY))
     }
 
-    /// Maps the depth pixels in `from` and writes their footprints, clipped to `to`, into `out`
-    /// (colour-sized), keeping the minimum where footprints overlap.
-    fn align_into(&self, depth: &[u16], out: &mut [u16], from: PixelRect, to: PixelRect) {
+    /// Maps the depth pixels in `from` and writes their footprints, clipped to `to`, into `out`,
+    /// which combines overlapping footprints ([`Splat`]).
+    fn align_into(&self, depth: &[u16], out: &mut impl Splat, from: PixelRect, to: PixelRect) {
         if self.method == AlignMethod::Generic {
             self.align_into_generic(depth, out, from, to);
         } else {
@@ -405,15 +417,20 @@ impl AlignContext {
         }
     }
 
-    fn align_into_generic(&self, depth: &[u16], out: &mut [u16], from: PixelRect, to: PixelRect) {
-        let cw = self.color.width as usize;
+    fn align_into_generic(
+        &self,
+        depth: &[u16],
+        out: &mut impl Splat,
+        from: PixelRect,
+        to: PixelRect,
+    ) {
         let dw = self.depth.width as usize;
         for y in from.y0..=from.y1 {
             let row = &depth[y as usize * dw..(y as usize + 1) * dw];
             for x in from.x0..=from.x1 {
                 let raw = row[x as usize];
                 if let Some(fp) = self.footprint(x, y, raw) {
-                    write_footprint(out, cw, fp, to, raw);
+                    out.splat(fp, to, raw);
                 }
             }
         }
@@ -424,8 +441,7 @@ impl AlignContext {
     /// then the footprints are written. Same operations in the same order as
     /// [`AlignContext::sse_corner`] (Rust never fuses or reorders float operations), so the
     /// image is bit-identical to the per-pixel path that `depth_at_color_pixel` uses.
-    fn align_into_sse(&self, depth: &[u16], out: &mut [u16], from: PixelRect, to: PixelRect) {
-        let cw = self.color.width as usize;
+    fn align_into_sse(&self, depth: &[u16], out: &mut impl Splat, from: PixelRect, to: PixelRect) {
         let dw = self.depth.width as usize;
         let n = (from.x1 - from.x0 + 1).max(0) as usize;
         let mut c0 = RowCorners::new(n);
@@ -444,7 +460,7 @@ impl AlignContext {
                     continue;
                 }
                 let fp = self.sse_footprint((c0.u[i], c0.v[i]), (c1.u[i], c1.v[i]));
-                write_footprint(out, cw, fp, to, raw);
+                out.splat(fp, to, raw);
             }
         }
     }
@@ -518,7 +534,9 @@ const TILE: u32 = 32;
 /// is aligned (exactly, as [`AlignContext::align_region`] does) the first time a pixel of it
 /// is asked for. The arm stage reads around the arms, the torso and the keypoints, a fraction
 /// of the subject's box, so most of the frame is never mapped; the values read are those of
-/// the whole-frame alignment whatever the reader asks for.
+/// the whole-frame alignment (with the same [`Combine`]) whatever the reader asks for: each
+/// colour pixel's covering depth pixels, and the order they are combined in, do not depend on
+/// the tile.
 #[derive(Debug)]
 pub struct AlignOnDemand<'a> {
     ctx: AlignContext,
@@ -528,16 +546,29 @@ pub struct AlignOnDemand<'a> {
     /// Pixels outside it read as 0, as outside an aligned region.
     region: PixelRect,
     tiles_x: u32,
+    combine: Combine,
     out: std::cell::RefCell<Vec<u16>>,
     done: std::cell::RefCell<Vec<bool>>,
 }
 
 impl<'a> AlignOnDemand<'a> {
-    /// Prepares on-demand alignment of `depth` inside `region` (colour pixels).
+    /// Prepares on-demand alignment of `depth` inside `region` (colour pixels), keeping the
+    /// nearest of overlapping footprints as the SDK does.
     pub fn new(
         ctx: &AlignContext,
         depth: &'a [u16],
         region: PixelRect,
+    ) -> Result<Self, CameraError> {
+        Self::combining(ctx, depth, region, Combine::Nearest)
+    }
+
+    /// Prepares on-demand alignment of `depth` inside `region`, combining overlapping
+    /// footprints by `combine`.
+    pub fn combining(
+        ctx: &AlignContext,
+        depth: &'a [u16],
+        region: PixelRect,
+        combine: Combine,
     ) -> Result<Self, CameraError> {
         ctx.check_depth(depth)?;
         let (w, h) = (ctx.color.width, ctx.color.height);
@@ -549,6 +580,7 @@ impl<'a> AlignOnDemand<'a> {
             range_m: ctx.depth_range_m(depth),
             region: region.clipped(w, h).unwrap_or(PixelRect::EMPTY),
             tiles_x,
+            combine,
             out: std::cell::RefCell::new(vec![0; ctx.color.pixel_count()]),
             done: std::cell::RefCell::new(vec![false; tiles]),
         })
@@ -585,13 +617,124 @@ impl<'a> AlignOnDemand<'a> {
         };
         if r.x0 <= r.x1 && r.y0 <= r.y1 {
             let mut out = self.out.borrow_mut();
-            self.ctx.align_region_into(self.depth, &mut out, r, range);
+            let cw = self.ctx.color.width as usize;
+            match self.combine {
+                Combine::Nearest => {
+                    let mut sink = Nearest { out: &mut out, cw };
+                    self.ctx.align_region_into(self.depth, &mut sink, r, range);
+                }
+                Combine::SurfaceMean => {
+                    let gap = (SURFACE_GAP_M / self.ctx.depth_scale).round() as u16;
+                    let mut sink = SurfaceMean::new(r, gap);
+                    self.ctx.align_region_into(self.depth, &mut sink, r, range);
+                    sink.write(&mut out, cw);
+                }
+            }
         }
     }
 
     /// How many tiles have been aligned so far (for benchmarks and tests).
     pub fn tiles_aligned(&self) -> usize {
         self.done.borrow().iter().filter(|&&d| d).count()
+    }
+}
+
+/// How the depth pixels whose footprints overlap on a colour pixel combine.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Combine {
+    /// The nearest (smallest non-zero) value: the SDK's image, bit for bit.
+    #[default]
+    Nearest,
+    /// The mean of the values on the nearest surface (within [`SURFACE_GAP_M`] of the nearest):
+    /// unbiased where the SDK's minimum is pulled towards the camera.
+    SurfaceMean,
+}
+
+/// Overlapping footprints whose depths differ by no more than this (m) are samples of one
+/// surface ([`Combine::SurfaceMean`]): about 3.5 standard deviations of a D4xx's stereo noise at
+/// 2 m (two samples of one surface differ by more in 1 of 2 000 pairs), and less than the gap
+/// between an arm held out in front and the body behind it.
+pub const SURFACE_GAP_M: f32 = 0.06;
+
+/// Where the footprints of mapped depth pixels go.
+trait Splat {
+    /// Writes depth `raw` into the colour pixels of `fp` inside `to`.
+    fn splat(&mut self, fp: Footprint, to: PixelRect, raw: u16);
+}
+
+/// A colour-sized image keeping the nearest value ([`Combine::Nearest`]).
+struct Nearest<'a> {
+    out: &'a mut [u16],
+    cw: usize,
+}
+
+impl Splat for Nearest<'_> {
+    #[inline]
+    fn splat(&mut self, fp: Footprint, to: PixelRect, raw: u16) {
+        write_footprint(self.out, self.cw, fp, to, raw);
+    }
+}
+
+/// The samples on the nearest surface of each colour pixel of `rect` ([`Combine::SurfaceMean`]):
+/// the nearest value, and the sum and count of the values within `gap` (raw units) of it.
+struct SurfaceMean {
+    rect: PixelRect,
+    near: Vec<u16>,
+    sum: Vec<u32>,
+    count: Vec<u16>,
+    gap: u16,
+}
+
+impl SurfaceMean {
+    fn new(rect: PixelRect, gap: u16) -> Self {
+        let n = ((rect.x1 - rect.x0 + 1).max(0) * (rect.y1 - rect.y0 + 1).max(0)) as usize;
+        SurfaceMean {
+            rect,
+            near: vec![0; n],
+            sum: vec![0; n],
+            count: vec![0; n],
+            gap,
+        }
+    }
+
+    /// Writes the rounded means into `out` (colour-sized, `cw` wide) over `rect`.
+    fn write(&self, out: &mut [u16], cw: usize) {
+        let w = (self.rect.x1 - self.rect.x0 + 1) as usize;
+        for (i, (&sum, &count)) in self.sum.iter().zip(&self.count).enumerate() {
+            let (x, y) = (self.rect.x0 as usize + i % w, self.rect.y0 as usize + i / w);
+            out[y * cw + x] = match count {
+                0 => 0,
+                c => ((sum + c as u32 / 2) / c as u32) as u16,
+            };
+        }
+    }
+}
+
+impl Splat for SurfaceMean {
+    fn splat(&mut self, fp: Footprint, to: PixelRect, raw: u16) {
+        let (xa, xb) = (
+            fp.x0.max(to.x0).max(self.rect.x0),
+            fp.x1.min(to.x1).min(self.rect.x1),
+        );
+        let (ya, yb) = (
+            fp.y0.max(to.y0).max(self.rect.y0),
+            fp.y1.min(to.y1).min(self.rect.y1),
+        );
+        let w = (self.rect.x1 - self.rect.x0 + 1) as usize;
+        for y in ya..=yb {
+            for x in xa..=xb {
+                let i = (y - self.rect.y0) as usize * w + (x - self.rect.x0) as usize;
+                let near = self.near[i];
+                if near == 0 || raw.saturating_add(self.gap) < near {
+                    // The first sample here, or one clearly in front of the surface so far.
+                    (self.near[i], self.sum[i], self.count[i]) = (raw, raw as u32, 1);
+                } else if raw <= near.saturating_add(self.gap) {
+                    self.near[i] = near.min(raw);
+                    self.sum[i] += raw as u32;
+                    self.count[i] += 1;
+                }
+            }
+        }
     }
 }
 
@@ -1004,6 +1147,126 @@ mod tests {
     /// non-zero coefficients), a 15 mm baseline and a small rotation, with a depth frame of
     /// random surfaces from 0.3 to 4 m and holes: the region alignment equals the whole-frame
     /// alignment inside every region and is 0 outside it.
+    /// A depth camera with a wider field of view than the colour camera (each depth pixel
+    /// covers about 1.6 colour pixels across, so footprints overlap), both 2 m from a wall.
+    fn wide_depth_context(m: AlignMethod) -> AlignContext {
+        AlignContext::new(
+            cam(160, 120, 100.0),
+            cam(200, 150, 200.0),
+            d435_depth_to_color(),
+            0.001,
+            m,
+        )
+    }
+
+    /// The mean (raw units) of the colour pixels of `region` that `read` gives depth.
+    fn mean_in(region: PixelRect, read: impl Fn(u32, u32) -> u16) -> f64 {
+        let (mut sum, mut n) = (0.0, 0usize);
+        for y in region.y0..=region.y1 {
+            for x in region.x0..=region.x1 {
+                let v = read(x as u32, y as u32);
+                if v != 0 {
+                    sum += v as f64;
+                    n += 1;
+                }
+            }
+        }
+        sum / n as f64
+    }
+
+    #[test]
+    fn surface_mean_is_unbiased_under_noise_where_the_nearest_is_not() {
+        // A wall at 2 m with 17 mm of independent pixel noise (a D4xx at 2 m).
+        let mut next = xorshift(0x5eed_u64);
+        let mut normal = move || {
+            let u = |v: u64| ((v >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+            let (a, b) = (u(next()), u(next()));
+            (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+        };
+        let depth: Vec<u16> = (0..160 * 120)
+            .map(|_| (2000.0 + 17.0 * normal()).round() as u16)
+            .collect();
+        let region = PixelRect {
+            x0: 40,
+            y0: 30,
+            x1: 160,
+            y1: 120,
+        };
+        for m in [AlignMethod::Generic, AlignMethod::SdkX86Truncating] {
+            let ctx = wide_depth_context(m);
+            let sdk = ctx.align(&depth).unwrap();
+            let nearest = mean_in(region, |x, y| sdk[(y * 200 + x) as usize]);
+            let lazy =
+                AlignOnDemand::combining(&ctx, &depth, region, Combine::SurfaceMean).unwrap();
+            let mean = mean_in(region, |x, y| lazy.raw(x, y));
+            // The SDK's minimum of overlapping samples lies several millimetres in front.
+            assert!(nearest < 2000.0 - 4.0, "{m:?}: nearest {nearest}");
+            assert!((mean - 2000.0).abs() < 1.0, "{m:?}: surface mean {mean}");
+            // The values do not depend on the region or on the order the tiles are read in.
+            let whole = PixelRect::whole(200, 150);
+            let other =
+                AlignOnDemand::combining(&ctx, &depth, whole, Combine::SurfaceMean).unwrap();
+            for y in (region.y0..=region.y1).rev() {
+                for x in (region.x0..=region.x1).rev() {
+                    let (x, y) = (x as u32, y as u32);
+                    assert_eq!(other.raw(x, y), lazy.raw(x, y), "{m:?} at ({x},{y})");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn surface_mean_equals_the_sdk_image_where_the_covering_samples_agree() {
+        // Noise-free planes with holes: an arm at 1.2 m before a body at 1.25 m (inside the
+        // surface gap: where their footprints meet, the two are averaged) and a wall at 2.5 m
+        // (outside it: the nearer surface wins, as in the SDK).
+        let depth: Vec<u16> = (0..160 * 120)
+            .map(|i| match (i % 160, i / 160) {
+                (x, _) if x % 17 == 3 => 0,
+                (x, y) if (50..90).contains(&x) && (40..80).contains(&y) => 1200,
+                (x, y) if (30..110).contains(&x) && (20..100).contains(&y) => 1250,
+                _ => 2500,
+            })
+            .collect();
+        let region = PixelRect::whole(200, 150);
+        for m in [
+            AlignMethod::Generic,
+            AlignMethod::SdkX86Rounding,
+            AlignMethod::SdkX86Truncating,
+        ] {
+            let ctx = wide_depth_context(m);
+            let sdk = ctx.align(&depth).unwrap();
+            let lazy =
+                AlignOnDemand::combining(&ctx, &depth, region, Combine::SurfaceMean).unwrap();
+            let mut mixed = 0;
+            for y in 0..150u32 {
+                for x in 0..200u32 {
+                    let (want, got) = (sdk[(y * 200 + x) as usize], lazy.raw(x, y));
+                    match want {
+                        // The arm and the body meeting: a mean of the two.
+                        1200 if got != 1200 => {
+                            assert!((1200..=1250).contains(&got), "{m:?} ({x},{y}): {got}");
+                            // Next to the body's pixels in the SDK image.
+                            let body_near = (-2i64..=2).any(|dy| {
+                                (-2i64..=2).any(|dx| {
+                                    let (u, v) = (x as i64 + dx, y as i64 + dy);
+                                    region.contains(u, v) && sdk[(v * 200 + u) as usize] == 1250
+                                })
+                            });
+                            assert!(body_near, "{m:?} ({x},{y}): mixed inside the arm");
+                            mixed += 1;
+                        }
+                        _ => assert_eq!(got, want, "{m:?} at ({x},{y})"),
+                    }
+                }
+            }
+            assert!(
+                mixed > 0,
+                "{m:?}: the arm's border is a mean of both surfaces"
+            );
+        }
+    }
+
     #[test]
     fn region_alignment_equals_whole_frame_inside_the_region() {
         let depth_k = Intrinsics {

@@ -28,7 +28,10 @@ pub mod intrinsics;
 pub mod projection;
 pub mod stereo;
 
-pub use align::{align_depth_to_color, AlignContext, AlignMethod, AlignOnDemand, PixelRect};
+pub use align::{
+    align_depth_to_color, AlignContext, AlignMethod, AlignOnDemand, Combine, PixelRect,
+    SURFACE_GAP_M,
+};
 pub use intrinsics::{DistortionModel, Extrinsics, Intrinsics};
 pub use projection::{
     deproject_pixel_to_point, project_pinhole, project_point_to_pixel, transform_point_to_point,

@@ -10,7 +10,7 @@ use crate::arm::{
 };
 use crate::assess::uncertainty::direction_sigmas;
 use crate::assess::ArmAssessor;
-use crate::camera::{AlignContext, AlignMethod, AlignOnDemand, CameraError, PixelRect};
+use crate::camera::{AlignContext, AlignMethod, AlignOnDemand, CameraError, Combine, PixelRect};
 use crate::kinematics::{ArmModelKind, Side};
 use crate::pose::{Body25, Detection, Hands};
 use crate::record::{
@@ -181,8 +181,7 @@ impl<'c> FrameStages<'c> {
         if record.status.status != Status::Assessed {
             return; // the depth could not be aligned
         }
-        let aligned_whole = record.aligned_depth.take();
-        let (data, valid) = match self.depth_in_color(frame, &body, aligned_whole.as_deref()) {
+        let (data, valid) = match self.depth_in_color(frame, &body) {
             Ok(d) => d,
             Err(e) => {
                 self.set_status(record, Status::NoDepth, &format!("depth: {e}"));
@@ -241,20 +240,20 @@ impl<'c> FrameStages<'c> {
             );
         }
         drop(data);
-        record.aligned_depth = aligned_whole;
         record.body = Some(body);
         record.skeleton = Some(skeleton);
     }
 
-    /// Depth in colour for the arm stage: as recorded when aligned, else around the subject —
-    /// taken from the whole frame when it was aligned for the log, else aligned there on
-    /// demand (only the tiles the stage reads). The stage sees the same region and the same
-    /// values either way, so the numbers do not depend on what is logged.
+    /// Depth in colour for the arm stage: as recorded when aligned, else aligned around the
+    /// subject on demand (only the tiles the stage reads), averaging the depth pixels on the
+    /// nearest surface where several cover a colour pixel ([`Combine::SurfaceMean`]): the SDK's
+    /// nearest of them, which the logged aligned image keeps, lies in front of the surface. So
+    /// the stage never reads the logged image, and its numbers do not depend on what is
+    /// logged.
     fn depth_in_color<'f>(
         &self,
         frame: &'f RgbdFrame,
         body: &Body25,
-        aligned_whole: Option<&'f [u16]>,
     ) -> Result<(ColorDepth<'f>, PixelRect), CameraError> {
         let (w, h) = (frame.color.width, frame.color.height);
         let whole = PixelRect::whole(w, h);
@@ -277,14 +276,12 @@ impl<'c> FrameStages<'c> {
                 .clipped(w, h)
             })
             .unwrap_or(whole);
-        if let Some(d) = aligned_whole {
-            return Ok((ColorDepth::Ready(d), region));
-        }
         Ok((
-            ColorDepth::OnDemand(Box::new(AlignOnDemand::new(
+            ColorDepth::OnDemand(Box::new(AlignOnDemand::combining(
                 ctx,
                 &frame.depth.data,
                 region,
+                Combine::SurfaceMean,
             )?)),
             region,
         ))
@@ -395,7 +392,7 @@ struct SubjectView<'a> {
 
 /// The frame's depth in colour as the arm stage reads it.
 enum ColorDepth<'f> {
-    /// Already in colour (recorded aligned, or aligned whole for the log).
+    /// Already in colour (recorded aligned).
     Ready(&'f [u16]),
     /// Aligned where it is read.
     OnDemand(Box<AlignOnDemand<'f>>),
