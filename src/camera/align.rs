@@ -675,63 +675,78 @@ impl Splat for Nearest<'_> {
     }
 }
 
-/// The samples on the nearest surface of each colour pixel of `rect` ([`Combine::SurfaceMean`]):
-/// the nearest value, and the sum and count of the values within `gap` (raw units) of it.
+/// The samples on the nearest surface of each colour pixel of `rect` ([`Combine::SurfaceMean`]).
 struct SurfaceMean {
     rect: PixelRect,
-    near: Vec<u16>,
-    sum: Vec<u32>,
-    count: Vec<u16>,
+    /// Row length of `rect`.
+    w: usize,
+    cells: Vec<Surface>,
+    /// The surface gap (raw units).
     gap: u16,
+}
+
+/// One colour pixel's nearest value, and the sum and count of the values within the gap of it
+/// (count 0: no sample yet).
+#[derive(Debug, Clone, Copy, Default)]
+struct Surface {
+    near: u16,
+    count: u16,
+    sum: u32,
 }
 
 impl SurfaceMean {
     fn new(rect: PixelRect, gap: u16) -> Self {
-        let n = ((rect.x1 - rect.x0 + 1).max(0) * (rect.y1 - rect.y0 + 1).max(0)) as usize;
+        let w = (rect.x1 - rect.x0 + 1).max(0) as usize;
+        let h = (rect.y1 - rect.y0 + 1).max(0) as usize;
         SurfaceMean {
             rect,
-            near: vec![0; n],
-            sum: vec![0; n],
-            count: vec![0; n],
+            w,
+            cells: vec![Surface::default(); w * h],
             gap,
         }
     }
 
     /// Writes the rounded means into `out` (colour-sized, `cw` wide) over `rect`.
     fn write(&self, out: &mut [u16], cw: usize) {
-        let w = (self.rect.x1 - self.rect.x0 + 1) as usize;
-        for (i, (&sum, &count)) in self.sum.iter().zip(&self.count).enumerate() {
-            let (x, y) = (self.rect.x0 as usize + i % w, self.rect.y0 as usize + i / w);
-            out[y * cw + x] = match count {
-                0 => 0,
-                c => ((sum + c as u32 / 2) / c as u32) as u16,
-            };
+        if self.w == 0 {
+            return;
+        }
+        for (r, row) in self.cells.chunks_exact(self.w).enumerate() {
+            let start = (self.rect.y0 as usize + r) * cw + self.rect.x0 as usize;
+            for (o, c) in out[start..start + self.w].iter_mut().zip(row) {
+                let n = c.count.max(1) as u32;
+                *o = ((c.sum + n / 2) / n) as u16;
+            }
         }
     }
 }
 
 impl Splat for SurfaceMean {
+    #[inline]
     fn splat(&mut self, fp: Footprint, to: PixelRect, raw: u16) {
-        let (xa, xb) = (
-            fp.x0.max(to.x0).max(self.rect.x0),
-            fp.x1.min(to.x1).min(self.rect.x1),
-        );
-        let (ya, yb) = (
-            fp.y0.max(to.y0).max(self.rect.y0),
-            fp.y1.min(to.y1).min(self.rect.y1),
-        );
-        let w = (self.rect.x1 - self.rect.x0 + 1) as usize;
+        let r = self.rect;
+        let (xa, xb) = (fp.x0.max(to.x0).max(r.x0), fp.x1.min(to.x1).min(r.x1));
+        let (ya, yb) = (fp.y0.max(to.y0).max(r.y0), fp.y1.min(to.y1).min(r.y1));
+        if xa > xb {
+            return;
+        }
+        let (gap, v) = (self.gap as u32, raw as u32);
         for y in ya..=yb {
-            for x in xa..=xb {
-                let i = (y - self.rect.y0) as usize * w + (x - self.rect.x0) as usize;
-                let near = self.near[i];
-                if near == 0 || raw.saturating_add(self.gap) < near {
+            let start = (y - r.y0) as usize * self.w;
+            let row = &mut self.cells[start + (xa - r.x0) as usize..=start + (xb - r.x0) as usize];
+            for c in row {
+                let near = c.near as u32;
+                if c.count == 0 || v + gap < near {
                     // The first sample here, or one clearly in front of the surface so far.
-                    (self.near[i], self.sum[i], self.count[i]) = (raw, raw as u32, 1);
-                } else if raw <= near.saturating_add(self.gap) {
-                    self.near[i] = near.min(raw);
-                    self.sum[i] += raw as u32;
-                    self.count[i] += 1;
+                    *c = Surface {
+                        near: raw,
+                        count: 1,
+                        sum: v,
+                    };
+                } else if v <= near + gap {
+                    c.near = c.near.min(raw);
+                    c.count += 1;
+                    c.sum += v;
                 }
             }
         }
