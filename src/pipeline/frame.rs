@@ -530,6 +530,60 @@ mod tests {
         assert_eq!(stages.counts.total(), 2);
     }
 
+    /// The stage measures on the mean of the depth samples covering a colour pixel, not on the
+    /// SDK's nearest of them: a noisy wall, seen by a depth camera with half the colour
+    /// camera's focal length (each depth pixel covers two colour pixels across, so most colour
+    /// pixels are covered by several), is lifted where the noise-free wall is. With the SDK's
+    /// nearest sample (`Combine::Nearest`) the lifted points come out 14 mm nearer.
+    #[test]
+    fn the_stage_lifts_noisy_depth_without_the_nearest_samples_bias() {
+        let mut calib = calibration();
+        calib.depth = Intrinsics::pinhole(W / 2, H / 2, 75.0);
+        calib.depth_aligned_to_color = false;
+        let calib = Arc::new(calib);
+        let lifted = |noise_mm: f64| {
+            let mut f = frame(&calib);
+            let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+            let mut uniform = move || {
+                seed ^= seed << 13;
+                seed ^= seed >> 7;
+                seed ^= seed << 17;
+                ((seed >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+            };
+            f.depth.width = W / 2;
+            f.depth.height = H / 2;
+            f.depth.data = (0..W * H / 4)
+                .map(|_| {
+                    let (a, b) = (uniform(), uniform());
+                    let n = (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos();
+                    (2000.0 + noise_mm * n).round() as u16
+                })
+                .collect();
+            let config = config(vec![Side::Right]);
+            let mut stages = FrameStages::new(&config, &calib);
+            let detection = Detection::Subject {
+                body: Box::new(body_without_right_elbow()),
+                given_3d: None,
+                hands: Hands::default(),
+            };
+            let record = stages.process(&f, detection).unwrap();
+            let skeleton = record.skeleton.expect("lifted");
+            [
+                Joint::Neck,
+                Joint::RShoulder,
+                Joint::LShoulder,
+                Joint::RWrist,
+                Joint::LElbow,
+                Joint::LWrist,
+                Joint::MidHip,
+            ]
+            .map(|j| skeleton[j].vector().expect("depth everywhere").z)
+        };
+        let (clean, noisy) = (lifted(0.0), lifted(17.0));
+        let shift = noisy.iter().zip(&clean).map(|(n, c)| n - c).sum::<f64>() / clean.len() as f64;
+        assert!(shift.abs() < 0.003, "noisy depth lifted {shift} m off");
+    }
+
     /// A depth image whose size does not match its calibration is a frame status, not the
     /// end of the run.
     #[test]
