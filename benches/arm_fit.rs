@@ -78,6 +78,7 @@ fn arm_fit(c: &mut Criterion) {
         // As the subject model learns it from the lifted shoulders.
         shoulder_breadth: Some(2.0 * dims.shoulder_half_width),
         up: rig.up_color(),
+        hand: None,
     };
     let mut g = c.benchmark_group("arm_fit_640x480");
     g.sample_size(30);

@@ -39,7 +39,7 @@ pub use depth::{
 };
 pub use hand::{lift_hand, Hand3d, HandLift};
 pub use keypoint::{ArmJoints, DepthSource, Keypoint3d, Skeleton3d};
-pub use stage::{ArmFit, ArmStage, DepthView};
+pub use stage::{ArmFit, ArmStage, DepthView, FrameSubject};
 pub use subject::{ArmSubject, Length, LengthSource, SubjectPriors};
 
 use nalgebra::Vector3;
@@ -72,6 +72,9 @@ pub struct ArmInput<'a> {
     pub shoulder_breadth: Option<f64>,
     /// World up in the colour camera frame (the torso frame's z when the mid-hip is missing).
     pub up: Vector3<f64>,
+    /// The arm's hand landmarks (index, pinky, thumb), when the pose model marks them: they
+    /// orient a flat hand in the dense fit.
+    pub hand: Option<&'a crate::pose::HandKeypoints>,
 }
 
 /// The depth points a fit used, each with the arm segment it was assigned to (for the log:

@@ -15,8 +15,24 @@ use super::{
 };
 use crate::camera::{deproject_pixel_to_point, Intrinsics};
 use crate::kinematics::Side;
-use crate::pose::{Body25, Joint};
+use crate::pose::{Body25, Hands, Joint};
 use crate::record::Status;
+
+/// What the arm stage sees of one frame's subject (its 3-D skeleton aside, which each arm
+/// updates in turn).
+#[derive(Debug, Clone, Copy)]
+pub struct FrameSubject<'a> {
+    /// The 2-D keypoints.
+    pub body: &'a Body25,
+    /// The hands' landmarks (they orient a flat hand, and the 7-DoF arm's wrist).
+    pub hands: &'a Hands,
+    /// The depth in colour.
+    pub depth: &'a DepthView<'a>,
+    /// The torso's fitted surface ([`DepthView::lift_with_torso`]), where it could be fitted.
+    pub torso: Option<&'a TorsoSurface>,
+    /// World up in the colour camera frame.
+    pub up: &'a Vector3<f64>,
+}
 
 /// Depth aligned to the colour image, with the colour camera's model and the lookup window.
 #[derive(Debug, Clone, Copy)]
@@ -199,18 +215,20 @@ impl ArmStage {
         }
     }
 
-    /// Places arm `k` in this frame and writes its joints into `skeleton`; `torso` is the
-    /// torso surface the lifting fitted ([`DepthView::lift_with_torso`]), `up` the world up in
-    /// the colour camera frame.
+    /// Places arm `k` of the frame's `subject` and writes its joints into `skeleton`.
     pub fn estimate(
         &mut self,
         k: usize,
-        body: &Body25,
+        subject: &FrameSubject,
         skeleton: &mut Skeleton3d,
-        depth: &DepthView,
-        torso: Option<&TorsoSurface>,
-        up: &Vector3<f64>,
     ) -> Result<StagedArm, ArmFailure> {
+        let FrameSubject {
+            body,
+            hands,
+            depth,
+            torso,
+            up,
+        } = *subject;
         let slot = &mut self.arms[k];
         let joints = ArmJoints::of(slot.side);
         check_inputs(body, skeleton, joints)?;
@@ -238,6 +256,7 @@ impl ArmStage {
             forearm: slot.subject.forearm(),
             shoulder_breadth: slot.subject.shoulder_breadth(),
             up: *up,
+            hand: hands.side(slot.side),
         };
         let estimate = estimator.estimate(&input)?;
         // The fit's own joints, where it saw the elbow with the whole arm across the view.

@@ -98,11 +98,11 @@ pub struct ArmModel {
 pub const DEFAULT_HAND_M: f64 = 0.0862;
 
 /// Rotation about the current frame's x axis (also used by [`super::wrist`]).
-pub(super) fn rx(a: f64) -> Rotation3<f64> {
+pub(crate) fn rx(a: f64) -> Rotation3<f64> {
     Rotation3::from_axis_angle(&Vector3::x_axis(), a)
 }
 /// About y.
-pub(super) fn ry(a: f64) -> Rotation3<f64> {
+pub(crate) fn ry(a: f64) -> Rotation3<f64> {
     Rotation3::from_axis_angle(&Vector3::y_axis(), a)
 }
 /// About z.

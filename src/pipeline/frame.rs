@@ -3,10 +3,9 @@
 
 use super::summary::ArmTally;
 use super::{AssessConfig, PipelineError};
-use crate::arm::torso::TorsoSurface;
 use crate::arm::{
-    lift_hand, AlignedDepth, ArmFailure, ArmStage, DepthPixels, DepthView, DepthWindow, HandLift,
-    Skeleton3d,
+    lift_hand, AlignedDepth, ArmFailure, ArmStage, DepthPixels, DepthView, DepthWindow,
+    FrameSubject, HandLift, Skeleton3d,
 };
 use crate::assess::uncertainty::direction_sigmas;
 use crate::assess::ArmAssessor;
@@ -208,11 +207,13 @@ impl<'c> FrameStages<'c> {
         let mut assessed_any = false;
         let view = SubjectView {
             index: frame.index,
-            body: &body,
-            hands,
-            depth: &depth,
-            torso: torso.as_ref(),
-            up,
+            subject: FrameSubject {
+                body: &body,
+                hands,
+                depth: &depth,
+                torso: torso.as_ref(),
+                up,
+            },
         };
         for k in 0..self.config.arms.len() {
             let side = self.config.arms[k];
@@ -290,21 +291,17 @@ impl<'c> FrameStages<'c> {
     /// Arm `k` of the frame's subject `view`: placed by the arm stage, then assessed; its
     /// joints are written into `skeleton`, which the next arm's torso frame reads.
     fn arm(&mut self, k: usize, view: &SubjectView, skeleton: &mut Skeleton3d) -> ArmOutcome {
-        let SubjectView {
-            index,
-            body,
-            hands,
-            depth,
-            torso,
-            up,
-        } = *view;
+        let SubjectView { index, subject } = *view;
+        let FrameSubject {
+            hands, depth, up, ..
+        } = subject;
         let side = self.config.arms[k];
         let failed = |f: ArmFailure| ArmOutcome {
             record: ArmRecord::failed(index, side, f.status, f.reason),
             geometry: None,
             cloud: None,
         };
-        let staged = match self.arms.estimate(k, body, skeleton, depth, torso, up) {
+        let staged = match self.arms.estimate(k, &subject, skeleton) {
             Ok(s) => s,
             Err(f) => return failed(f),
         };
@@ -378,16 +375,8 @@ impl<'c> FrameStages<'c> {
 struct SubjectView<'a> {
     /// The frame's index.
     index: u64,
-    /// The 2-D keypoints.
-    body: &'a Body25,
-    /// The hands' landmarks (the 7-DoF arm).
-    hands: &'a Hands,
-    /// The depth in colour.
-    depth: &'a DepthView<'a>,
-    /// The torso's fitted surface, where it could be fitted.
-    torso: Option<&'a TorsoSurface>,
-    /// World up in the colour camera frame.
-    up: &'a nalgebra::Vector3<f64>,
+    /// What the arm stage places the arms from.
+    subject: FrameSubject<'a>,
 }
 
 /// The frame's depth in colour as the arm stage reads it.

@@ -32,6 +32,7 @@
 
 pub mod calibrate;
 pub mod energy;
+pub mod hand_model;
 pub mod model;
 pub mod points;
 pub mod shape;
@@ -42,15 +43,16 @@ pub mod torso_noise;
 mod tests;
 
 use nalgebra::Vector3;
-use tracing::debug;
+use tracing::{debug, info};
 
 use self::calibrate::WidthCalibration;
 use self::energy::{
-    covered, DistanceMap, FreeSpace, KeypointTarget, Keypoints, Lengths, Limits, ShoulderAnchor,
-    ShoulderSymmetry, Surface, Temporal, Term,
+    covered, DistanceMap, FreeSpace, KeypointTarget, Keypoints, KnuckleRay, Lengths, Limits,
+    ShoulderAnchor, ShoulderSymmetry, Surface, Temporal, Term, WristDeviation,
 };
+use self::hand_model::{HandChoice, HandModel};
 use self::model::{ArmPose, Params, TorsoAnchor, ELBOW, FORE, Q, SHOULDER, UPPER, WRIST};
-use self::shape::ArmShape;
+use self::shape::{ArmShape, Palm};
 use self::solver::{solve, Solution, SolverOptions};
 use super::depth::surface_offset_m;
 use super::rays::RaysEstimator;
@@ -105,6 +107,10 @@ pub struct DenseOptions {
     pub symmetry_height_sigma_m: f64,
     /// Hand: standard deviation of its extent, as a share of the forearm.
     pub hand_sigma_share: f64,
+    /// Flat hand: how far (m) the palm's axis may pass from the knuckles' midpoint, read in
+    /// depth half a palm behind the knuckles' surface: the hand's depth pixel and the palm's
+    /// half thickness are each good to about a centimetre.
+    pub knuckle_point_sigma_m: f64,
     /// The solver's limits.
     pub solver: SolverOptions,
 }
@@ -132,6 +138,7 @@ impl Default for DenseOptions {
             shoulder_along_sigma_m: 0.05,
             symmetry_height_sigma_m: 0.01,
             hand_sigma_share: 0.15,
+            knuckle_point_sigma_m: 0.02,
             solver: SolverOptions::default(),
         }
     }
@@ -141,6 +148,18 @@ impl Default for DenseOptions {
 /// where the torso's surface would explain them: the shoulder's sphere and the deltoid beside
 /// it, which continue the chest without a depth edge.
 const SHOULDER_OWN_RADII: f64 = 2.0;
+
+/// What the fit knows of the hand: how freely it turns at the wrist, the knuckles that orient
+/// it, and the track it continues.
+#[derive(Debug, Clone, Copy)]
+struct HandFit<'a> {
+    /// The wrist's deviations.
+    wrist: WristDeviation,
+    /// The knuckles' ray (the flat hand).
+    knuckles: Option<KnuckleRay>,
+    /// The previous frame's solution of this hand's track.
+    previous: Option<&'a Previous>,
+}
 
 /// The fitted joints of the previous frame.
 #[derive(Debug, Clone, Copy)]
@@ -158,6 +177,36 @@ pub struct DenseEstimator {
     widths: WidthCalibration,
     /// Frames tracked since the fresh starts were last tried.
     tracked_frames: usize,
+    /// The session's hand model, and the residuals it is chosen from.
+    hand: HandChoice,
+    /// While the hand is being chosen, the flat hand's own track (its previous frame).
+    flat_previous: Option<Previous>,
+}
+
+/// The knuckles' standard deviation in the flat hand's direction ([`KnuckleRay`]): BlazePose's
+/// index and pinky landmarks lie a centimetre or two off on a hand 10 cm long.
+const KNUCKLE_SIGMA_DEG: f64 = 15.0;
+
+/// The flat hand of this frame: the viewing ray through the knuckles' midpoint and the plane
+/// of the knuckle line, when the pose model marks both knuckles.
+fn knuckles(input: &ArmInput) -> Option<(KnuckleRay, Vector3<f64>)> {
+    let h = input.hand?;
+    let min = crate::arm::hand::HandLift::default().min_confidence;
+    let seen = |k: &crate::pose::Keypoint| {
+        (k.confidence >= min)
+            .then(|| k.position())
+            .flatten()
+            .map(|p| [p[0] as f64, p[1] as f64])
+    };
+    let (i, p) = (seen(&h.index)?, seen(&h.pinky)?);
+    let normal = Palm::knuckle_plane(&input.depth.ray(i), &input.depth.ray(p))?;
+    let mid = [(i[0] + p[0]) / 2.0, (i[1] + p[1]) / 2.0];
+    let ray = KnuckleRay {
+        ray: input.depth.ray(mid),
+        sigma_rad: KNUCKLE_SIGMA_DEG.to_radians(),
+        weight: f64::from(h.index.confidence + h.pinky.confidence) / 2.0,
+    };
+    Some((ray, normal))
 }
 
 /// While tracking, the fresh starts (rays placement, lifted keypoints) compete with the
@@ -193,9 +242,11 @@ impl DenseEstimator {
     }
 
     /// The fit of this frame's arm of `shape` to `points` (thinned arm points), from `starts`
-    /// (shoulder, elbow, wrist) and the previous frame's solution, with the points the `torso`'s
-    /// surface explains better left to it; `None` when no start could be solved.
-    pub fn fit(
+    /// (shoulder, elbow, wrist) and the previous frame's solution of `hand_fit`'s track, with
+    /// the points the `torso`'s surface explains better left to it; `None` when no start could
+    /// be solved.
+    #[allow(clippy::too_many_arguments)]
+    fn fit(
         &self,
         input: &ArmInput,
         shape: &ArmShape,
@@ -203,6 +254,7 @@ impl DenseEstimator {
         points: &[Vector3<f64>],
         torso: Option<&TorsoSurface>,
         starts: &[[Vector3<f64>; 3]],
+        hand_fit: HandFit,
     ) -> Option<Solution> {
         let o = &self.options;
         let j = input.joints;
@@ -266,12 +318,26 @@ impl DenseEstimator {
             across_sigma_m: o.shoulder_across_sigma_m,
             along_sigma_m: o.shoulder_along_sigma_m,
         };
+        let knuckle_point = match hand_fit.knuckles {
+            Some(k) => {
+                let px = crate::camera::project_pinhole(&input.depth.intrinsics, &k.ray);
+                crate::arm::depth::depth_at(&input.depth.aligned, px[0], px[1], &input.depth.window)
+                    .map(|(z, _)| {
+                        let surface = k.ray * (z / k.ray.z);
+                        energy::KnucklePoint {
+                            point: surface + k.ray * shape.palm.map_or(0.0, |p| p.radius),
+                            sigma_m: o.knuckle_point_sigma_m,
+                        }
+                    })
+            }
+            None => None,
+        };
         let symmetry = self.symmetry(input);
-        let temporal = self.previous.map(|p| Temporal {
+        let temporal = hand_fit.previous.map(|p| Temporal {
             previous: p.joints,
             sigma_m: o.temporal_sigma_m,
         });
-        let mut x0s: Vec<Params> = self.previous.iter().map(|p| p.x).collect();
+        let mut x0s: Vec<Params> = hand_fit.previous.iter().map(|p| p.x).collect();
         for [s, e, w] in starts {
             if let Some(mut x) = anchor.params_of(s, e, w, hand, None) {
                 x[UPPER] = input.upper_arm.m;
@@ -309,6 +375,13 @@ impl DenseEstimator {
                     terms.push(t);
                 }
                 if let Some(t) = &symmetry {
+                    terms.push(t);
+                }
+                terms.push(&hand_fit.wrist);
+                if let Some(t) = &hand_fit.knuckles {
+                    terms.push(t);
+                }
+                if let Some(t) = &knuckle_point {
                     terms.push(t);
                 }
                 let Some(s) = solve(&terms, &anchor, shape, &x, &o.solver) else {
@@ -404,6 +477,7 @@ impl DenseEstimator {
         rays: Option<ArmEstimate>,
     ) -> Result<ArmEstimate, ArmFailure> {
         self.previous = None;
+        self.flat_previous = None;
         match rays {
             Some(r) => Ok(r),
             None => self.rays.estimate(input),
@@ -479,10 +553,69 @@ impl ArmEstimator for DenseEstimator {
             );
             return self.fallback(input, rays);
         }
+        // The session's hand (round until chosen, and wherever no knuckles orient a flat one).
         // The torso's own surface takes the flank beside the arm.
-        let Some(solution) = self.fit(input, &shape, &arm, &points, input.torso, &starts) else {
+        let flat = knuckles(input).map(|(ray, normal)| {
+            let shape = shape.with_palm(input.forearm.m, Some(normal));
+            (ray, shape)
+        });
+        let round_fit = |previous| HandFit {
+            wrist: WristDeviation::HELD,
+            knuckles: None,
+            previous,
+        };
+        let flat_fit = |ray, previous| HandFit {
+            wrist: WristDeviation::PALM,
+            knuckles: Some(ray),
+            previous,
+        };
+        let previous = self.previous.as_ref();
+        let (shape, solution) = match (self.hand.model(), &flat) {
+            (HandModel::Flat, Some((ray, flat_shape))) => {
+                let fit = flat_fit(*ray, previous);
+                let s = self.fit(input, flat_shape, &arm, &points, input.torso, &starts, fit);
+                (*flat_shape, s)
+            }
+            (HandModel::Flat, None) => {
+                // No knuckles this frame: the flat hand keeps turning freely, held level.
+                let flat_shape = shape.with_palm(input.forearm.m, None);
+                let fit = HandFit {
+                    wrist: WristDeviation::PALM,
+                    knuckles: None,
+                    previous,
+                };
+                let s = self.fit(input, &flat_shape, &arm, &points, input.torso, &starts, fit);
+                (flat_shape, s)
+            }
+            _ => {
+                let fit = round_fit(previous);
+                let s = self.fit(input, &shape, &arm, &points, input.torso, &starts, fit);
+                (shape, s)
+            }
+        };
+        let Some(solution) = solution else {
             return self.fallback(input, rays);
         };
+        // While the hand is being chosen the flat hand runs its own track beside it.
+        let mut switch_to_flat = false;
+        if let (true, Some((ray, flat_shape))) = (self.hand.deciding(), &flat) {
+            let fit = flat_fit(*ray, self.flat_previous.as_ref());
+            match self.fit(input, flat_shape, &arm, &points, input.torso, &starts, fit) {
+                Some(f) => {
+                    let s = |x: &Solution| x.variance_factor.map_or(f64::NAN, f64::sqrt);
+                    if let Some(choice) = self.hand.observe(s(&solution), s(&f), points.len()) {
+                        info!(side = input.side.as_str(), hand = ?choice, "hand model chosen");
+                        switch_to_flat = choice == HandModel::Flat;
+                    }
+                    let q = f.pose.points;
+                    self.flat_previous = Some(Previous {
+                        x: f.x,
+                        joints: [q[SHOULDER], q[ELBOW], q[WRIST]],
+                    });
+                }
+                None => self.flat_previous = None,
+            }
+        }
         let prior = ArmShape::of_lengths(input.upper_arm.m, input.forearm.m);
         self.widths.observe(&solution.pose, &shape, &prior, &points);
         let p = solution.pose.points;
@@ -490,6 +623,9 @@ impl ArmEstimator for DenseEstimator {
             x: solution.x,
             joints: [p[SHOULDER], p[ELBOW], p[WRIST]],
         });
+        if switch_to_flat {
+            self.previous = self.flat_previous.take();
+        }
         let mut joints = lifted;
         for (k, point) in joints.iter_mut().zip([p[SHOULDER], p[ELBOW], p[WRIST]]) {
             *k = Keypoint3d {

@@ -1,22 +1,23 @@
-//! The articulated arm the dense fit moves: nine parameters → shoulder, elbow, wrist and the
+//! The articulated arm the dense fit moves: twelve parameters → shoulder, elbow, wrist and the
 //! hand's far end in the colour camera frame, with their derivatives.
 //!
 //! The parameters are the shoulder centre (3, camera frame), the joint angles q1…q4 of
-//! docs/CONVENTIONS.md (4, in the torso frame B), the two segment lengths (2) and the hand's
+//! docs/CONVENTIONS.md (4, in the torso frame B), the two segment lengths (2), the hand's
 //! extent beyond the wrist (1: a fist and an open hand differ by 8 cm, and a forearm pointing
-//! at the camera shows mostly its hand, so a fixed hand would move the wrist). B is rebuilt
-//! from the fitted shoulder on every evaluation, exactly as the assessment builds it afterwards,
-//! so the angles the fit reports are the angles the assessment computes from its joints.
-//! The hand is not articulated: it continues the forearm.
+//! at the camera shows mostly its hand, so a fixed hand would move the wrist) and the hand's two
+//! deviations from the forearm's line at the wrist (2: a round hand holds them at zero, a flat
+//! palm lets them move, [`super::energy::WristDeviation`]). B is rebuilt from the fitted
+//! shoulder on every evaluation, exactly as the assessment builds it afterwards, so the angles
+//! the fit reports are the angles the assessment computes from its joints.
 
 use nalgebra::Vector3;
 
 use crate::kinematics::{ArmAngles, ArmModel, BodyPoints, Side, TorsoFrame};
 
 /// Number of fit parameters.
-pub const NP: usize = 10;
+pub const NP: usize = 12;
 /// The fit's parameter vector: shoulder (x, y, z), q1…q4, upper-arm and forearm length, hand
-/// capsule axis length.
+/// capsule axis length, the hand's two deviations from the forearm's line.
 pub type Params = [f64; NP];
 /// One residual's derivative with respect to the parameters.
 pub type Row = [f64; NP];
@@ -29,6 +30,9 @@ pub const UPPER: usize = 7;
 pub const FORE: usize = 8;
 /// Index of the hand capsule's axis length in [`Params`].
 pub const HAND_LEN: usize = 9;
+/// Index of the first of the hand's two deviation angles in [`Params`]: about the forearm
+/// frame's y axis (in the elbow's flexion plane), then about its x axis.
+pub const HAND_DEV: usize = 10;
 
 /// The model's points, in [`ArmPose::points`] order.
 pub const SHOULDER: usize = 0;
@@ -100,6 +104,8 @@ impl TorsoAnchor {
             eb.norm(),
             (wb - eb).norm(),
             hand,
+            0.0,
+            0.0,
         ])
     }
 
@@ -116,12 +122,19 @@ impl TorsoAnchor {
             fore: x[FORE],
             hand: crate::kinematics::arm::DEFAULT_HAND_M,
         };
-        let (eb, wb) = model.forward(&[x[Q], x[Q + 1], x[Q + 2], x[Q + 3]]);
+        let q = [x[Q], x[Q + 1], x[Q + 2], x[Q + 3]];
+        let (eb, wb) = model.forward(&q);
         let e = b.rotation * eb + s;
         let w = b.rotation * wb + s;
-        // A hand of negative extent would fold back along the forearm: |extent| keeps every
+        // The hand leaves the wrist along the forearm's line turned by its two deviations. A
+        // hand of negative extent would fold back along the forearm: |extent| keeps every
         // parameter vector a real arm (and the solver's steps free of dead ends).
-        let h = w + (w - e) * (x[HAND_LEN].abs() / x[FORE]);
+        let fore_frame = model.chain(&q)[3];
+        let hand_dir = fore_frame
+            * crate::kinematics::arm::ry(-x[HAND_DEV])
+            * crate::kinematics::arm::rx(x[HAND_DEV + 1])
+            * Vector3::new(0.0, 0.0, -1.0);
+        let h = w + b.rotation * hand_dir * x[HAND_LEN].abs();
         Some([s, e, w, h])
     }
 }

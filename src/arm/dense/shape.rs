@@ -47,6 +47,44 @@ pub const HAND_RADIUS_SHARE: f64 = 0.14;
 /// (between a fist, about 0.25, and an open hand, about 0.55).
 pub const HAND_SHARE: f64 = 0.4;
 
+/// Half the palm's width beside its axis, as a share of the hand capsule's axis: an adult palm
+/// is about 8–9 cm across the knuckles (Winter's hand breadth, 0.058 × stature, less the
+/// surface's own rounding) on a hand axis of about 10 cm.
+pub const PALM_HALF_WIDTH_SHARE: f64 = 0.3;
+/// The palm's half thickness as a share of the forearm: about 2.2 cm for a 25 cm forearm (a
+/// palm and its fingers' bases are 3–4 cm thick; the fitted points lie on its visible side).
+pub const PALM_RADIUS_SHARE: f64 = 0.088;
+
+/// A flat hand: the hand capsule's axis swept sideways by ±`half_width_share` of its length
+/// along `across`, then rounded by `radius` — a rounded rectangle where the round hand is a
+/// capsule.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Palm {
+    /// Half width beside the axis, as a share of the axis's length.
+    pub half_width_share: f64,
+    /// Half thickness (m).
+    pub radius: f64,
+    /// The normal of the plane the palm's width lies in, through the camera centre: the plane
+    /// of the pose model's index–pinky knuckle line ([`Palm::knuckle_plane`]); the palm's width
+    /// runs across its axis within that plane. `None`: horizontal (across the axis and the
+    /// camera's up).
+    pub plane_normal: Option<Vector3<f64>>,
+}
+
+impl Palm {
+    /// The normal of the plane through the camera centre and the two knuckles' viewing rays
+    /// (unit rays, colour camera frame); `None` when the rays coincide.
+    pub fn knuckle_plane(index: &Vector3<f64>, pinky: &Vector3<f64>) -> Option<Vector3<f64>> {
+        index.cross(pinky).try_normalize(1e-12)
+    }
+
+    /// The direction of the palm's width for a hand axis `axis`.
+    fn across(&self, axis: &Vector3<f64>) -> Option<Vector3<f64>> {
+        let normal = self.plane_normal.unwrap_or(Vector3::new(0.0, -1.0, 0.0));
+        axis.cross(&normal).try_normalize(1e-9)
+    }
+}
+
 /// One capsule of the model: the segment between two of the pose's points, and its radius.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Capsule {
@@ -79,7 +117,7 @@ pub struct Nearest {
     pub capsule: usize,
     /// Position of the nearest axis point between the capsule's ends (0 = `a`, 1 = `b`).
     pub t: f64,
-    /// The nearest axis point.
+    /// The nearest axis point (of a palm: the nearest point of its rectangle).
     pub axis_point: Vector3<f64>,
     /// Signed distance to the surface (m, negative inside): from the nearest axis point, less
     /// the radius there.
@@ -100,6 +138,8 @@ pub struct ArmShape {
     /// Radius of the shoulder's sphere (m): the upper arm's radius there until the shoulder
     /// breadth is known ([`ArmShape::with_shoulder_breadth`]).
     pub shoulder_radius: f64,
+    /// A flat hand in place of the round one ([`ArmShape::with_palm`]).
+    pub palm: Option<Palm>,
 }
 
 impl ArmShape {
@@ -111,6 +151,20 @@ impl ArmShape {
             hand_radius: HAND_RADIUS_SHARE * fore,
             hand_share: HAND_SHARE,
             shoulder_radius: UPPER_RADIUS_SHARE.0 * upper,
+            palm: None,
+        }
+    }
+
+    /// The same shape with a flat palm for the hand, its width in the plane `plane_normal`
+    /// ([`Palm::plane_normal`]), sized from the forearm's length `fore` (m).
+    pub fn with_palm(self, fore: f64, plane_normal: Option<Vector3<f64>>) -> Self {
+        ArmShape {
+            palm: Some(Palm {
+                half_width_share: PALM_HALF_WIDTH_SHARE,
+                radius: PALM_RADIUS_SHARE * fore,
+                plane_normal,
+            }),
+            ..self
         }
     }
 
@@ -188,8 +242,18 @@ impl ArmShape {
             } else {
                 0.0
             };
-            let axis_point = a + ab * t;
-            let distance = (p - axis_point).norm() - c.radius_at(t);
+            let mut axis_point = a + ab * t;
+            let mut radius = c.radius_at(t);
+            if let (Some(palm), true) = (&self.palm, c.segment == ArmSegment::Hand) {
+                // The nearest point of the palm's rectangle: beside the axis point, within
+                // the half width.
+                if let Some(across) = palm.across(&ab) {
+                    let half = palm.half_width_share * len2.sqrt();
+                    axis_point += across * (p - axis_point).dot(&across).clamp(-half, half);
+                }
+                radius = palm.radius;
+            }
+            let distance = (p - axis_point).norm() - radius;
             if best.is_none_or(|n| distance < n.distance) {
                 best = Some(Nearest {
                     capsule: i,

@@ -48,6 +48,8 @@ fn truth() -> Params {
         0.30,
         0.25,
         0.10,
+        0.0,
+        0.0,
     ]
 }
 
@@ -130,9 +132,18 @@ fn true_lengths(sigma: f64) -> Lengths {
     }
 }
 
-/// `terms` solved from `x0` with the test subject's torso and shape.
+/// `terms` solved from `x0` with the test subject's torso and shape, with the round hand's
+/// wrist held on the forearm's line as the estimator holds it.
 fn solve_from(terms: &[&dyn Term], x0: &Params) -> super::solver::Solution {
-    solve(terms, &anchor(), &shape(), x0, &SolverOptions::default()).unwrap()
+    let terms = with_wrist(terms);
+    solve(&terms, &anchor(), &shape(), x0, &SolverOptions::default()).unwrap()
+}
+
+/// `terms` and the round hand's wrist term.
+fn with_wrist<'a>(terms: &[&'a dyn Term]) -> Vec<&'a dyn Term> {
+    let mut t = terms.to_vec();
+    t.push(&WristDeviation::HELD);
+    t
 }
 
 /// Largest joint position error (m) between two parameter vectors.
@@ -378,14 +389,29 @@ fn a_forearm_pointing_at_the_camera_hides_the_elbow() {
     let s = shape();
     let r = f64::to_radians;
     // Upper arm down, forearm straight at the camera (B's x is −z of the camera here).
-    let at_camera = [-0.18, -0.23, 1.6, 0.0, 0.0, 0.0, r(90.0), 0.30, 0.25, 0.10];
+    let at_camera = [
+        -0.18,
+        -0.23,
+        1.6,
+        0.0,
+        0.0,
+        0.0,
+        r(90.0),
+        0.30,
+        0.25,
+        0.10,
+        0.0,
+        0.0,
+    ];
     let pose = ArmPose::new(&a, &at_camera, false).unwrap();
     assert!(pose.points[WRIST].z < pose.points[ELBOW].z - 0.2);
     // Both the elbow and the wrist are behind the hand; the shoulder is in plain view.
     assert!(hidden(&pose, &s, ELBOW) && hidden(&pose, &s, WRIST));
     assert!(!hidden(&pose, &s, SHOULDER));
     // Hanging straight down, nothing hides anything.
-    let down = [-0.18, -0.23, 1.6, 0.0, 0.0, 0.0, 0.0, 0.30, 0.25, 0.10];
+    let down = [
+        -0.18, -0.23, 1.6, 0.0, 0.0, 0.0, 0.0, 0.30, 0.25, 0.10, 0.0, 0.0,
+    ];
     let pose = ArmPose::new(&a, &down, false).unwrap();
     assert!(!(0..3).any(|k| hidden(&pose, &s, k)));
 }
@@ -592,7 +618,14 @@ fn the_shoulder_sphere_from_the_breadth_keeps_the_shoulder_at_its_depth() {
             along_sigma_m: 0.05,
         };
         let terms: [&dyn Term; 3] = [&surface, &lengths, &anchor_term];
-        solve(&terms, &a, shape, &perturbed(), &SolverOptions::default()).unwrap()
+        solve(
+            &with_wrist(&terms),
+            &a,
+            shape,
+            &perturbed(),
+            &SolverOptions::default(),
+        )
+        .unwrap()
     };
     let along = |x: &Params| (a.points(x).unwrap()[SHOULDER] - truth_s).dot(&truth_s.normalize());
     let with = fit(&deltoid);
@@ -624,6 +657,8 @@ fn reaching() -> Params {
         0.30,
         0.25,
         0.10,
+        0.0,
+        0.0,
     ]
 }
 
@@ -636,7 +671,20 @@ fn an_upper_arm_pointing_at_the_camera_covers_the_shoulder() {
     assert!(covered(&pose, &s, SHOULDER, 0.015));
     // A forearm at the camera under a hanging upper arm leaves the shoulder in view.
     let r = f64::to_radians;
-    let config2 = [-0.18, -0.23, 1.6, 0.0, 0.0, 0.0, r(90.0), 0.30, 0.25, 0.10];
+    let config2 = [
+        -0.18,
+        -0.23,
+        1.6,
+        0.0,
+        0.0,
+        0.0,
+        r(90.0),
+        0.30,
+        0.25,
+        0.10,
+        0.0,
+        0.0,
+    ];
     let pose = ArmPose::new(&a, &config2, false).unwrap();
     assert!(!covered(&pose, &s, SHOULDER, 0.015));
 }
@@ -704,7 +752,15 @@ fn a_covered_shoulder_is_placed_by_the_other_shoulders_height_not_its_keypoint()
     };
     let mut start = x;
     start[Q + 1] -= 0.1;
-    let fit = |terms: &[&dyn Term]| solve(terms, &a, &s, &start, &SolverOptions::default());
+    let fit = |terms: &[&dyn Term]| {
+        solve(
+            &with_wrist(terms),
+            &a,
+            &s,
+            &start,
+            &SolverOptions::default(),
+        )
+    };
     let err = |sol: &super::solver::Solution| (sol.pose.points[SHOULDER] - truth_s).norm();
     let tight = anchor_at(0.01);
     let held = fit(&[&surface, &lengths, &tight]).unwrap();
@@ -767,6 +823,7 @@ fn the_symmetry_term_takes_only_a_measured_other_shoulder() {
             forearm: length(0.25),
             shoulder_breadth: None,
             up: Vector3::new(0.0, -1.0, 0.0),
+            hand: None,
         };
         let term = estimator.symmetry(&input);
         assert_eq!(term.is_some(), expected, "{source:?}");

@@ -12,6 +12,7 @@
 //! * [`symmetry`]: the fitted shoulder against the other one, on the torso's surface.
 
 pub mod free_space;
+pub mod hand;
 pub mod keypoints;
 pub mod lengths;
 pub mod limits;
@@ -19,8 +20,10 @@ pub mod shoulder;
 pub mod surface;
 pub mod symmetry;
 pub mod temporal;
+pub mod wrist;
 
 pub use free_space::{DistanceMap, FreeSpace};
+pub use hand::{KnucklePoint, KnuckleRay};
 pub use keypoints::{covered, hidden, KeypointTarget, Keypoints};
 pub use lengths::Lengths;
 pub use limits::Limits;
@@ -28,6 +31,7 @@ pub use shoulder::ShoulderAnchor;
 pub use surface::Surface;
 pub use symmetry::ShoulderSymmetry;
 pub use temporal::Temporal;
+pub use wrist::WristDeviation;
 
 use super::model::{ArmPose, Row, NP};
 use super::shape::ArmShape;
