@@ -309,4 +309,49 @@ mod tests {
         // The segments are the same with or without the sphere.
         assert_eq!(shape.segments(), prior.segments());
     }
+
+    /// A palm is the hand's axis swept across by its half width and rounded by its half
+    /// thickness: a point over its face is its height above the face less the thickness away
+    /// (where the round hand measures from the axis), one beyond its edge is measured from the
+    /// edge.
+    #[test]
+    fn a_palm_is_a_rounded_rectangle_across_its_axis() {
+        let fore = 0.25;
+        let round = ArmShape::of_lengths(0.30, fore);
+        let flat = round.with_palm(fore, None);
+        let palm = flat.palm.expect("a palm");
+        assert!((palm.radius - PALM_RADIUS_SHARE * fore).abs() < 1e-12);
+        let pose = pose();
+        let (w, h) = (pose.points[WRIST], pose.points[HAND]);
+        let mid = (w + h) / 2.0;
+        // Level palm (no knuckles): its width lies along the camera's x for an axis along z.
+        let half = PALM_HALF_WIDTH_SHARE * (h - w).norm();
+        for (across, up) in [(0.02, 0.05), (-0.025, 0.04), (0.07, 0.05)] {
+            let p = mid + Vector3::new(across, up, 0.0);
+            let n = flat.nearest(&pose, &p);
+            assert_eq!(flat.capsules()[n.capsule].segment, ArmSegment::Hand);
+            let beyond = (f64::abs(across) - half).max(0.0);
+            let want = f64::hypot(beyond, up) - palm.radius;
+            assert!(
+                (n.distance - want).abs() < 1e-12,
+                "{across}: {} vs {want}",
+                n.distance
+            );
+            let r = round.nearest(&pose, &p);
+            let want_round = f64::hypot(across, up) - round.hand_radius;
+            assert!((r.distance - want_round).abs() < 1e-12);
+        }
+        // Oriented by the knuckles: the width runs across the axis within the plane of the two
+        // knuckles' viewing rays.
+        let (index, pinky) = (
+            (mid + Vector3::new(-0.04, 0.01, 0.0)).normalize(),
+            (mid + Vector3::new(0.04, -0.01, 0.0)).normalize(),
+        );
+        let normal = Palm::knuckle_plane(&index, &pinky).expect("distinct rays");
+        assert!(normal.dot(&index).abs() < 1e-12 && normal.dot(&pinky).abs() < 1e-12);
+        let oriented = round.with_palm(fore, Some(normal)).palm.unwrap();
+        let across = oriented.across(&(h - w)).unwrap();
+        assert!(across.dot(&normal).abs() < 1e-12 && across.dot(&(h - w)).abs() < 1e-12);
+        assert_eq!(Palm::knuckle_plane(&index, &index), None);
+    }
 }
