@@ -551,6 +551,13 @@ fn the_shoulder_breadth_is_measured_from_the_subject() {
     );
     let lengths = end_arm_lengths(&tmp("breadth.mcap"));
     assert_eq!(lengths[0]["shoulder_breadth_m"].as_f64(), Some(got));
+    // The sample's mannequin has fists: the session keeps the round hand, and says so.
+    assert_eq!(
+        summary["arms"][0]["hand_model"], "round",
+        "{}",
+        summary["arms"][0]
+    );
+    assert_eq!(lengths[0]["hand_model"], "round");
 }
 
 /// The dense fit logs what it saw: a point cloud per assessed arm, in the colour camera frame,

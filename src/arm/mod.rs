@@ -34,6 +34,7 @@ pub mod stage;
 pub mod subject;
 pub mod torso;
 
+pub use dense::hand_model::HandModel;
 pub use depth::{
     depth_at, lift_keypoint, surface_offset_m, AlignedDepth, DepthPixels, DepthWindow,
 };
@@ -136,5 +137,11 @@ pub trait ArmEstimator: Send {
     /// this estimator runs (else from the estimate's joints where it saw the elbow).
     fn learns_from_lifted(&self) -> bool {
         true
+    }
+
+    /// The session's hand model, once the estimator has chosen one (the dense fit's round or
+    /// flat hand, [`HandModel`]); `None` for estimators without one.
+    fn hand_model(&self) -> Option<HandModel> {
+        None
     }
 }

@@ -259,6 +259,9 @@ impl ArmStage {
             hand: hands.side(slot.side),
         };
         let estimate = estimator.estimate(&input)?;
+        if let Some(hand) = estimator.hand_model() {
+            slot.subject.set_hand_model(hand);
+        }
         // The fit's own joints, where it saw the elbow with the whole arm across the view.
         if !estimator.learns_from_lifted() && estimate.elbow_visible == Some(true) {
             if let [Some(s), Some(e), Some(w)] = estimate.joints.map(|k| k.vector()) {

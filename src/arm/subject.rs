@@ -34,6 +34,8 @@
 use nalgebra::Vector3;
 use serde::Serialize;
 
+use super::HandModel;
+
 /// Anthropometric bounds (m) for accepting a measured upper-arm length into the session median.
 pub const UPPER_ARM_RANGE: (f64, f64) = (0.18, 0.45);
 /// Likewise for the forearm.
@@ -142,6 +144,8 @@ pub struct ArmSubject {
     other_fore: SegmentLength,
     /// The distance between the two shoulders.
     shoulders: SegmentLength,
+    /// The hand model the arm's estimator chose for the session.
+    hand: Option<HandModel>,
 }
 
 /// A segment length and where it came from.
@@ -231,6 +235,16 @@ impl ArmSubject {
     /// The session's shoulder breadth (m), once seen on enough frames.
     pub fn shoulder_breadth(&self) -> Option<f64> {
         self.shoulders.median(MIN_CALIBRATION_SAMPLES)
+    }
+
+    /// The hand model chosen for the session, once chosen.
+    pub fn hand_model(&self) -> Option<HandModel> {
+        self.hand
+    }
+
+    /// Records the hand model the arm's estimator chose.
+    pub fn set_hand_model(&mut self, hand: HandModel) {
+        self.hand = Some(hand);
     }
 
     /// What the session learned of the upper arm, most trusted first.

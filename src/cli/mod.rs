@@ -1263,7 +1263,7 @@ fn print_summary(s: &pipeline::SessionSummary, config: &AssessConfig) {
     for arm in &s.arms {
         println!();
         println!(
-            "{:?} arm ({:?} model): {} frames assessed, upper arm {} m, forearm {} m{}, elbow constrained in {} frames",
+            "{:?} arm ({:?} model): {} frames assessed, upper arm {} m, forearm {} m{}{}, elbow constrained in {} frames",
             arm.side,
             config.assess.model,
             arm.assessed,
@@ -1271,6 +1271,9 @@ fn print_summary(s: &pipeline::SessionSummary, config: &AssessConfig) {
             length_text(arm.forearm_m, arm.forearm_source, DEFAULT_FOREARM),
             arm.shoulder_breadth_m
                 .map(|b| format!(", shoulders {b:.3} m apart"))
+                .unwrap_or_default(),
+            arm.hand_model
+                .map(|h| format!(", {} hand", h.as_str()))
                 .unwrap_or_default(),
             arm.elbow_constrained
         );

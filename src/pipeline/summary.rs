@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 
-use crate::arm::{ArmSubject, DepthSource, LengthSource};
+use crate::arm::{ArmSubject, DepthSource, HandModel, LengthSource};
 use crate::assess::Direction;
 use crate::kinematics::Side;
 use crate::record::{DirectionRecord, StatusCounts, WorldUpSource};
@@ -45,6 +45,8 @@ pub struct ArmSummary {
     /// The session's shoulder breadth (m, joint centre to joint centre, from the lifted
     /// shoulders' depth), which sizes the dense fit's shoulder; `None` when never measured.
     pub shoulder_breadth_m: Option<f64>,
+    /// The dense fit's hand model for the session (`round` or `flat`), once chosen.
+    pub hand_model: Option<HandModel>,
     /// Elbows placed by constraints instead of measured depth.
     pub elbow_constrained: u64,
     /// Per direction.
@@ -143,6 +145,7 @@ impl ArmTally {
             forearm_m,
             forearm_source,
             shoulder_breadth_m: subject.shoulder_breadth(),
+            hand_model: subject.hand_model(),
             elbow_constrained: self.elbow_constrained,
             directions: directions
                 .iter()

@@ -75,7 +75,11 @@ fn arm_lengths(json: Option<String>) -> String {
                 .as_f64()
                 .map(|b| format!(", shoulders {b:.3} m apart (depth)"))
                 .unwrap_or_default();
-            format!("{side}: upper arm {u}, forearm {f}{breadth}")
+            let hand = a["hand_model"]
+                .as_str()
+                .map(|h| format!(", {h} hand"))
+                .unwrap_or_default();
+            format!("{side}: upper arm {u}, forearm {f}{breadth}{hand}")
         })
         .collect::<Vec<_>>()
         .join("; ")
@@ -471,5 +475,13 @@ mod tests {
             "left: upper arm 0.310 m (height), forearm 0.250 m (measured)"
         );
         assert_eq!(arm_lengths(None), "–");
+        // Layout 7 on: the session's hand model where the dense fit chose one.
+        let v7 = r#"[{"side":"right","upper_arm_m":null,"upper_arm_source":"default",
+            "forearm_m":0.24,"forearm_source":"other_arm","shoulder_breadth_m":0.33,
+            "hand_model":"flat"}]"#;
+        assert_eq!(
+            arm_lengths(Some(v7.into())),
+            "right: upper arm – (default), forearm 0.240 m (other_arm), shoulders 0.330 m apart (depth), flat hand"
+        );
     }
 }

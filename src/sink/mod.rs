@@ -30,7 +30,7 @@ use serde::Serialize;
 pub use mcap_log::{McapSession, SinkError, SinkOptions};
 pub use session::{ImageLogging, McapSink, McapSinkOptions};
 
-use crate::arm::{ArmSubject, LengthSource};
+use crate::arm::{ArmSubject, HandModel, LengthSource};
 use crate::kinematics::Side;
 use crate::record::{FrameRecord, StatusCounts, WorldUpSource};
 use crate::source::RgbdFrame;
@@ -64,6 +64,9 @@ pub struct ArmLengths {
     /// Shoulder breadth (m, joint centre to joint centre, from the lifted shoulders' depth),
     /// `None` when never measured.
     pub shoulder_breadth_m: Option<f64>,
+    /// The dense fit's hand model for the session (`round` or `flat`), `None` before it was
+    /// chosen or with another estimator.
+    pub hand_model: Option<HandModel>,
 }
 
 impl ArmLengths {
@@ -78,6 +81,7 @@ impl ArmLengths {
             forearm_m,
             forearm_source,
             shoulder_breadth_m: subject.shoulder_breadth(),
+            hand_model: subject.hand_model(),
         }
     }
 }

@@ -48,6 +48,16 @@ pub enum HandModel {
     Flat,
 }
 
+impl HandModel {
+    /// Its name in the log, the summary and the report.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            HandModel::Round => "round",
+            HandModel::Flat => "flat",
+        }
+    }
+}
+
 /// The session's choice of hand, and the residuals it is made from.
 #[derive(Debug, Clone, Default)]
 pub struct HandChoice {

@@ -666,4 +666,8 @@ impl ArmEstimator for DenseEstimator {
     fn learns_from_lifted(&self) -> bool {
         false
     }
+
+    fn hand_model(&self) -> Option<HandModel> {
+        self.hand.chosen()
+    }
 }
