@@ -1192,14 +1192,9 @@ mod tests {
     #[test]
     fn surface_mean_is_unbiased_under_noise_where_the_nearest_is_not() {
         // A wall at 2 m with 17 mm of independent pixel noise (a D4xx at 2 m).
-        let mut next = xorshift(0x5eed_u64);
-        let mut normal = move || {
-            let u = |v: u64| ((v >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
-            let (a, b) = (u(next()), u(next()));
-            (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
-        };
+        let mut rng = crate::synth::noise::Rng::new(0x5eed);
         let depth: Vec<u16> = (0..160 * 120)
-            .map(|_| (2000.0 + 17.0 * normal()).round() as u16)
+            .map(|_| (2000.0 + 17.0 * rng.normal()).round() as u16)
             .collect();
         let region = PixelRect {
             x0: 40,

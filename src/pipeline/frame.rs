@@ -475,17 +475,22 @@ mod tests {
         )
     }
 
+    /// That subject as the pose stage hands it over.
+    fn subject_without_right_elbow() -> Detection {
+        Detection::Subject {
+            body: Box::new(body_without_right_elbow()),
+            given_3d: None,
+            hands: Hands::default(),
+        }
+    }
+
     /// The frame's reason names the arm and the joint as the log spells them.
     #[test]
     fn a_missing_joint_is_named_in_the_frame_reason() {
         let calib = Arc::new(calibration());
         let config = config(vec![Side::Right]);
         let mut stages = FrameStages::new(&config, &calib);
-        let detection = Detection::Subject {
-            body: Box::new(body_without_right_elbow()),
-            given_3d: None,
-            hands: Hands::default(),
-        };
+        let detection = subject_without_right_elbow();
         let record = stages.process(&frame(&calib), detection).unwrap();
         assert_eq!(record.status.status, Status::MissingKeypoint);
         assert_eq!(record.status.reason, "right arm: RElbow not detected");
@@ -523,7 +528,7 @@ mod tests {
     /// SDK's nearest of them: a noisy wall, seen by a depth camera with half the colour
     /// camera's focal length (each depth pixel covers two colour pixels across, so most colour
     /// pixels are covered by several), is lifted where the noise-free wall is. With the SDK's
-    /// nearest sample (`Combine::Nearest`) the lifted points come out 14 mm nearer.
+    /// nearest sample (`Combine::Nearest`) the lifted points come out 12 mm nearer.
     #[test]
     fn the_stage_lifts_noisy_depth_without_the_nearest_samples_bias() {
         let mut calib = calibration();
@@ -532,29 +537,15 @@ mod tests {
         let calib = Arc::new(calib);
         let lifted = |noise_mm: f64| {
             let mut f = frame(&calib);
-            let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-            let mut uniform = move || {
-                seed ^= seed << 13;
-                seed ^= seed >> 7;
-                seed ^= seed << 17;
-                ((seed >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-            };
+            let mut rng = crate::synth::noise::Rng::new(17);
             f.depth.width = W / 2;
             f.depth.height = H / 2;
             f.depth.data = (0..W * H / 4)
-                .map(|_| {
-                    let (a, b) = (uniform(), uniform());
-                    let n = (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos();
-                    (2000.0 + noise_mm * n).round() as u16
-                })
+                .map(|_| (2000.0 + noise_mm * rng.normal()).round() as u16)
                 .collect();
             let config = config(vec![Side::Right]);
             let mut stages = FrameStages::new(&config, &calib);
-            let detection = Detection::Subject {
-                body: Box::new(body_without_right_elbow()),
-                given_3d: None,
-                hands: Hands::default(),
-            };
+            let detection = subject_without_right_elbow();
             let record = stages.process(&f, detection).unwrap();
             let skeleton = record.skeleton.expect("lifted");
             [
@@ -584,11 +575,7 @@ mod tests {
         let mut stages = FrameStages::new(&config, &calib);
         let mut f = frame(&calib);
         f.depth.data.truncate(100);
-        let detection = Detection::Subject {
-            body: Box::new(body_without_right_elbow()),
-            given_3d: None,
-            hands: Hands::default(),
-        };
+        let detection = subject_without_right_elbow();
         let record = stages.process(&f, detection).unwrap();
         assert_eq!(record.status.status, Status::NoDepth);
         let reason = &record.status.reason;

@@ -387,23 +387,8 @@ fn keypoints_term_brings_the_joints_onto_their_keypoints() {
 fn a_forearm_pointing_at_the_camera_hides_the_elbow() {
     let a = anchor();
     let s = shape();
-    let r = f64::to_radians;
     // Upper arm down, forearm straight at the camera (B's x is −z of the camera here).
-    let at_camera = [
-        -0.18,
-        -0.23,
-        1.6,
-        0.0,
-        0.0,
-        0.0,
-        r(90.0),
-        0.30,
-        0.25,
-        0.10,
-        0.0,
-        0.0,
-    ];
-    let pose = ArmPose::new(&a, &at_camera, false).unwrap();
+    let pose = ArmPose::new(&a, &forearm_at_camera(), false).unwrap();
     assert!(pose.points[WRIST].z < pose.points[ELBOW].z - 0.2);
     // Both the elbow and the wrist are behind the hand; the shoulder is in plain view.
     assert!(hidden(&pose, &s, ELBOW) && hidden(&pose, &s, WRIST));
@@ -643,6 +628,25 @@ fn the_shoulder_sphere_from_the_breadth_keeps_the_shoulder_at_its_depth() {
     );
 }
 
+/// Upper arm hanging, elbow bent 90° with the forearm straight at the camera (config 2).
+fn forearm_at_camera() -> Params {
+    let r = f64::to_radians;
+    [
+        -0.18,
+        -0.23,
+        1.6,
+        0.0,
+        0.0,
+        0.0,
+        r(90.0),
+        0.30,
+        0.25,
+        0.10,
+        0.0,
+        0.0,
+    ]
+}
+
 /// Upper arm flexed 70° towards the camera, elbow bent 20° (config 1).
 fn reaching() -> Params {
     let r = f64::to_radians;
@@ -670,22 +674,7 @@ fn an_upper_arm_pointing_at_the_camera_covers_the_shoulder() {
     assert!(pose.points[ELBOW].z < pose.points[SHOULDER].z - 0.2);
     assert!(covered(&pose, &s, SHOULDER, 0.015));
     // A forearm at the camera under a hanging upper arm leaves the shoulder in view.
-    let r = f64::to_radians;
-    let config2 = [
-        -0.18,
-        -0.23,
-        1.6,
-        0.0,
-        0.0,
-        0.0,
-        r(90.0),
-        0.30,
-        0.25,
-        0.10,
-        0.0,
-        0.0,
-    ];
-    let pose = ArmPose::new(&a, &config2, false).unwrap();
+    let pose = ArmPose::new(&a, &forearm_at_camera(), false).unwrap();
     assert!(!covered(&pose, &s, SHOULDER, 0.015));
 }
 
