@@ -107,12 +107,7 @@ impl HandChoice {
             true => HandModel::Flat,
             false => HandModel::Round,
         };
-        tracing::info!(
-            ratio,
-            threshold,
-            ?choice,
-            "hand model chosen (flat/round residual)"
-        );
+        tracing::debug!(ratio, threshold, ?choice, "hand residuals (flat/round)");
         self.chosen = Some(choice);
         Some(choice)
     }

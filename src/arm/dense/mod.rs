@@ -155,8 +155,8 @@ const SHOULDER_OWN_RADII: f64 = 2.0;
 struct HandFit<'a> {
     /// The wrist's deviations.
     wrist: WristDeviation,
-    /// The knuckles' ray (the flat hand).
-    knuckles: Option<KnuckleRay>,
+    /// The knuckles' ray and their midpoint's colour pixel (the flat hand).
+    knuckles: Option<(KnuckleRay, [f64; 2])>,
     /// The previous frame's solution of this hand's track.
     previous: Option<&'a Previous>,
 }
@@ -187,9 +187,9 @@ pub struct DenseEstimator {
 /// index and pinky landmarks lie a centimetre or two off on a hand 10 cm long.
 const KNUCKLE_SIGMA_DEG: f64 = 15.0;
 
-/// The flat hand of this frame: the viewing ray through the knuckles' midpoint and the plane
-/// of the knuckle line, when the pose model marks both knuckles.
-fn knuckles(input: &ArmInput) -> Option<(KnuckleRay, Vector3<f64>)> {
+/// The flat hand of this frame: the viewing ray through the knuckles' midpoint, that midpoint's
+/// pixel and the plane of the knuckle line, when the pose model marks both knuckles.
+fn knuckles(input: &ArmInput) -> Option<(KnuckleRay, [f64; 2], Vector3<f64>)> {
     let h = input.hand?;
     let min = crate::arm::hand::HandLift::default().min_confidence;
     let seen = |k: &crate::pose::Keypoint| {
@@ -206,7 +206,7 @@ fn knuckles(input: &ArmInput) -> Option<(KnuckleRay, Vector3<f64>)> {
         sigma_rad: KNUCKLE_SIGMA_DEG.to_radians(),
         weight: f64::from(h.index.confidence + h.pinky.confidence) / 2.0,
     };
-    Some((ray, normal))
+    Some((ray, mid, normal))
 }
 
 /// While tracking, the fresh starts (rays placement, lifted keypoints) compete with the
@@ -319,8 +319,7 @@ impl DenseEstimator {
             along_sigma_m: o.shoulder_along_sigma_m,
         };
         let knuckle_point = match hand_fit.knuckles {
-            Some(k) => {
-                let px = crate::camera::project_pinhole(&input.depth.intrinsics, &k.ray);
+            Some((k, px)) => {
                 crate::arm::depth::depth_at(&input.depth.aligned, px[0], px[1], &input.depth.window)
                     .map(|(z, _)| {
                         let surface = k.ray * (z / k.ray.z);
@@ -378,7 +377,7 @@ impl DenseEstimator {
                     terms.push(t);
                 }
                 terms.push(&hand_fit.wrist);
-                if let Some(t) = &hand_fit.knuckles {
+                if let Some((t, _)) = &hand_fit.knuckles {
                     terms.push(t);
                 }
                 if let Some(t) = &knuckle_point {
@@ -555,24 +554,24 @@ impl ArmEstimator for DenseEstimator {
         }
         // The session's hand (round until chosen, and wherever no knuckles orient a flat one).
         // The torso's own surface takes the flank beside the arm.
-        let flat = knuckles(input).map(|(ray, normal)| {
+        let flat = knuckles(input).map(|(ray, px, normal)| {
             let shape = shape.with_palm(input.forearm.m, Some(normal));
-            (ray, shape)
+            ((ray, px), shape)
         });
         let round_fit = |previous| HandFit {
             wrist: WristDeviation::HELD,
             knuckles: None,
             previous,
         };
-        let flat_fit = |ray, previous| HandFit {
+        let flat_fit = |knuckles, previous| HandFit {
             wrist: WristDeviation::PALM,
-            knuckles: Some(ray),
+            knuckles: Some(knuckles),
             previous,
         };
         let previous = self.previous.as_ref();
         let (shape, solution) = match (self.hand.model(), &flat) {
-            (HandModel::Flat, Some((ray, flat_shape))) => {
-                let fit = flat_fit(*ray, previous);
+            (HandModel::Flat, Some((knuckles, flat_shape))) => {
+                let fit = flat_fit(*knuckles, previous);
                 let s = self.fit(input, flat_shape, &arm, &points, input.torso, &starts, fit);
                 (*flat_shape, s)
             }
@@ -598,13 +597,17 @@ impl ArmEstimator for DenseEstimator {
         };
         // While the hand is being chosen the flat hand runs its own track beside it.
         let mut switch_to_flat = false;
-        if let (true, Some((ray, flat_shape))) = (self.hand.deciding(), &flat) {
-            let fit = flat_fit(*ray, self.flat_previous.as_ref());
+        if let (true, Some((knuckles, flat_shape))) = (self.hand.deciding(), &flat) {
+            let fit = flat_fit(*knuckles, self.flat_previous.as_ref());
             match self.fit(input, flat_shape, &arm, &points, input.torso, &starts, fit) {
                 Some(f) => {
                     let s = |x: &Solution| x.variance_factor.map_or(f64::NAN, f64::sqrt);
                     if let Some(choice) = self.hand.observe(s(&solution), s(&f), points.len()) {
-                        info!(side = input.side.as_str(), hand = ?choice, "hand model chosen");
+                        info!(
+                            side = input.side.as_str(),
+                            hand = choice.as_str(),
+                            "hand model chosen"
+                        );
                         switch_to_flat = choice == HandModel::Flat;
                     }
                     let q = f.pose.points;
