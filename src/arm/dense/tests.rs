@@ -5,7 +5,7 @@ use nalgebra::Vector3;
 
 use super::energy::*;
 use super::model::*;
-use super::shape::ArmShape;
+use super::shape::{ArmShape, Palm, PALM_HALF_WIDTH_SHARE};
 use super::solver::{solve, SolverOptions};
 use crate::arm::DepthView;
 use crate::camera::{deproject_pixel_to_point, Intrinsics};
@@ -109,7 +109,12 @@ fn arm_pixels(data: &[u16]) -> (Vec<(u32, u32)>, Vec<Vector3<f64>>) {
 }
 
 fn perturbed() -> Params {
-    let mut x = truth();
+    perturb(&truth())
+}
+
+/// `x` moved by a few centimetres and about ten degrees in every parameter the arm has.
+fn perturb(x: &Params) -> Params {
+    let mut x = *x;
     let r = f64::to_radians;
     x[0] += 0.02;
     x[2] -= 0.03;
@@ -821,5 +826,160 @@ fn the_symmetry_term_takes_only_a_measured_other_shoulder() {
             // Mid-hip to neck: up the image.
             assert!((t.up - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-12);
         }
+    }
+}
+
+/// The config-2 arm with an open palm 11 cm long, bent 25° back at the wrist and turned 15°
+/// aside (its two deviations, [`HAND_DEV`]).
+fn palm_bent() -> Params {
+    let mut x = forearm_at_camera();
+    x[HAND_LEN] = 0.11;
+    x[HAND_DEV] = 25f64.to_radians();
+    x[HAND_DEV + 1] = -15f64.to_radians();
+    x
+}
+
+/// The flat hand of `x` as the estimator would build it from the pose model's knuckles: the
+/// knuckle line across the palm's far end, 30° off the camera's horizontal; the palm's shape
+/// in that line's plane, the knuckles' viewing ray, and their midpoint in 3-D.
+fn palm_of(x: &Params) -> (ArmShape, KnuckleRay, Vector3<f64>) {
+    let pose = ArmPose::new(&anchor(), x, false).unwrap();
+    let (w, h) = (pose.points[WRIST], pose.points[HAND]);
+    let across = (h - w).cross(&Vector3::new(0.5, -1.0, 0.0)).normalize();
+    let half = PALM_HALF_WIDTH_SHARE * (h - w).norm();
+    let (index, pinky) = (h + across * half, h - across * half);
+    let normal = Palm::knuckle_plane(&index.normalize(), &pinky.normalize()).unwrap();
+    let ray = KnuckleRay {
+        ray: h.normalize(),
+        sigma_rad: 15f64.to_radians(),
+        weight: 1.0,
+    };
+    (shape().with_palm(0.25, Some(normal)), ray, h)
+}
+
+/// Angle (deg) between the hand axes (wrist to hand end) of two parameter vectors.
+fn hand_axis_error(a: &Params, b: &Params) -> f64 {
+    let axis = |x: &Params| {
+        let p = anchor().points(x).unwrap();
+        (p[HAND] - p[WRIST]).normalize()
+    };
+    axis(a).angle(&axis(b)).to_degrees()
+}
+
+#[test]
+fn a_flat_palm_bent_at_the_wrist_is_recovered_from_its_depth_and_knuckles() {
+    let truth = palm_bent();
+    let (palm, ray, knuckles) = palm_of(&truth);
+    let data = render_shape(&truth, &palm);
+    let surface = surface_of(&data);
+    let point = KnucklePoint {
+        point: knuckles,
+        sigma_m: 0.02,
+    };
+    let lengths = Lengths {
+        upper: (0.30, 0.005),
+        fore: (0.25, 0.005),
+        hand: (0.10, 0.03),
+    };
+    let mut x0 = perturb(&truth);
+    x0[HAND_DEV] -= 20f64.to_radians();
+    x0[HAND_DEV + 1] += 15f64.to_radians();
+    let terms: [&dyn Term; 5] = [&surface, &lengths, &WristDeviation::PALM, &ray, &point];
+    let s = solve(&terms, &anchor(), &palm, &x0, &SolverOptions::default()).unwrap();
+    let e = joint_error(&s.x, &truth);
+    assert!(e < 0.005, "joints {e:.3} m off");
+    for k in [0, 1, 3] {
+        let d = (s.x[Q + k] - truth[Q + k]).abs().to_degrees();
+        assert!(d < 2.0, "q{} {d:.2}° off", k + 1);
+    }
+    let a = hand_axis_error(&s.x, &truth);
+    assert!(a < 2.0, "hand axis {a:.2}° off");
+
+    // The round hand on the same depth must cover the bent palm with the forearm's line: it
+    // drags the wrist and bends the elbow (2 cm and 6.5° here).
+    let terms: [&dyn Term; 3] = [&surface, &lengths, &WristDeviation::HELD];
+    let round = solve(&terms, &anchor(), &shape(), &x0, &SolverOptions::default()).unwrap();
+    let e = joint_error(&round.x, &truth);
+    assert!(e > 0.01, "the round hand's joints are only {e:.3} m off");
+}
+
+#[test]
+fn each_hand_term_alone_turns_the_hand_where_it_says() {
+    // The joints held where they are (temporal, lengths); only the hand is free to turn.
+    let truth = palm_bent();
+    let (_, ray, knuckles) = palm_of(&truth);
+    let pose = ArmPose::new(&anchor(), &truth, false).unwrap();
+    let hold = [
+        &Temporal {
+            previous: [pose.points[0], pose.points[1], pose.points[2]],
+            sigma_m: 0.001,
+        } as &dyn Term,
+        &Lengths {
+            upper: (0.30, 0.001),
+            fore: (0.25, 0.001),
+            hand: (0.11, 0.001),
+        },
+    ];
+    let mut x0 = truth;
+    x0[HAND_DEV] = 0.0;
+    x0[HAND_DEV + 1] = 0.0;
+    let from = hand_axis_error(&x0, &truth);
+    assert!(from > 25.0, "start {from:.1}° off");
+    let solve_with = |term: &dyn Term, wrist: &WristDeviation| {
+        let mut terms = hold.to_vec();
+        terms.extend([term, wrist as &dyn Term]);
+        solve(&terms, &anchor(), &shape(), &x0, &SolverOptions::default()).unwrap()
+    };
+    let free = WristDeviation { sigma_rad: 100.0 };
+
+    // The knuckles' point: the axis passes through it, which fixes both deviations.
+    let point = KnucklePoint {
+        point: knuckles,
+        sigma_m: 0.02,
+    };
+    check_jacobian(&point, &x0);
+    let s = solve_with(&point, &free);
+    let a = hand_axis_error(&s.x, &truth);
+    assert!(a < 0.5, "knuckle point: hand axis {a:.2}° off");
+
+    // The knuckles' ray: the axis turns into the plane of the ray and the wrist, the least
+    // turn that does (the ray says nothing of how far along it the knuckles are). Its row
+    // leaves out the plane's own turn with the wrist, so it is checked against finite
+    // differences of the hand end alone, in `energy::hand`.
+    let s = solve_with(&ray, &free);
+    let p = anchor().points(&s.x).unwrap();
+    let normal = ray.ray.cross(&p[WRIST]).normalize();
+    let out_of_plane = (p[HAND] - p[WRIST])
+        .normalize()
+        .dot(&normal)
+        .asin()
+        .to_degrees();
+    assert!(
+        out_of_plane.abs() < 0.1,
+        "{out_of_plane:.3}° out of the plane"
+    );
+    let p0 = anchor().points(&x0).unwrap();
+    let start = (p0[HAND] - p0[WRIST])
+        .normalize()
+        .dot(&normal)
+        .asin()
+        .to_degrees();
+    assert!(
+        start.abs() > 5.0,
+        "the start was already {start:.2}° from the plane"
+    );
+
+    // The wrist: the palm's range lets the knuckles turn the hand; a round hand's stays put.
+    check_jacobian(&WristDeviation::PALM, &truth);
+    let s = solve_with(&point, &WristDeviation::PALM);
+    let a = hand_axis_error(&s.x, &truth);
+    assert!(a < 2.0, "palm: hand axis {a:.2}° off");
+    let s = solve_with(&point, &WristDeviation::HELD);
+    for i in [HAND_DEV, HAND_DEV + 1] {
+        assert!(
+            s.x[i].abs().to_degrees() < 0.01,
+            "held: {:.3}°",
+            s.x[i].to_degrees()
+        );
     }
 }
