@@ -52,6 +52,20 @@ const IN_FRONT_M: f64 = 0.08;
 /// the line runs parallel to the surface.
 pub const LINE_DEPTH_M: f64 = crate::arm::depth::surface_offset_m(Joint::Neck);
 
+/// Half the torso's depth, front to back, as a share of the shoulder breadth (the shoulders'
+/// joint centres apart, [`crate::arm::subject::ArmSubject::shoulder_breadth`]): adult chests
+/// are about 24 cm deep over a joint-centre breadth of about 35 cm (ANSUR-type means; the
+/// breadth as in [`crate::arm::dense::shape::SHOULDER_RADIUS_PER_BREADTH`]).
+pub const HALF_DEPTH_PER_BREADTH: f64 = 0.34;
+
+/// How far (one standard deviation, m) the torso's flank may lie behind its fitted surface:
+/// the surface is fitted to the core between the shoulders and hips and only extrapolated to
+/// the flanks, which turn away from the camera by up to the torso's half depth. `None` until
+/// the subject's shoulder breadth is measured.
+pub fn flank_sigma_m(shoulder_breadth: Option<f64>) -> Option<f64> {
+    shoulder_breadth.map(|b| HALF_DEPTH_PER_BREADTH * b)
+}
+
 /// The fitted torso surface, in the colour camera frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TorsoSurface {
@@ -123,6 +137,14 @@ impl TorsoSurface {
             }
         }
         Some(surface)
+    }
+
+    /// Whether `p` lies across the body no farther from the core's centre than the arm's
+    /// `shoulder` (camera frame): where the torso's flank may turn away behind the surface
+    /// ([`flank_sigma_m`]). The shoulder's joint centre sits over the torso's edge, so beyond
+    /// it is the arm's side, where the torso is not.
+    pub fn within_flank(&self, p: &Vector3<f64>, shoulder: &Vector3<f64>) -> bool {
+        self.across_offset(p).abs() < self.across_offset(shoulder).abs()
     }
 
     fn across_offset(&self, p: &Vector3<f64>) -> f64 {

@@ -48,7 +48,7 @@ use tracing::{debug, info};
 use self::calibrate::WidthCalibration;
 use self::energy::{
     covered, DistanceMap, FreeSpace, KeypointTarget, Keypoints, KnuckleRay, Lengths, Limits,
-    ShoulderAnchor, ShoulderSymmetry, Surface, Temporal, Term, WristDeviation,
+    ShoulderAnchor, ShoulderSymmetry, Surface, Temporal, Term, TorsoAlternative, WristDeviation,
 };
 use self::hand_model::{HandChoice, HandModel};
 use self::model::{ArmPose, Params, TorsoAnchor, ELBOW, FORE, Q, SHOULDER, UPPER, WRIST};
@@ -263,22 +263,28 @@ impl DenseEstimator {
         // Around the shoulder the deltoid continues the chest's surface: those points are the
         // arm's depth there (the chest beside and above was dropped in `points`), not the torso's.
         let own = SHOULDER_OWN_RADII * shape.upper_radius.0;
-        let gaps: Vec<f64> = match torso {
+        let (gaps, flank): (Vec<f64>, Vec<bool>) = match torso {
             Some(t) => points
                 .iter()
                 .map(|p| match (p - lifted_shoulder).norm() < own {
-                    true => f64::INFINITY,
-                    false => t.gap(p),
+                    true => (f64::INFINITY, false),
+                    false => (t.gap(p), t.within_flank(p, &lifted_shoulder)),
                 })
-                .collect(),
-            None => Vec::new(),
+                .unzip(),
+            None => Default::default(),
         };
         let surface = Surface::new(
             points.to_vec(),
             o.surface_sigma_m,
             o.kernel,
-            &gaps,
-            o.torso_prior,
+            torso.map(|_| TorsoAlternative {
+                gaps: &gaps,
+                flank: &flank,
+                prior: o.torso_prior,
+                // Until the subject's breadth is measured the flank is held to the noise.
+                flank_sigma_m: crate::arm::torso::flank_sigma_m(input.shoulder_breadth)
+                    .map_or(o.surface_sigma_m, |s| s.max(o.surface_sigma_m)),
+            }),
         );
         let margin = (input.depth.intrinsics.fx as f64 * 0.15 / lifted_shoulder.z).ceil() as u32;
         let free = FreeSpace {

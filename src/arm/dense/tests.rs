@@ -191,7 +191,7 @@ fn check_jacobian(term: &dyn Term, x: &Params) {
 
 fn surface_of(data: &[u16]) -> Surface {
     let (_, points) = arm_pixels(data);
-    Surface::new(points.into_iter().step_by(3).collect(), 0.01, 2.0, &[], 0.0)
+    Surface::new(points.into_iter().step_by(3).collect(), 0.01, 2.0, None)
 }
 
 #[test]
@@ -226,15 +226,22 @@ fn surface_term_recovers_the_pose_from_its_own_depth() {
 /// The truth's depth with a flat torso (the front of a chest at 1.56 m, from `x = −0.13` m to
 /// the other side) where it is nearer than the arm and the wall.
 fn render_with_torso(x: &Params) -> Vec<u16> {
+    render_with_flank(x, 0.0)
+}
+
+/// The same torso with its flank beside the arm (`x < −0.09` m) turning away from the camera,
+/// `slope` metres of depth per metre across.
+fn render_with_flank(x: &Params, slope: f64) -> Vec<u16> {
     let intr = intrinsics();
     let mut data = render(x);
     for v in 0..H {
         for u in 0..W {
             let d = deproject_pixel_to_point(&intr, [u as f32, v as f32], 1.56);
             let (tx, ty) = (d[0] as f64, d[1] as f64);
+            let torso = ((1.56 + slope * (-0.09 - tx).max(0.0)) * 1000.0).round() as u16;
             let z = &mut data[(v * W + u) as usize];
-            if (-0.13..0.15).contains(&tx) && (-0.25..0.30).contains(&ty) && *z > 1560 {
-                *z = 1560;
+            if (-0.13..0.15).contains(&tx) && (-0.25..0.30).contains(&ty) && *z > torso {
+                *z = torso;
             }
         }
     }
@@ -271,12 +278,23 @@ fn surface_term_leaves_the_torso_beside_the_arm_to_the_torso() {
         across_sigma_m: 0.01,
         along_sigma_m: 0.05,
     };
-    let fit = |gaps: &[f64]| {
-        let surface = Surface::new(points.clone(), 0.01, 2.0, gaps, 1.0);
+    let shoulder = Vector3::new(-0.18, -0.23, 1.6);
+    let flank: Vec<bool> = points
+        .iter()
+        .map(|p| torso.within_flank(p, &shoulder))
+        .collect();
+    let torso = |gaps| TorsoAlternative {
+        gaps,
+        flank: &flank,
+        prior: 1.0,
+        flank_sigma_m: crate::arm::torso::flank_sigma_m(Some(0.36)).unwrap(),
+    };
+    let fit = |torso: Option<TorsoAlternative>| {
+        let surface = Surface::new(points.clone(), 0.01, 2.0, torso);
         solve_from(&[&surface, &lengths, &hold], &perturbed())
     };
-    let with = fit(&gaps);
-    let without = fit(&[]);
+    let with = fit(Some(torso(&gaps)));
+    let without = fit(None);
     let (e_with, e_without) = (
         joint_error(&with.x, &truth()),
         joint_error(&without.x, &truth()),
@@ -291,8 +309,78 @@ fn surface_term_leaves_the_torso_beside_the_arm_to_the_torso() {
     // The capped points give the arm no pull: the Jacobian still matches finite differences
     // away from the switch.
     check_jacobian(
-        &Surface::new(points.clone(), 0.01, 2.0, &gaps, 1.0),
+        &Surface::new(points.clone(), 0.01, 2.0, Some(torso(&gaps))),
         &truth(),
+    );
+}
+
+#[test]
+fn a_flank_behind_the_torsos_surface_is_left_to_the_torso() {
+    // The config-2 arm, its elbow hidden behind the forearm, hangs beside a torso whose flank
+    // turns 3 cm away over its last 4 cm; the surface fitted to the flat core does not follow
+    // it, so the strip the segmentation takes beside the arm lies 0–3 cm behind the surface.
+    let data = render_with_flank(&forearm_at_camera(), 0.75);
+    let (_, all) = arm_pixels(&data);
+    let on_torso = |p: &Vector3<f64>| p.z < 1.595 && p.x > -0.13;
+    let points: Vec<Vector3<f64>> = all
+        .iter()
+        .copied()
+        .filter(|p| !on_torso(p) || p.x < -0.09)
+        .step_by(2)
+        .collect();
+    let core: Vec<Vector3<f64>> = all
+        .iter()
+        .copied()
+        .filter(|p| on_torso(p) && p.x > -0.05)
+        .collect();
+    let torso = crate::arm::torso::TorsoSurface::fit_points(&core, nalgebra::Vector2::x())
+        .expect("torso surface");
+    let gaps: Vec<f64> = points.iter().map(|p| torso.gap(p)).collect();
+    let behind = gaps.iter().filter(|g| (0.01..0.04).contains(*g)).count();
+    assert!(
+        behind > 15,
+        "{behind} flank points 1–4 cm behind the surface"
+    );
+    let lengths = true_lengths(0.005);
+    let shoulder = Vector3::new(-0.18, -0.23, 1.6);
+    let hold = ShoulderAnchor {
+        centre: shoulder,
+        across_sigma_m: 0.01,
+        along_sigma_m: 0.05,
+    };
+    // The strip lies between the torso's centre and the shoulder (x = −0.18 m): the flank's
+    // place; the arm beyond it is not.
+    let flank: Vec<bool> = points
+        .iter()
+        .map(|p| torso.within_flank(p, &shoulder))
+        .collect();
+    let strip = |p: &Vector3<f64>| on_torso(p) && p.x < -0.09;
+    assert!(points.iter().zip(&flank).all(|(p, f)| !strip(p) || *f));
+    assert!(points.iter().zip(&flank).any(|(p, f)| p.x < -0.19 && !f));
+    let fit = |flank_sigma_m| {
+        let torso = TorsoAlternative {
+            gaps: &gaps,
+            flank: &flank,
+            prior: 1.0,
+            flank_sigma_m,
+        };
+        let surface = Surface::new(points.clone(), 0.01, 2.0, Some(torso));
+        let s = solve_from(&[&surface, &lengths, &hold], &perturb(&forearm_at_camera()));
+        joint_error(&s.x, &forearm_at_camera())
+    };
+    // Behind the surface the torso may be anywhere within its half depth: the flank costs the
+    // true arm nothing...
+    let flank = fit(crate::arm::torso::flank_sigma_m(Some(0.36)).unwrap());
+    assert!(
+        flank < 0.005,
+        "with the flank's spread: joints {flank:.4} m off"
+    );
+    // ... where held to the points' noise, the torso leaves the flank to the arm, which moves
+    // onto it.
+    let noise = fit(0.01);
+    assert!(
+        noise > 0.005 && noise > 4.0 * flank,
+        "with the noise alone: {noise:.4} m off (with the flank's spread {flank:.4})"
     );
 }
 
@@ -594,7 +682,7 @@ fn the_shoulder_sphere_from_the_breadth_keeps_the_shoulder_at_its_depth() {
     assert!(deltoid.shoulder_radius > shape().upper_radius.0 + 0.01);
     let data = render_shape(&truth(), &deltoid);
     let (_, points) = arm_pixels(&data);
-    let surface = Surface::new(points.into_iter().step_by(2).collect(), 0.01, 2.0, &[], 0.0);
+    let surface = Surface::new(points.into_iter().step_by(2).collect(), 0.01, 2.0, None);
     let lengths = true_lengths(0.005);
     let truth_s = a.points(&truth()).unwrap()[SHOULDER];
     let fit = |shape: &ArmShape| {
@@ -726,7 +814,7 @@ fn a_covered_shoulder_is_placed_by_the_other_shoulders_height_not_its_keypoint()
         .filter(|p| (p - truth_s).norm() > s.shoulder_radius + 0.03)
         .step_by(2)
         .collect();
-    let surface = Surface::new(points, 0.01, 2.0, &[], 0.0);
+    let surface = Surface::new(points, 0.01, 2.0, None);
     let lengths = Lengths {
         upper: (0.30, 0.025),
         fore: (0.25, 0.025),

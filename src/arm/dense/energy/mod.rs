@@ -28,7 +28,7 @@ pub use keypoints::{covered, hidden, KeypointTarget, Keypoints};
 pub use lengths::Lengths;
 pub use limits::Limits;
 pub use shoulder::ShoulderAnchor;
-pub use surface::Surface;
+pub use surface::{Surface, TorsoAlternative};
 pub use symmetry::ShoulderSymmetry;
 pub use temporal::Temporal;
 pub use wrist::WristDeviation;

@@ -8,9 +8,20 @@
 //! to the point (`t` minimises `|p − c|`, so it enters only through the taper).
 //!
 //! A point the torso's own surface ([`crate::arm::torso`]) explains better goes to the
-//! torso: its cost is capped at the torso's (plus [`Surface::torso_prior`]), with no pull on
+//! torso: its cost is capped at the torso's (plus [`TorsoAlternative::prior`]), with no pull on
 //! the arm. So a strip of the flank beside the arm costs the true arm nothing, while an arm
 //! hanging against the torso keeps its points (it explains them as well as the torso does).
+//!
+//! The torso's surface is fitted to its core and only extrapolated to the flanks, where the
+//! body turns away faster than the fit's curvature: a point a few centimetres behind the
+//! extrapolated surface, between the torso's centre and the arm's shoulder, is as likely the
+//! flank as the arm. So there the torso's residual is measured against the torso's own depth
+//! ([`TorsoAlternative::flank_sigma_m`]); in front of the surface, and beyond the shoulder
+//! (the arm's side: the shoulder's joint centre sits over the torso's edge), against the
+//! points' noise. Measured against the noise alone, the flank beside an adducted arm whose
+//! elbow the hand hides cost the true arm 2.5 per point, and the fit moved the elbow 4–6 cm
+//! medially and forwards onto it (the developer mannequin's full-IK capture, frames
+//! 120–160).
 
 use nalgebra::Vector3;
 
@@ -33,21 +44,45 @@ pub struct Surface {
     pub torso_caps: Vec<f64>,
 }
 
+/// How the torso's own surface explains the arm's points instead of the arm.
+#[derive(Debug, Clone, Copy)]
+pub struct TorsoAlternative<'a> {
+    /// Per point, its depth behind the torso's surface (m; negative in front of it, `∞` for a
+    /// point the torso may not take).
+    pub gaps: &'a [f64],
+    /// Per point, whether it lies where the torso's flank may be
+    /// ([`crate::arm::torso::TorsoSurface::within_flank`]).
+    pub flank: &'a [bool],
+    /// How much better (squared standard deviations) the torso must explain a point to take
+    /// it.
+    pub prior: f64,
+    /// One standard deviation (m) of a flank point behind the surface: how far the flank may
+    /// turn away from the extrapolated surface ([`crate::arm::torso::flank_sigma_m`]).
+    pub flank_sigma_m: f64,
+}
+
 impl Surface {
-    /// `points` of which `torso_gaps` (m, each point's depth behind the torso's surface; empty:
-    /// no torso) say how well the torso explains them; `torso_prior` (squared standard
-    /// deviations) is how much better the torso must explain a point to take it.
+    /// `points` with `sigma_m` and the Cauchy `kernel`; `torso`, when the frame has a torso
+    /// surface, says how well it explains each point.
     pub fn new(
         points: Vec<Vector3<f64>>,
         sigma_m: f64,
         kernel: f64,
-        torso_gaps: &[f64],
-        torso_prior: f64,
+        torso: Option<TorsoAlternative>,
     ) -> Self {
-        let torso_caps = torso_gaps
-            .iter()
-            .map(|g| cauchy(g / sigma_m, kernel).0.powi(2) + torso_prior)
-            .collect();
+        let torso_caps = torso.map_or_else(Vec::new, |t| {
+            t.gaps
+                .iter()
+                .zip(t.flank)
+                .map(|(&g, &flank)| {
+                    let sigma = match flank && g > 0.0 {
+                        true => t.flank_sigma_m,
+                        false => sigma_m,
+                    };
+                    cauchy(g / sigma, kernel).0.powi(2) + t.prior
+                })
+                .collect()
+        });
         Surface {
             points,
             sigma_m,
