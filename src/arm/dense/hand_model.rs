@@ -15,8 +15,10 @@
 //! and residual sums `n·s²`, BIC prefers the flat hand when `n·ln(s_flat²/s_round²) + k·ln(n) <
 //! 0`, i.e. when `s_flat/s_round < exp(−k·ln(n)/(2n))` ([`flat_threshold`]: 0.974 for the
 //! fit's 200 points). `s` is the fits' square root of the variance factor, its median over the
-//! deciding frames. The round hand is used until the choice is made, and whenever the pose
-//! model marks no knuckles (the flat hand's orientation comes from them).
+//! deciding frames. Until the choice is made each frame answers with the hand the frames so
+//! far prefer ([`HandChoice::tentative`]; the round hand for the first [`TENTATIVE_FRAMES`]),
+//! each hand fitted on its own track; the round hand is used whenever the pose model marks no
+//! knuckles (the flat hand's orientation comes from them).
 //!
 //! Measured with the bundled model, `s_flat/s_round` over the first 30 frames: 1.045, 1.136
 //! and 1.018 on the developer mannequin's fists (D1–D3), 1.003–1.021 on the synth's capsule
@@ -25,6 +27,9 @@
 
 /// Frames with both fits before the session's hand is chosen (one second at 30 frames/s).
 pub const DECIDE_FRAMES: usize = 30;
+/// Frames observed before the frames so far decide each deciding frame's answer
+/// ([`HandChoice::tentative`]).
+pub const TENTATIVE_FRAMES: usize = 5;
 /// The flat hand's free parameters beyond the round hand's: the wrist's two deviations.
 pub const FLAT_EXTRA_PARAMETERS: f64 = 2.0;
 
@@ -89,6 +94,28 @@ impl HandChoice {
         self.chosen
     }
 
+    /// The hand the frames observed so far prefer: the choice once made; before, the same
+    /// criterion over the frames so far once there are [`TENTATIVE_FRAMES`], else the round
+    /// hand. While the choice is open both hands are fitted, and the frame's answer is this
+    /// one's: a flat-handed subject's first second is not assessed with the round hand's
+    /// error (7–10° of elbow flexion on the developer mannequin's skinned human body).
+    pub fn tentative(&self) -> HandModel {
+        match self.chosen {
+            Some(c) => c,
+            None if self.round.len() >= TENTATIVE_FRAMES => self.criterion(),
+            None => HandModel::Round,
+        }
+    }
+
+    /// BIC over the frames observed so far.
+    fn criterion(&self) -> HandModel {
+        let ratio = median(&self.flat) / median(&self.round);
+        match ratio < flat_threshold(median(&self.residuals)) {
+            true => HandModel::Flat,
+            false => HandModel::Round,
+        }
+    }
+
     /// One frame's residuals `s` of the round and the flat fit (both must have run), and how
     /// many residuals the fit has (its arm points). Returns the choice on the frame it is made.
     pub fn observe(&mut self, round: f64, flat: f64, n: usize) -> Option<HandModel> {
@@ -101,12 +128,9 @@ impl HandChoice {
         if self.round.len() < DECIDE_FRAMES {
             return None;
         }
+        let choice = self.criterion();
         let ratio = median(&self.flat) / median(&self.round);
         let threshold = flat_threshold(median(&self.residuals));
-        let choice = match ratio < threshold {
-            true => HandModel::Flat,
-            false => HandModel::Round,
-        };
         tracing::debug!(ratio, threshold, ?choice, "hand residuals (flat/round)");
         self.chosen = Some(choice);
         Some(choice)
@@ -148,6 +172,32 @@ mod tests {
             c.observe(0.50, 0.495, 2000);
         }
         assert_eq!(c.observe(0.50, 0.495, 2000), Some(HandModel::Flat));
+    }
+
+    #[test]
+    fn the_deciding_frames_answer_with_the_hand_the_frames_so_far_prefer() {
+        let mut c = HandChoice::default();
+        // Too few frames to judge: round.
+        for _ in 0..TENTATIVE_FRAMES - 1 {
+            c.observe(0.49, 0.40, 200);
+            assert_eq!(c.tentative(), HandModel::Round);
+        }
+        // Enough: the criterion over them, while the choice stays open.
+        c.observe(0.49, 0.40, 200);
+        assert_eq!(c.tentative(), HandModel::Flat);
+        assert!(c.deciding());
+        // A run of frames the round hand explains better turns it back.
+        for _ in 0..2 * TENTATIVE_FRAMES {
+            c.observe(0.49, 0.55, 200);
+        }
+        assert_eq!(c.tentative(), HandModel::Round);
+        assert!(c.deciding());
+        // Once chosen, the choice.
+        while c.deciding() {
+            c.observe(0.49, 0.55, 200);
+        }
+        assert_eq!(c.tentative(), HandModel::Round);
+        assert_eq!(c.tentative(), c.model());
     }
 
     #[test]

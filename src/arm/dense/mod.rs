@@ -601,8 +601,10 @@ impl ArmEstimator for DenseEstimator {
         let Some(solution) = solution else {
             return self.fallback(input, rays);
         };
-        // While the hand is being chosen the flat hand runs its own track beside it.
+        // While the hand is being chosen the flat hand runs its own track beside it, and the
+        // frame's answer is the hand the frames so far prefer ([`HandChoice::tentative`]).
         let mut switch_to_flat = false;
+        let mut flat_answer = None;
         if let (true, Some((knuckles, flat_shape))) = (self.hand.deciding(), &flat) {
             let fit = flat_fit(*knuckles, self.flat_previous.as_ref());
             match self.fit(input, flat_shape, &arm, &points, input.torso, &starts, fit) {
@@ -621,12 +623,12 @@ impl ArmEstimator for DenseEstimator {
                         x: f.x,
                         joints: [q[SHOULDER], q[ELBOW], q[WRIST]],
                     });
+                    flat_answer = Some((*flat_shape, f));
                 }
                 None => self.flat_previous = None,
             }
         }
-        let prior = ArmShape::of_lengths(input.upper_arm.m, input.forearm.m);
-        self.widths.observe(&solution.pose, &shape, &prior, &points);
+        // The session's own track continues the hand it fits until the choice is made.
         let p = solution.pose.points;
         self.previous = Some(Previous {
             x: solution.x,
@@ -635,6 +637,13 @@ impl ArmEstimator for DenseEstimator {
         if switch_to_flat {
             self.previous = self.flat_previous.take();
         }
+        let (shape, solution) = match flat_answer {
+            Some(flat) if switch_to_flat || self.hand.tentative() == HandModel::Flat => flat,
+            _ => (shape, solution),
+        };
+        let prior = ArmShape::of_lengths(input.upper_arm.m, input.forearm.m);
+        self.widths.observe(&solution.pose, &shape, &prior, &points);
+        let p = solution.pose.points;
         let mut joints = lifted;
         for (k, point) in joints.iter_mut().zip([p[SHOULDER], p[ELBOW], p[WRIST]]) {
             *k = Keypoint3d {
