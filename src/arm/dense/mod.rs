@@ -111,6 +111,10 @@ pub struct DenseOptions {
     /// depth half a palm behind the knuckles' surface: the hand's depth pixel and the palm's
     /// half thickness are each good to about a centimetre.
     pub knuckle_point_sigma_m: f64,
+    /// Flat hand: one standard deviation (rad) of the palm's axis out of the knuckles' viewing
+    /// plane ([`KnuckleRay`]): BlazePose's index and pinky landmarks lie a centimetre or two off
+    /// on a hand 10 cm long (15°).
+    pub knuckle_ray_sigma_rad: f64,
     /// The solver's limits.
     pub solver: SolverOptions,
 }
@@ -139,6 +143,7 @@ impl Default for DenseOptions {
             symmetry_height_sigma_m: 0.01,
             hand_sigma_share: 0.15,
             knuckle_point_sigma_m: 0.02,
+            knuckle_ray_sigma_rad: 15f64.to_radians(),
             solver: SolverOptions::default(),
         }
     }
@@ -183,13 +188,9 @@ pub struct DenseEstimator {
     flat_previous: Option<Previous>,
 }
 
-/// The knuckles' standard deviation in the flat hand's direction ([`KnuckleRay`]): BlazePose's
-/// index and pinky landmarks lie a centimetre or two off on a hand 10 cm long.
-const KNUCKLE_SIGMA_DEG: f64 = 15.0;
-
 /// The flat hand of this frame: the viewing ray through the knuckles' midpoint, that midpoint's
 /// pixel and the plane of the knuckle line, when the pose model marks both knuckles.
-fn knuckles(input: &ArmInput) -> Option<(KnuckleRay, [f64; 2], Vector3<f64>)> {
+fn knuckles(input: &ArmInput, sigma_rad: f64) -> Option<(KnuckleRay, [f64; 2], Vector3<f64>)> {
     let h = input.hand?;
     let min = crate::arm::hand::HandLift::default().min_confidence;
     let seen = |k: &crate::pose::Keypoint| {
@@ -203,7 +204,7 @@ fn knuckles(input: &ArmInput) -> Option<(KnuckleRay, [f64; 2], Vector3<f64>)> {
     let mid = [(i[0] + p[0]) / 2.0, (i[1] + p[1]) / 2.0];
     let ray = KnuckleRay {
         ray: input.depth.ray(mid),
-        sigma_rad: KNUCKLE_SIGMA_DEG.to_radians(),
+        sigma_rad,
         weight: f64::from(h.index.confidence + h.pinky.confidence) / 2.0,
     };
     Some((ray, mid, normal))
@@ -560,7 +561,7 @@ impl ArmEstimator for DenseEstimator {
         }
         // The session's hand (round until chosen, and wherever no knuckles orient a flat one).
         // The torso's own surface takes the flank beside the arm.
-        let flat = knuckles(input).map(|(ray, px, normal)| {
+        let flat = knuckles(input, self.options.knuckle_ray_sigma_rad).map(|(ray, px, normal)| {
             let shape = shape.with_palm(input.forearm.m, Some(normal));
             ((ray, px), shape)
         });
