@@ -17,8 +17,9 @@
 //! fit's 200 points). `s` is the fits' square root of the variance factor, its median over the
 //! deciding frames. Until the choice is made each frame answers with the hand the frames so
 //! far prefer ([`HandChoice::tentative`]; the round hand for the first [`TENTATIVE_FRAMES`]),
-//! each hand fitted on its own track; the round hand is used whenever the pose model marks no
-//! knuckles (the flat hand's orientation comes from them).
+//! each hand fitted on its own track. The flat palm is oriented by the pose model's knuckles,
+//! or where it marks none by the depth's widest spread beyond the wrist
+//! ([`super::palm_plane_from_depth`]).
 //!
 //! Measured with the bundled model, `s_flat/s_round` over the first 30 frames: 1.045, 1.136
 //! and 1.018 on the developer mannequin's fists (D1–D3), 1.003–1.021 on the synth's capsule

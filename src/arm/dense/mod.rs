@@ -559,12 +559,19 @@ impl ArmEstimator for DenseEstimator {
             );
             return self.fallback(input, rays);
         }
-        // The session's hand (round until chosen, and wherever no knuckles orient a flat one).
-        // The torso's own surface takes the flank beside the arm.
-        let flat = knuckles(input, self.options.knuckle_ray_sigma_rad).map(|(ray, px, normal)| {
-            let shape = shape.with_palm(input.forearm.m, Some(normal));
-            ((ray, px), shape)
-        });
+        // The session's flat hand this frame, oriented by the knuckles where the pose model
+        // marks them, else by the widest spread of the depth beyond the previous frame's wrist.
+        let flat = match knuckles(input, self.options.knuckle_ray_sigma_rad) {
+            Some((ray, px, normal)) => Some((
+                Some((ray, px)),
+                shape.with_palm(input.forearm.m, Some(normal)),
+            )),
+            None => self
+                .previous
+                .as_ref()
+                .and_then(|p| Palm::plane_from_depth(&points, &p.joints[1], &p.joints[2]))
+                .map(|normal| (None, shape.with_palm(input.forearm.m, Some(normal)))),
+        };
         let round_fit = |previous| HandFit {
             wrist: WristDeviation::HELD,
             knuckles: None,
@@ -572,7 +579,7 @@ impl ArmEstimator for DenseEstimator {
         };
         let flat_fit = |knuckles, previous| HandFit {
             wrist: WristDeviation::PALM,
-            knuckles: Some(knuckles),
+            knuckles,
             previous,
         };
         let previous = self.previous.as_ref();

@@ -55,6 +55,13 @@ pub const PALM_HALF_WIDTH_SHARE: f64 = 0.3;
 /// palm and its fingers' bases are 3–4 cm thick; the fitted points lie on its visible side).
 pub const PALM_RADIUS_SHARE: f64 = 0.088;
 
+/// Arm points within this distance (m) of the wrist and beyond it are the hand's: a palm and
+/// fingers are about 19 cm long (Winter's hand, 0.108 × stature), and the fitted wrist is a
+/// frame old.
+const HAND_REACH_M: f64 = 0.15;
+/// Fewer hand points than this leave the palm without an orientation from the depth.
+const MIN_HAND_POINTS: usize = 15;
+
 /// A flat hand: the hand capsule's axis swept sideways by ±`half_width_share` of its length
 /// along `across`, then rounded by `radius` — a rounded rectangle where the round hand is a
 /// capsule.
@@ -65,9 +72,9 @@ pub struct Palm {
     /// Half thickness (m).
     pub radius: f64,
     /// The normal of the plane the palm's width lies in, through the camera centre: the plane
-    /// of the pose model's index–pinky knuckle line ([`Palm::knuckle_plane`]); the palm's width
-    /// runs across its axis within that plane. `None`: horizontal (across the axis and the
-    /// camera's up).
+    /// of the pose model's index–pinky knuckle line ([`Palm::knuckle_plane`]), or of the
+    /// depth's widest spread ([`Palm::plane_from_depth`]); the palm's width runs across its
+    /// axis within that plane. `None`: horizontal (across the axis and the camera's up).
     pub plane_normal: Option<Vector3<f64>>,
 }
 
@@ -76,6 +83,42 @@ impl Palm {
     /// (unit rays, colour camera frame); `None` when the rays coincide.
     pub fn knuckle_plane(index: &Vector3<f64>, pinky: &Vector3<f64>) -> Option<Vector3<f64>> {
         index.cross(pinky).try_normalize(1e-12)
+    }
+
+    /// The plane through the camera centre that holds a flat palm's width, from the depth
+    /// alone, for a pose model that marks no knuckles (OpenPose JSON without hands, the true
+    /// 2-D keypoints): the direction across the forearm's line (`elbow` to `wrist`, camera
+    /// frame) in which the points beyond the wrist spread widest. A palm is 8–9 cm across and
+    /// 3–4 cm thick, and whether the camera sees its face or its edge its points spread along
+    /// the width; the fit's residuals decide whether the hand is flat at all
+    /// ([`crate::arm::dense::hand_model`]). On the developer mannequin's skinned body with the
+    /// true 2-D keypoints, a palm held level put q4 13° off, one laid this way 3.8° (the round
+    /// hand: 5.8°).
+    pub fn plane_from_depth(
+        points: &[Vector3<f64>],
+        elbow: &Vector3<f64>,
+        wrist: &Vector3<f64>,
+    ) -> Option<Vector3<f64>> {
+        let d = (wrist - elbow).try_normalize(1e-9)?;
+        let hand: Vec<&Vector3<f64>> = points
+            .iter()
+            .filter(|p| (*p - wrist).dot(&d) > 0.0 && (*p - wrist).norm() < HAND_REACH_M)
+            .collect();
+        if hand.len() < MIN_HAND_POINTS {
+            return None;
+        }
+        let n = hand.len() as f64;
+        let mean = hand.iter().fold(Vector3::zeros(), |s, p| s + *p) / n;
+        let mut c = nalgebra::Matrix3::zeros();
+        for p in &hand {
+            let q = *p - mean;
+            let q = q - d * q.dot(&d);
+            c += q * q.transpose();
+        }
+        let e = c.symmetric_eigen();
+        let k = e.eigenvalues.imax();
+        let w = e.eigenvectors.column(k).into_owned();
+        mean.cross(&w).try_normalize(1e-9)
     }
 
     /// The direction of the palm's width for a hand axis `axis`.
@@ -271,6 +314,49 @@ impl ArmShape {
 mod tests {
     use super::*;
     use crate::arm::dense::model::{ArmPose, NP};
+
+    #[test]
+    fn the_palm_plane_from_depth_holds_the_widest_spread_beyond_the_wrist() {
+        // A forearm pointing at the camera; beyond its wrist a palm 9 cm wide along `w` (level,
+        // upright, diagonal) and 10 cm long; before the wrist a strip spread 20 cm across the
+        // other way, which would win if it counted.
+        let (elbow, wrist) = (
+            Vector3::new(-0.15, 0.1, 1.9),
+            Vector3::new(-0.15, 0.1, 1.65),
+        );
+        let d = (wrist - elbow).normalize();
+        for w in [
+            Vector3::x(),
+            Vector3::new(0.0, 1.0, 0.0),
+            Vector3::new(1.0, 1.0, 0.0).normalize(),
+        ] {
+            let mut points = Vec::new();
+            for i in 0..10 {
+                for j in 0..9 {
+                    let along = 0.02 + 0.01 * i as f64;
+                    let across = -0.045 + 0.01125 * j as f64;
+                    points.push(wrist + d * along + w * across);
+                }
+            }
+            let other = d.cross(&w);
+            for i in 0..40 {
+                points.push(wrist - d * 0.05 + other * (-0.1 + 0.005 * i as f64));
+            }
+            let palm: Vec<_> = points
+                .iter()
+                .filter(|p| (*p - wrist).dot(&d) > 0.0)
+                .collect();
+            let mean = palm.iter().fold(Vector3::zeros(), |s, p| s + *p) / palm.len() as f64;
+            let expected = mean.cross(&w).normalize();
+            let n = Palm::plane_from_depth(&points, &elbow, &wrist).unwrap();
+            assert!(n.dot(&expected).abs() > 0.999, "{n:?} against {expected:?}");
+        }
+        // Too few points beyond the wrist: no orientation.
+        let few: Vec<_> = (0..10)
+            .map(|i| wrist + d * 0.03 + Vector3::x() * 0.01 * i as f64)
+            .collect();
+        assert_eq!(Palm::plane_from_depth(&few, &elbow, &wrist), None);
+    }
 
     fn pose() -> ArmPose {
         // Shoulder at the origin's side, arm hanging down the camera's y, 2 m away.
