@@ -558,6 +558,19 @@ fn the_shoulder_breadth_is_measured_from_the_subject() {
         summary["arms"][0]
     );
     assert_eq!(lengths[0]["hand_model"], "round");
+    // With what chose it: the flat hand did not fit better by more than its freedom buys.
+    for arm in [&summary["arms"][0], &lengths[0]] {
+        let ratio = arm["hand_residual_ratio"].as_f64().expect("ratio");
+        let threshold = arm["hand_flat_threshold"].as_f64().expect("threshold");
+        assert!(
+            ratio >= threshold && threshold > 0.9 && threshold < 1.0,
+            "round hand with ratio {ratio} against {threshold}"
+        );
+    }
+    assert_eq!(
+        summary["arms"][0]["hand_residual_ratio"],
+        lengths[0]["hand_residual_ratio"]
+    );
 }
 
 /// The dense fit logs what it saw: a point cloud per assessed arm, in the colour camera frame,

@@ -34,7 +34,7 @@ pub mod stage;
 pub mod subject;
 pub mod torso;
 
-pub use dense::hand_model::HandModel;
+pub use dense::hand_model::{HandDecision, HandModel};
 pub use depth::{
     depth_at, lift_keypoint, surface_offset_m, AlignedDepth, DepthPixels, DepthWindow,
 };
@@ -139,9 +139,9 @@ pub trait ArmEstimator: Send {
         true
     }
 
-    /// The session's hand model, once the estimator has chosen one (the dense fit's round or
-    /// flat hand, [`HandModel`]); `None` for estimators without one.
-    fn hand_model(&self) -> Option<HandModel> {
+    /// The session's hand model and what chose it, once the estimator has chosen one (the
+    /// dense fit's round or flat hand, [`HandDecision`]); `None` for estimators without one.
+    fn hand_decision(&self) -> Option<HandDecision> {
         None
     }
 }

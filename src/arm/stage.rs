@@ -259,8 +259,8 @@ impl ArmStage {
             hand: hands.side(slot.side),
         };
         let estimate = estimator.estimate(&input)?;
-        if let Some(hand) = estimator.hand_model() {
-            slot.subject.set_hand_model(hand);
+        if let Some(hand) = estimator.hand_decision() {
+            slot.subject.set_hand_decision(hand);
         }
         // The fit's own joints, where it saw the elbow with the whole arm across the view.
         if !estimator.learns_from_lifted() && estimate.elbow_visible == Some(true) {

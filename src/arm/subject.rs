@@ -34,7 +34,7 @@
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use super::HandModel;
+use super::{HandDecision, HandModel};
 
 /// Anthropometric bounds (m) for accepting a measured upper-arm length into the session median.
 pub const UPPER_ARM_RANGE: (f64, f64) = (0.18, 0.45);
@@ -145,7 +145,7 @@ pub struct ArmSubject {
     /// The distance between the two shoulders.
     shoulders: SegmentLength,
     /// The hand model the arm's estimator chose for the session.
-    hand: Option<HandModel>,
+    hand: Option<HandDecision>,
 }
 
 /// A segment length and where it came from.
@@ -239,11 +239,16 @@ impl ArmSubject {
 
     /// The hand model chosen for the session, once chosen.
     pub fn hand_model(&self) -> Option<HandModel> {
+        self.hand.map(|h| h.model)
+    }
+
+    /// The hand model chosen for the session and the residuals it was chosen from.
+    pub fn hand_decision(&self) -> Option<HandDecision> {
         self.hand
     }
 
     /// Records the hand model the arm's estimator chose.
-    pub fn set_hand_model(&mut self, hand: HandModel) {
+    pub fn set_hand_decision(&mut self, hand: HandDecision) {
         self.hand = Some(hand);
     }
 

@@ -47,6 +47,10 @@ pub struct ArmSummary {
     pub shoulder_breadth_m: Option<f64>,
     /// The dense fit's hand model for the session (`round` or `flat`), once chosen.
     pub hand_model: Option<HandModel>,
+    /// What chose it: `s_flat/s_round` over the deciding frames ...
+    pub hand_residual_ratio: Option<f64>,
+    /// ... against this threshold (flat below it).
+    pub hand_flat_threshold: Option<f64>,
     /// Elbows placed by constraints instead of measured depth.
     pub elbow_constrained: u64,
     /// Per direction.
@@ -146,6 +150,8 @@ impl ArmTally {
             forearm_source,
             shoulder_breadth_m: subject.shoulder_breadth(),
             hand_model: subject.hand_model(),
+            hand_residual_ratio: subject.hand_decision().map(|h| h.ratio),
+            hand_flat_threshold: subject.hand_decision().map(|h| h.threshold),
             elbow_constrained: self.elbow_constrained,
             directions: directions
                 .iter()

@@ -75,9 +75,16 @@ fn arm_lengths(json: Option<String>) -> String {
                 .as_f64()
                 .map(|b| format!(", shoulders {b:.3} m apart (depth)"))
                 .unwrap_or_default();
+            let why = match (
+                a["hand_residual_ratio"].as_f64(),
+                a["hand_flat_threshold"].as_f64(),
+            ) {
+                (Some(r), Some(t)) => format!(" (flat/round residuals {r:.3}, flat below {t:.3})"),
+                _ => String::new(),
+            };
             let hand = a["hand_model"]
                 .as_str()
-                .map(|h| format!(", {h} hand"))
+                .map(|h| format!(", {h} hand{why}"))
                 .unwrap_or_default();
             format!("{side}: upper arm {u}, forearm {f}{breadth}{hand}")
         })
@@ -482,6 +489,14 @@ mod tests {
         assert_eq!(
             arm_lengths(Some(v7.into())),
             "right: upper arm – (default), forearm 0.240 m (other_arm), shoulders 0.330 m apart (depth), flat hand"
+        );
+        // Layout 8 on: and the residuals it was chosen from.
+        let v8 = r#"[{"side":"left","upper_arm_m":null,"upper_arm_source":"default",
+            "forearm_m":0.24,"forearm_source":"other_arm","shoulder_breadth_m":null,
+            "hand_model":"round","hand_residual_ratio":1.0451,"hand_flat_threshold":0.9741}]"#;
+        assert_eq!(
+            arm_lengths(Some(v8.into())),
+            "left: upper arm – (default), forearm 0.240 m (other_arm), round hand (flat/round residuals 1.045, flat below 0.974)"
         );
     }
 }

@@ -67,6 +67,11 @@ pub struct ArmLengths {
     /// The dense fit's hand model for the session (`round` or `flat`), `None` before it was
     /// chosen or with another estimator.
     pub hand_model: Option<HandModel>,
+    /// What chose it: the flat and round fits' residual ratio `s_flat/s_round` over the
+    /// deciding frames ([`crate::arm::dense::hand_model`]) ...
+    pub hand_residual_ratio: Option<f64>,
+    /// ... and the threshold below which the flat hand is chosen.
+    pub hand_flat_threshold: Option<f64>,
 }
 
 impl ArmLengths {
@@ -82,6 +87,8 @@ impl ArmLengths {
             forearm_source,
             shoulder_breadth_m: subject.shoulder_breadth(),
             hand_model: subject.hand_model(),
+            hand_residual_ratio: subject.hand_decision().map(|h| h.ratio),
+            hand_flat_threshold: subject.hand_decision().map(|h| h.threshold),
         }
     }
 }

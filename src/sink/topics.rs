@@ -2,7 +2,7 @@
 //! them only together with a layout version bump ([`LAYOUT_VERSION`]).
 
 /// Version of this layout, written into the session metadata.
-pub const LAYOUT_VERSION: &str = "7";
+pub const LAYOUT_VERSION: &str = "8";
 
 /// Colour image (`foxglove.CompressedImage` jpeg or `foxglove.RawImage` rgb8).
 pub const COLOR_IMAGE: &str = "/camera/color/image";

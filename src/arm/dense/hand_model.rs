@@ -64,13 +64,25 @@ impl HandModel {
     }
 }
 
+/// The session's hand and what chose it: the flat and round fits' residual ratio over the
+/// deciding frames against the criterion's threshold (flat when the ratio is below it).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct HandDecision {
+    /// The hand chosen.
+    pub model: HandModel,
+    /// `s_flat/s_round`, the medians over the deciding frames.
+    pub ratio: f64,
+    /// [`flat_threshold`] for the fits' median number of residuals.
+    pub threshold: f64,
+}
+
 /// The session's choice of hand, and the residuals it is made from.
 #[derive(Debug, Clone, Default)]
 pub struct HandChoice {
     round: Vec<f64>,
     flat: Vec<f64>,
     residuals: Vec<f64>,
-    chosen: Option<HandModel>,
+    decision: Option<HandDecision>,
 }
 
 fn median(v: &[f64]) -> f64 {
@@ -82,17 +94,22 @@ fn median(v: &[f64]) -> f64 {
 impl HandChoice {
     /// Whether the choice is still open.
     pub fn deciding(&self) -> bool {
-        self.chosen.is_none()
+        self.decision.is_none()
     }
 
     /// The hand to fit now: the choice, else the round hand.
     pub fn model(&self) -> HandModel {
-        self.chosen.unwrap_or_default()
+        self.chosen().unwrap_or_default()
     }
 
     /// The chosen hand, once chosen.
     pub fn chosen(&self) -> Option<HandModel> {
-        self.chosen
+        self.decision.map(|d| d.model)
+    }
+
+    /// The choice and the residuals it was made from, once made.
+    pub fn decision(&self) -> Option<HandDecision> {
+        self.decision
     }
 
     /// The hand the frames observed so far prefer: the choice once made; before, the same
@@ -101,26 +118,32 @@ impl HandChoice {
     /// one's: a flat-handed subject's first second is not assessed with the round hand's
     /// error (7–10° of elbow flexion on the developer mannequin's skinned human body).
     pub fn tentative(&self) -> HandModel {
-        match self.chosen {
+        match self.chosen() {
             Some(c) => c,
-            None if self.round.len() >= TENTATIVE_FRAMES => self.criterion(),
+            None if self.round.len() >= TENTATIVE_FRAMES => self.criterion().model,
             None => HandModel::Round,
         }
     }
 
     /// BIC over the frames observed so far.
-    fn criterion(&self) -> HandModel {
+    fn criterion(&self) -> HandDecision {
         let ratio = median(&self.flat) / median(&self.round);
-        match ratio < flat_threshold(median(&self.residuals)) {
+        let threshold = flat_threshold(median(&self.residuals));
+        let model = match ratio < threshold {
             true => HandModel::Flat,
             false => HandModel::Round,
+        };
+        HandDecision {
+            model,
+            ratio,
+            threshold,
         }
     }
 
     /// One frame's residuals `s` of the round and the flat fit (both must have run), and how
     /// many residuals the fit has (its arm points). Returns the choice on the frame it is made.
     pub fn observe(&mut self, round: f64, flat: f64, n: usize) -> Option<HandModel> {
-        if self.chosen.is_some() || !(round.is_finite() && flat.is_finite()) || round <= 0.0 {
+        if self.decision.is_some() || !(round.is_finite() && flat.is_finite()) || round <= 0.0 {
             return None;
         }
         self.round.push(round);
@@ -129,12 +152,10 @@ impl HandChoice {
         if self.round.len() < DECIDE_FRAMES {
             return None;
         }
-        let choice = self.criterion();
-        let ratio = median(&self.flat) / median(&self.round);
-        let threshold = flat_threshold(median(&self.residuals));
-        tracing::debug!(ratio, threshold, ?choice, "hand residuals (flat/round)");
-        self.chosen = Some(choice);
-        Some(choice)
+        let d = self.criterion();
+        tracing::debug!(d.ratio, d.threshold, ?d.model, "hand residuals (flat/round)");
+        self.decision = Some(d);
+        Some(d.model)
     }
 }
 

@@ -693,7 +693,7 @@ impl ArmEstimator for DenseEstimator {
         false
     }
 
-    fn hand_model(&self) -> Option<HandModel> {
-        self.hand.chosen()
+    fn hand_decision(&self) -> Option<super::HandDecision> {
+        self.hand.decision()
     }
 }
