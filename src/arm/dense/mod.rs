@@ -173,6 +173,17 @@ struct Previous {
     joints: [Vector3<f64>; 3],
 }
 
+impl Previous {
+    /// The track's state after solution `s`.
+    fn of(s: &Solution) -> Self {
+        let p = s.pose.points;
+        Previous {
+            x: s.x,
+            joints: [p[SHOULDER], p[ELBOW], p[WRIST]],
+        }
+    }
+}
+
 /// The dense estimator of one arm.
 #[derive(Debug, Clone, Default)]
 pub struct DenseEstimator {
@@ -590,13 +601,10 @@ impl ArmEstimator for DenseEstimator {
                 (*flat_shape, s)
             }
             (HandModel::Flat, None) => {
-                // No knuckles this frame: the flat hand keeps turning freely, held level.
+                // Neither the knuckles nor the depth orient the palm this frame: it keeps
+                // turning freely, held level.
                 let flat_shape = shape.with_palm(input.forearm.m, None);
-                let fit = HandFit {
-                    wrist: WristDeviation::PALM,
-                    knuckles: None,
-                    previous,
-                };
+                let fit = flat_fit(None, previous);
                 let s = self.fit(input, &flat_shape, &arm, &points, input.torso, &starts, fit);
                 (flat_shape, s)
             }
@@ -626,22 +634,14 @@ impl ArmEstimator for DenseEstimator {
                         );
                         switch_to_flat = choice == HandModel::Flat;
                     }
-                    let q = f.pose.points;
-                    self.flat_previous = Some(Previous {
-                        x: f.x,
-                        joints: [q[SHOULDER], q[ELBOW], q[WRIST]],
-                    });
+                    self.flat_previous = Some(Previous::of(&f));
                     flat_answer = Some((*flat_shape, f));
                 }
                 None => self.flat_previous = None,
             }
         }
         // The session's own track continues the hand it fits until the choice is made.
-        let p = solution.pose.points;
-        self.previous = Some(Previous {
-            x: solution.x,
-            joints: [p[SHOULDER], p[ELBOW], p[WRIST]],
-        });
+        self.previous = Some(Previous::of(&solution));
         if switch_to_flat {
             self.previous = self.flat_previous.take();
         }

@@ -248,41 +248,67 @@ fn render_with_flank(x: &Params, slope: f64) -> Vec<u16> {
     data
 }
 
+/// The arm's points of a scene with a torso as the segmentation's band takes them: the arm and
+/// a strip of the torso beside it (`x < −0.09` m), every other point; per point, its gap behind
+/// the torso's surface fitted to the core away from the arm (`x > −0.05` m), and whether it
+/// lies where the torso's flank may be (towards the centre from the test subject's shoulder).
+/// `on_torso` marks the torso's points.
+struct BesideTorso {
+    points: Vec<Vector3<f64>>,
+    gaps: Vec<f64>,
+    flank: Vec<bool>,
+}
+
+fn beside_torso(data: &[u16], on_torso: impl Fn(&Vector3<f64>) -> bool) -> BesideTorso {
+    let (_, all) = arm_pixels(data);
+    let points: Vec<Vector3<f64>> = all
+        .iter()
+        .copied()
+        .filter(|p| !on_torso(p) || p.x < -0.09)
+        .step_by(2)
+        .collect();
+    let core: Vec<Vector3<f64>> = all
+        .iter()
+        .copied()
+        .filter(|p| on_torso(p) && p.x > -0.05)
+        .collect();
+    let torso = crate::arm::torso::TorsoSurface::fit_points(&core, nalgebra::Vector2::x())
+        .expect("torso surface");
+    let shoulder = shoulder_hold().centre;
+    BesideTorso {
+        gaps: points.iter().map(|p| torso.gap(p)).collect(),
+        flank: points
+            .iter()
+            .map(|p| torso.within_flank(p, &shoulder))
+            .collect(),
+        points,
+    }
+}
+
+/// The test subject's shoulder held where it is (1 cm across its ray, 5 cm along).
+fn shoulder_hold() -> ShoulderAnchor {
+    ShoulderAnchor {
+        centre: Vector3::new(-0.18, -0.23, 1.6),
+        across_sigma_m: 0.01,
+        along_sigma_m: 0.05,
+    }
+}
+
 #[test]
 fn surface_term_leaves_the_torso_beside_the_arm_to_the_torso() {
     let data = render_with_torso(&truth());
     // What a segmentation band takes: the arm and a strip of the chest beside it (4 cm).
-    let (_, all) = arm_pixels(&data);
     let chest = |p: &Vector3<f64>| (p.z - 1.56).abs() < 1e-3;
-    let points: Vec<Vector3<f64>> = all
-        .iter()
-        .copied()
-        .filter(|p| !chest(p) || p.x < -0.09)
-        .step_by(2)
-        .collect();
+    let BesideTorso {
+        points,
+        gaps,
+        flank,
+    } = beside_torso(&data, chest);
     let strip = points.iter().filter(|p| chest(p)).count();
     assert!(strip > 30, "{strip} chest points beside the arm");
-    // The torso's surface from its core (away from the arm).
-    let core: Vec<Vector3<f64>> = all
-        .iter()
-        .copied()
-        .filter(|p| chest(p) && p.x > -0.05)
-        .collect();
-    let torso = crate::arm::torso::TorsoSurface::fit_points(&core, nalgebra::Vector2::x())
-        .expect("torso surface");
-    let gaps: Vec<f64> = points.iter().map(|p| torso.gap(p)).collect();
     assert!(gaps.iter().filter(|g| g.abs() < 1e-3).count() >= strip);
     let lengths = true_lengths(0.005);
-    let hold = ShoulderAnchor {
-        centre: Vector3::new(-0.18, -0.23, 1.6),
-        across_sigma_m: 0.01,
-        along_sigma_m: 0.05,
-    };
-    let shoulder = Vector3::new(-0.18, -0.23, 1.6);
-    let flank: Vec<bool> = points
-        .iter()
-        .map(|p| torso.within_flank(p, &shoulder))
-        .collect();
+    let hold = shoulder_hold();
     let torso = |gaps| TorsoAlternative {
         gaps,
         flank: &flank,
@@ -320,40 +346,21 @@ fn a_flank_behind_the_torsos_surface_is_left_to_the_torso() {
     // turns 3 cm away over its last 4 cm; the surface fitted to the flat core does not follow
     // it, so the strip the segmentation takes beside the arm lies 0–3 cm behind the surface.
     let data = render_with_flank(&forearm_at_camera(), 0.75);
-    let (_, all) = arm_pixels(&data);
     let on_torso = |p: &Vector3<f64>| p.z < 1.595 && p.x > -0.13;
-    let points: Vec<Vector3<f64>> = all
-        .iter()
-        .copied()
-        .filter(|p| !on_torso(p) || p.x < -0.09)
-        .step_by(2)
-        .collect();
-    let core: Vec<Vector3<f64>> = all
-        .iter()
-        .copied()
-        .filter(|p| on_torso(p) && p.x > -0.05)
-        .collect();
-    let torso = crate::arm::torso::TorsoSurface::fit_points(&core, nalgebra::Vector2::x())
-        .expect("torso surface");
-    let gaps: Vec<f64> = points.iter().map(|p| torso.gap(p)).collect();
+    let BesideTorso {
+        points,
+        gaps,
+        flank,
+    } = beside_torso(&data, on_torso);
     let behind = gaps.iter().filter(|g| (0.01..0.04).contains(*g)).count();
     assert!(
         behind > 15,
         "{behind} flank points 1–4 cm behind the surface"
     );
     let lengths = true_lengths(0.005);
-    let shoulder = Vector3::new(-0.18, -0.23, 1.6);
-    let hold = ShoulderAnchor {
-        centre: shoulder,
-        across_sigma_m: 0.01,
-        along_sigma_m: 0.05,
-    };
+    let hold = shoulder_hold();
     // The strip lies between the torso's centre and the shoulder (x = −0.18 m): the flank's
     // place; the arm beyond it is not.
-    let flank: Vec<bool> = points
-        .iter()
-        .map(|p| torso.within_flank(p, &shoulder))
-        .collect();
     let strip = |p: &Vector3<f64>| on_torso(p) && p.x < -0.09;
     assert!(points.iter().zip(&flank).all(|(p, f)| !strip(p) || *f));
     assert!(points.iter().zip(&flank).any(|(p, f)| p.x < -0.19 && !f));
